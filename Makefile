@@ -1,0 +1,39 @@
+# Two entry points: `make demo` (the main job) and `make test`.
+# Each creates .venv when it is missing and installs the package into it.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+
+.PHONY: demo test lint format bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+$(STAMP): $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	@rm -f $(VENV)/.installed-*
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/quadafc run --disturbance sine --out results/pid-sine
+	$(BIN)/quadafc run --disturbance pulse --out results/pid-pulse
+
+test: $(STAMP)
+	$(BIN)/ruff check quadafc tests benchmarks
+	$(BIN)/ruff format --check quadafc tests benchmarks
+	$(BIN)/python -m pytest -q
+
+lint: $(STAMP)
+	$(BIN)/ruff check quadafc tests benchmarks
+
+format: $(STAMP)
+	$(BIN)/ruff format quadafc tests benchmarks
+	$(BIN)/ruff check --fix quadafc tests benchmarks
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_engine.py
+
+clean:
+	rm -rf $(VENV) results build *.egg-info
