@@ -1,0 +1,41 @@
+"""quadafc: quadrotor simulation under disturbance with PID and Active Force Control.
+
+Reproduces and extends Abdelmaksoud, Mailah & Abdallah, "Robust Intelligent Self-Tuning
+Active Force Control of a Quadrotor With Improved Body Jerk Performance", IEEE Access 8
+(2020) 150037-150050.
+"""
+
+from quadafc.analysis.metrics import MetricsConfig
+from quadafc.control import CascadePID, CascadePIDConfig, Controller, Observation, PIDGains
+from quadafc.errors import ConfigError, SimulationDiverged
+from quadafc.model import VehicleParams
+from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
+from quadafc.signals import MinimumJerk, Pulse, Sine, Step, StepReference, Waypoints
+from quadafc.sim import COLUMNS, Outcome, SimulationResult, simulate
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "COLUMNS",
+    "CascadePID",
+    "CascadePIDConfig",
+    "ConfigError",
+    "Controller",
+    "DivergenceCriteria",
+    "MetricsConfig",
+    "MinimumJerk",
+    "Observation",
+    "Outcome",
+    "PIDGains",
+    "Pulse",
+    "Scenario",
+    "SimulationDiverged",
+    "SimulationResult",
+    "Sine",
+    "Step",
+    "StepReference",
+    "VehicleParams",
+    "Waypoints",
+    "paper_disturbance",
+    "simulate",
+]

@@ -1,0 +1,50 @@
+"""Index constants shared by the compiled kernels and the Python packers.
+
+Everything the compiled loop touches is a float64 array; these names say which slot is which.
+"""
+
+# State vector, paper order: position, Euler angles, their rates. Shape (..., 12).
+X, Y, Z, PHI, THETA, PSI, XD, YD, ZD, PHID, THETAD, PSID = range(12)
+N_STATE = 12
+STATE_NAMES = (
+    "x", "y", "z", "phi", "theta", "psi",
+    "x_dot", "y_dot", "z_dot", "phi_dot", "theta_dot", "psi_dot",
+)  # fmt: skip
+
+# Vehicle parameter vector (same order as VehicleParams fields).
+(
+    V_M, V_L, V_IXX, V_IYY, V_IZZ, V_G, V_KF, V_KM, V_JR,
+    V_K1, V_K2, V_K3, V_K4, V_K5, V_K6,
+) = range(15)  # fmt: skip
+N_VEHICLE = 15
+
+# Disturbance / acceleration channels: d1, d2, d3 (m/s^2) and M_dp, M_dq, M_dr (rad/s^2).
+CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+
+# Disturbance component record, shape (..., N_DIST_FIELDS).
+D_KIND, D_CHANNEL, D_AMP, D_OMEGA, D_PHASE, D_BIAS, D_PERIOD, D_WIDTH, D_DELAY = range(9)
+N_DIST_FIELDS = 9
+KIND_SINE, KIND_PULSE, KIND_STEP, KIND_CONST = 0, 1, 2, 3
+
+# Reference segment record: start time, duration, p0 (x, y, z, psi), p1 (x, y, z, psi).
+R_T0, R_DUR = 0, 1
+R_P0 = 2
+R_P1 = 6
+N_REF_FIELDS = 10
+
+# Cascaded PID parameter vector: six loops (x, y, z, phi, theta, psi) of P_PER_LOOP each.
+LOOPS = ("x", "y", "z", "phi", "theta", "psi")
+P_KP, P_KI, P_KD, P_N, P_DMEAS, P_UMIN, P_UMAX, P_AW = range(8)
+P_PER_LOOP = 8
+C_MASS = 6 * P_PER_LOOP  # controller's model of the mass, kg
+C_GRAV = C_MASS + 1  # controller's model of g, m/s^2
+C_ATT = C_MASS + 2  # attitude set-point limit, rad
+N_CPARAM = C_MASS + 3
+# Controller state: integrator and derivative-filter state per loop.
+N_CSTATE = 12
+
+# Divergence criteria vector.
+B_TILT, B_POS, B_RATE = range(3)
+
+# Outcome codes.
+OK, DIVERGED = 0, 1

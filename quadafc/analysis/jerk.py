@@ -1,0 +1,80 @@
+"""Body jerk, eq. (22): the time derivative of the model acceleration.
+
+The paper does not say how it differentiated. Methods here:
+
+- ``"backward"``: (a_k - a_{k-1}) / h, first sample 0 -- Simulink's Derivative block on a
+  fixed-step signal (default: the authors worked in Simulink).
+- ``"central"``: second-order central differences (``numpy.gradient``), one-sided at ends.
+- ``"savgol"``: Savitzky-Golay derivative (``scipy.signal.savgol_filter``, cubic, window
+  ``savgol_window`` samples) -- a smoothing differentiator.
+
+An optional first-order low-pass at ``filter_hz`` (zero-phase, ``scipy.signal.filtfilt``)
+applies after differentiation. docs/paper-notes.md shows how each choice moves RMS jerk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from quadafc.errors import ConfigError, require_choice
+
+__all__ = ["JERK_METHODS", "jerk", "rms"]
+
+JERK_METHODS = ("backward", "central", "savgol")
+
+
+def jerk(
+    accel: np.ndarray,
+    h: float,
+    method: str = "backward",
+    filter_hz: float | None = None,
+    savgol_window: int = 21,
+) -> np.ndarray:
+    """Jerk from sampled acceleration along axis 0.
+
+    Parameters
+    ----------
+    accel : array (n, ...)
+        Acceleration samples [m/s^2 or rad/s^2], uniformly spaced by ``h``.
+    h : float
+        Sample spacing, s.
+    method : {"backward", "central", "savgol"}
+    filter_hz : float or None
+        Cut-off of an optional zero-phase first-order low-pass, Hz.
+    savgol_window : int
+        Odd window length, samples, for ``"savgol"``.
+
+    Returns
+    -------
+    array, same shape as ``accel`` [m/s^3 or rad/s^3].
+    """
+    require_choice("metrics.jerk_method", method, JERK_METHODS)
+    a = np.asarray(accel, dtype=np.float64)
+    n = a.shape[0]
+    if n < 2:
+        return np.zeros_like(a)
+    if method == "backward":
+        j = np.zeros_like(a)
+        j[1:] = np.diff(a, axis=0) / h
+    elif method == "central":
+        j = np.gradient(a, h, axis=0, edge_order=2) if n >= 3 else np.gradient(a, h, axis=0)
+    else:
+        if savgol_window % 2 != 1 or savgol_window < 5:
+            raise ConfigError("metrics.savgol_window", savgol_window, "an odd integer >= 5")
+        w = min(savgol_window, n if n % 2 == 1 else n - 1)
+        j = signal.savgol_filter(a, w, polyorder=min(3, w - 1), deriv=1, delta=h, axis=0)
+    if filter_hz is not None:
+        nyq = 0.5 / h
+        if not 0 < filter_hz < nyq:
+            raise ConfigError("metrics.jerk_filter_hz", filter_hz, f"a number in (0, {nyq:g}) Hz")
+        b, aa = signal.butter(1, filter_hz / nyq)
+        if n > 3 * max(len(b), len(aa)):
+            j = signal.filtfilt(b, aa, j, axis=0)
+    return j
+
+
+def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """Root mean square, eq. (36): sqrt(mean(x^2))."""
+    x = np.asarray(x, dtype=np.float64)
+    return np.sqrt(np.mean(x * x, axis=axis))

@@ -1,0 +1,188 @@
+"""Step-response and tracking metrics per axis.
+
+Step metrics follow MATLAB ``stepinfo`` (and python-control ``step_info``, which matches it):
+settling time is the first time after which |y - y_final| stays within
+``settling_threshold * |y_final - y0|``; rise time from 10 % to 90 % of the change; peak time
+where |y| is largest; overshoot in percent of the change. Tests check these against
+python-control and against MATLAB's documentation example.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from quadafc.analysis.jerk import JERK_METHODS, jerk, rms
+from quadafc.errors import ConfigError, require_choice, require_number
+
+__all__ = ["METRIC_NAMES", "MetricsConfig", "axis_metrics", "step_info"]
+
+METRIC_NAMES = (
+    "settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
+    "rms_error", "iae", "ise", "rms_jerk",
+)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    """How metrics are computed.
+
+    Parameters
+    ----------
+    settling_threshold : float
+        Settling band as a fraction of the step (MATLAB default 0.02).
+    rise_limits : (float, float)
+        Rise-time fractions (MATLAB default 10 % to 90 %).
+    final_value : {"reference", "last"}
+        y_final for step metrics: the final reference (default; with a sustained disturbance
+        the last sample is an arbitrary phase of an oscillation) or the last sample (stepinfo
+        on data).
+    steady_state_window : float
+        Fraction of the run at its end over which steady-state error, mean |r - y|, is taken.
+    jerk_method : {"backward", "central", "savgol"}
+    jerk_filter_hz : float or None
+    savgol_window : int
+    """
+
+    settling_threshold: float = 0.02
+    rise_limits: tuple[float, float] = (0.1, 0.9)
+    final_value: str = "reference"
+    steady_state_window: float = 0.1
+    jerk_method: str = "backward"
+    jerk_filter_hz: float | None = None
+    savgol_window: int = 21
+
+    def __post_init__(self) -> None:
+        th = require_number("metrics.settling_threshold", self.settling_threshold, positive=True)
+        if th >= 1:
+            raise ConfigError("metrics.settling_threshold", th, "a fraction in (0, 1)")
+        lo, hi = self.rise_limits
+        if not 0 <= lo < hi <= 1:
+            raise ConfigError("metrics.rise_limits", self.rise_limits, "0 <= low < high <= 1")
+        require_choice("metrics.final_value", self.final_value, ("reference", "last"))
+        w = require_number("metrics.steady_state_window", self.steady_state_window, positive=True)
+        if w > 1:
+            raise ConfigError("metrics.steady_state_window", w, "a fraction in (0, 1]")
+        require_choice("metrics.jerk_method", self.jerk_method, JERK_METHODS)
+        if self.jerk_filter_hz is not None:
+            require_number("metrics.jerk_filter_hz", self.jerk_filter_hz, positive=True)
+        object.__setattr__(self, "rise_limits", (float(lo), float(hi)))
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MetricsConfig:
+        if not isinstance(data, dict):
+            raise ConfigError("metrics", data, "a table")
+        names = [f.name for f in dataclasses.fields(cls)]
+        for k in data:
+            if k not in names:
+                raise ConfigError(f"metrics.{k}", data[k], "one of " + ", ".join(names))
+        data = dict(data)
+        if "rise_limits" in data:
+            data["rise_limits"] = tuple(data["rise_limits"])
+        return cls(**data)
+
+
+def step_info(
+    t: np.ndarray,
+    y: np.ndarray,
+    y_final: float | None = None,
+    y0: float | None = None,
+    settling_threshold: float = 0.02,
+    rise_limits: tuple[float, float] = (0.1, 0.9),
+) -> dict[str, float]:
+    """Step-response characteristics of sampled data (MATLAB ``stepinfo`` definitions).
+
+    Parameters
+    ----------
+    t, y : arrays (n,)
+        Time [s] and response.
+    y_final : float, optional
+        Steady-state value; the last sample when None.
+    y0 : float, optional
+        Initial value; 0 when None (as stepinfo and python-control assume).
+    settling_threshold, rise_limits : see :class:`MetricsConfig`.
+
+    Returns
+    -------
+    dict with rise_time, settling_time, overshoot [%], undershoot [%], peak, peak_time,
+    settling_min, settling_max, steady_state_value. Times are NaN when the event never happens.
+    """
+    t = np.asarray(t, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if t.shape != y.shape or t.ndim != 1 or t.size < 2:
+        raise ValueError("t and y must be 1-D arrays of the same length >= 2")
+    yf = float(y[-1]) if y_final is None else float(y_final)
+    base = 0.0 if y0 is None else float(y0)
+    change = yf - base
+    out = dict.fromkeys(
+        ("rise_time", "settling_time", "settling_min", "settling_max", "overshoot", "undershoot"),
+        math.nan,
+    )
+    i_peak = int(np.argmax(np.abs(y)))
+    out.update(peak=float(abs(y[i_peak])), peak_time=float(t[i_peak]), steady_state_value=yf)
+    if change == 0 or not math.isfinite(change):
+        return out
+    sgn = math.copysign(1.0, change)
+    rel = sgn * (y - base)  # progress towards y_final, positive for a good step
+    lo_idx = np.nonzero(rel >= rise_limits[0] * abs(change))[0]
+    hi_idx = np.nonzero(rel >= rise_limits[1] * abs(change))[0]
+    if lo_idx.size and hi_idx.size:
+        out["rise_time"] = float(t[hi_idx[0]] - t[lo_idx[0]])
+        tail = y[hi_idx[0] :]
+        out["settling_min"] = float(min(tail.min(), yf))
+        out["settling_max"] = float(max(tail.max(), yf))
+    outside = np.nonzero(np.abs(y - yf) >= settling_threshold * abs(change))[0]
+    settled = 0 if outside.size == 0 else int(outside[-1]) + 1
+    if settled < t.size:
+        out["settling_time"] = float(t[settled] - t[0])
+    over = float(rel.max()) - abs(change)
+    out["overshoot"] = 100.0 * over / abs(change) if over > 0 else 0.0
+    under = float(rel.min())
+    out["undershoot"] = -100.0 * under / abs(change) if under < 0 else 0.0
+    return out
+
+
+def axis_metrics(
+    t: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    accel: np.ndarray | None,
+    y0: float,
+    config: MetricsConfig | None = None,
+) -> dict[str, float]:
+    """All per-axis metrics of one response.
+
+    Parameters
+    ----------
+    t : (n,) s; y : (n,) response; r : (n,) reference; accel : (n,) acceleration or None
+    y0 : initial value of the response.
+
+    Returns
+    -------
+    dict keyed by :data:`METRIC_NAMES` (``rms_jerk`` only when ``accel`` is given).
+    Settling, rise and peak times are NaN if the event does not occur.
+    """
+    cfg = config or MetricsConfig()
+    y_final = float(r[-1]) if cfg.final_value == "reference" else float(y[-1])
+    si = step_info(t, y, y_final, y0, cfg.settling_threshold, cfg.rise_limits)
+    e = r - y
+    n_tail = max(1, round(cfg.steady_state_window * t.size))
+    h = float(t[1] - t[0])
+    out = {
+        "settling_time": si["settling_time"],
+        "peak_time": si["peak_time"],
+        "overshoot": si["overshoot"],
+        "rise_time": si["rise_time"],
+        "steady_state_error": float(np.mean(np.abs(e[-n_tail:]))),
+        "rms_error": float(rms(e)),
+        "iae": float(np.trapezoid(np.abs(e), t)),
+        "ise": float(np.trapezoid(e * e, t)),
+    }
+    if accel is not None:
+        j = jerk(accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window)
+        out["rms_jerk"] = float(rms(j))
+    return out

@@ -1,0 +1,101 @@
+"""PID with Simulink PID-block semantics: parallel form, discrete at the control sample time.
+
+``u = Kp e + I + D``, ``I = Ki * integral(e)``, ``D = Kd N s / (s + N)`` applied to the error
+(default, Simulink's behaviour) or to minus the measurement. Discretised by forward Euler,
+Simulink's default for both the integrator and the derivative filter. Optional output
+limits with clamping anti-windup (off by default: the paper has none).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numba as nb
+
+from quadafc._layout import P_AW, P_DMEAS, P_KD, P_KI, P_KP, P_N, P_PER_LOOP, P_UMAX, P_UMIN
+from quadafc.errors import ConfigError, require_choice, require_number
+
+__all__ = ["PIDGains"]
+
+
+@dataclass(frozen=True)
+class PIDGains:
+    """Gains of one PID loop: ``u = kp e + ki integral(e) + kd de/dt`` (filtered)."""
+
+    kp: float = 0.0
+    ki: float = 0.0
+    kd: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            object.__setattr__(
+                self, name, require_number(f"gains.{name}", getattr(self, name), nonneg=True)
+            )
+
+    @classmethod
+    def from_dict(cls, data: Any, field: str) -> PIDGains:
+        if not isinstance(data, dict):
+            raise ConfigError(field, data, "a table with kp, ki, kd")
+        for k in data:
+            if k not in ("kp", "ki", "kd"):
+                raise ConfigError(f"{field}.{k}", data[k], "one of kp, ki, kd")
+        try:
+            return cls(**data)
+        except ConfigError as e:
+            raise ConfigError(f"{field}.{e.field.split('.')[-1]}", e.value, e.allowed) from None
+
+    def __repr__(self) -> str:
+        return f"PIDGains(kp={self.kp:g}, ki={self.ki:g}, kd={self.kd:g})"
+
+
+def pack_loop(
+    gains: PIDGains,
+    n: float,
+    derivative: str,
+    limits: tuple[float, float],
+    anti_windup: bool,
+) -> list[float]:
+    """Parameter slots of one loop in the engine layout."""
+    row = [0.0] * P_PER_LOOP
+    row[P_KP], row[P_KI], row[P_KD], row[P_N] = gains.kp, gains.ki, gains.kd, n
+    row[P_DMEAS] = 1.0 if derivative == "measurement" else 0.0
+    row[P_UMIN], row[P_UMAX] = limits
+    row[P_AW] = 1.0 if anti_windup else 0.0
+    return row
+
+
+def check_filter(n: float, ts: float, field: str = "pid.filter_coefficient") -> None:
+    """Forward-Euler derivative filter is stable only for N Ts < 2 (pole at 1 - N Ts)."""
+    if not n * ts < 2.0:
+        raise ConfigError(
+            field, n, f"N * control_dt < 2 for the forward-Euler filter (N < {2 / ts:g})"
+        )
+
+
+def check_derivative(value: str) -> str:
+    return require_choice("pid.derivative", value, ("error", "measurement"))
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _pid_eval(cp, base, cs, i, e, y, rates):
+    """Output of loop ``i`` and the rates of its two states (integrator, derivative filter).
+
+    ``cp[base:base+P_PER_LOOP]`` holds the loop's parameters; ``cs[2i]`` is the integrator
+    output I, ``cs[2i+1]`` the derivative filter state f with D = N (Kd s - f), f' = D, where
+    s is the error or minus the measurement. The caller advances the states:
+    forward Euler ``cs += Ts * rates`` (discrete) or an ODE solver (continuous).
+    """
+    sig = e
+    if cp[base + P_DMEAS] != 0.0:
+        sig = -y
+    d = cp[base + P_N] * (cp[base + P_KD] * sig - cs[2 * i + 1])
+    u = cp[base + P_KP] * e + cs[2 * i] + d
+    usat = min(max(u, cp[base + P_UMIN]), cp[base + P_UMAX])
+    ri = cp[base + P_KI] * e
+    # Clamping (Simulink): stop integrating while saturated and the error pushes further out.
+    if cp[base + P_AW] != 0.0 and usat != u and ri * (u - usat) > 0.0:
+        ri = 0.0
+    rates[2 * i] = ri
+    rates[2 * i + 1] = d
+    return usat

@@ -1,0 +1,66 @@
+"""Exceptions raised by quadafc.
+
+Every configuration problem is a :class:`ConfigError` that names the field, the value that was
+given and what is allowed, so the CLI can print it on one line.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+__all__ = ["ConfigError", "SimulationDiverged"]
+
+
+class ConfigError(ValueError):
+    """A parameter, scenario or command-line value is not acceptable.
+
+    Parameters
+    ----------
+    field : str
+        Dotted name of the offending field, e.g. ``"vehicle.mass"``.
+    value : Any
+        The value that was given.
+    allowed : str
+        What would have been accepted, in words, e.g. ``"a number > 0"``.
+    """
+
+    def __init__(self, field: str, value: Any, allowed: str) -> None:
+        self.field = field
+        self.value = value
+        self.allowed = allowed
+        super().__init__(f"{field}: got {value!r}; allowed: {allowed}")
+
+
+class SimulationDiverged(RuntimeError):
+    """Raised on request (``raise_on_divergence=True``) when a scenario diverges."""
+
+
+def require_number(
+    field: str, value: Any, *, positive: bool = False, nonneg: bool = False, finite: bool = True
+) -> float:
+    """Return ``value`` as float or raise :class:`ConfigError` naming ``field``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(field, value, _number_words(positive, nonneg))
+    v = float(value)
+    if finite and not (v == v and abs(v) != float("inf")):
+        raise ConfigError(field, value, _number_words(positive, nonneg))
+    if positive and not v > 0:
+        raise ConfigError(field, value, _number_words(positive, nonneg))
+    if nonneg and not v >= 0:
+        raise ConfigError(field, value, _number_words(positive, nonneg))
+    return v
+
+
+def _number_words(positive: bool, nonneg: bool) -> str:
+    if positive:
+        return "a finite number > 0"
+    if nonneg:
+        return "a finite number >= 0"
+    return "a finite number"
+
+
+def require_choice(field: str, value: Any, choices: tuple[str, ...] | list[str]) -> str:
+    """Return ``value`` if it is one of ``choices`` or raise :class:`ConfigError`."""
+    if not isinstance(value, str) or value not in choices:
+        raise ConfigError(field, value, "one of " + ", ".join(repr(c) for c in choices))
+    return value

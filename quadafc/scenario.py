@@ -1,0 +1,217 @@
+"""A scenario: vehicle, controller, reference, disturbances, initial state and timing.
+
+Scenarios are frozen dataclasses, loadable from TOML (``Scenario.from_toml``). Every key is
+checked: an unknown key, a wrong type or an out-of-range value raises
+:class:`~quadafc.errors.ConfigError` naming the field, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadafc._layout import STATE_NAMES
+from quadafc.analysis.metrics import MetricsConfig
+from quadafc.control.cascade import CascadePIDConfig
+from quadafc.control.registry import SCHEMES
+from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.model.params import VehicleParams
+from quadafc.signals.disturbances import Disturbance, Pulse, Sine, disturbance_from_dict
+from quadafc.signals.references import Reference, StepReference, reference_from_dict
+
+__all__ = ["DivergenceCriteria", "Scenario", "paper_disturbance"]
+
+
+@dataclass(frozen=True)
+class DivergenceCriteria:
+    """When a run is declared diverged and stopped.
+
+    Non-finite state always counts. Parameters: ``max_tilt_deg`` bound on |phi| and |theta|
+    [deg] (default 90); ``max_position`` bound on |x|, |y|, |z| [m]; ``max_rate`` bound on
+    the angular rates [rad/s].
+    """
+
+    max_tilt_deg: float = 90.0
+    max_position: float = 1e4
+    max_rate: float = 1e4
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            v = require_number(f"divergence.{f.name}", getattr(self, f.name), positive=True)
+            object.__setattr__(self, f.name, v)
+
+
+def paper_disturbance(kind: str, channels: tuple[str, ...] = ("z", "phi", "theta")) -> tuple:
+    """The paper's two disturbances (section IV.A) on ``channels``.
+
+    ``"sine"``: amplitude 1 at 1 Hz; ``"pulse"``: amplitude 1, period 2 s, width 30 %, delay
+    1 s; ``"none"``: no disturbance.
+    """
+    require_choice("disturbance", kind, ("none", "sine", "pulse"))
+    if kind == "none":
+        return ()
+    if kind == "sine":
+        return (Sine(amplitude=1.0, frequency=1.0, unit="Hz", channels=channels),)
+    return (Pulse(amplitude=1.0, period=2.0, width=30.0, delay=1.0, channels=channels),)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One simulation case. The defaults are the paper's study without disturbance.
+
+    Parameters
+    ----------
+    scheme : str
+        Control scheme name (``quadafc schemes`` lists them).
+    vehicle : VehicleParams
+    pid : CascadePIDConfig
+    reference : StepReference, MinimumJerk or Waypoints
+    disturbances : tuple of Sine, Pulse, Step
+        Summed per channel.
+    initial_state : tuple of 12 floats
+        Paper state order; from rest at the origin by default.
+    duration : float, s
+    dt : float, s
+        Plant integration step (RK4).
+    control_dt : float or None, s
+        Controller sample time, an integer multiple of ``dt``; ``dt`` when None.
+    divergence : DivergenceCriteria
+    metrics : MetricsConfig
+    name : str
+    """
+
+    scheme: str = "pid"
+    vehicle: VehicleParams = field(default_factory=VehicleParams)
+    pid: CascadePIDConfig = field(default_factory=CascadePIDConfig)
+    reference: Reference = field(default_factory=StepReference)
+    disturbances: tuple[Disturbance, ...] = ()
+    initial_state: tuple[float, ...] = (0.0,) * 12
+    duration: float = 20.0
+    dt: float = 1e-3
+    control_dt: float | None = None
+    divergence: DivergenceCriteria = field(default_factory=DivergenceCriteria)
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    name: str = "scenario"
+
+    def __post_init__(self) -> None:
+        require_choice("scheme", self.scheme, tuple(SCHEMES))
+        dt = require_number("dt", self.dt, positive=True)
+        dur = require_number("duration", self.duration, positive=True)
+        if dt > dur:
+            raise ConfigError("dt", dt, f"a step no larger than duration ({dur:g} s)")
+        steps = dur / dt
+        if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
+            raise ConfigError("duration", dur, f"an integer multiple of dt ({dt:g} s)")
+        object.__setattr__(self, "dt", dt)
+        object.__setattr__(self, "duration", dur)
+        if self.control_dt is not None:
+            cdt = require_number("control_dt", self.control_dt, positive=True)
+            ratio = cdt / dt
+            if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+                raise ConfigError("control_dt", cdt, f"an integer multiple (>= 1) of dt ({dt:g} s)")
+            object.__setattr__(self, "control_dt", cdt)
+        x0 = self.initial_state
+        if not isinstance(x0, (list, tuple)) or len(x0) != 12:
+            raise ConfigError(
+                "initial_state", x0, "12 numbers in the order " + ", ".join(STATE_NAMES)
+            )
+        x0 = tuple(
+            require_number(f"initial_state.{n}", v) for n, v in zip(STATE_NAMES, x0, strict=True)
+        )
+        object.__setattr__(self, "initial_state", x0)
+        object.__setattr__(self, "disturbances", tuple(self.disturbances))
+        # The derivative filter must be stable at the control rate; fail here, not in the engine.
+        self.pid.pack(self.vehicle, self.control_sample_time)
+
+    @property
+    def n_steps(self) -> int:
+        """Number of plant steps, duration / dt."""
+        return round(self.duration / self.dt)
+
+    @property
+    def control_every(self) -> int:
+        """Plant steps per control sample."""
+        return 1 if self.control_dt is None else round(self.control_dt / self.dt)
+
+    @property
+    def control_sample_time(self) -> float:
+        return self.dt * self.control_every
+
+    def replace(self, **changes: Any) -> Scenario:
+        """Copy with some fields changed (validated)."""
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Scenario:
+        """Load a scenario file. See ``examples/default.toml`` for every key."""
+        p = Path(path)
+        try:
+            text = p.read_text(encoding="utf-8")
+        except OSError as e:
+            raise ConfigError("scenario", str(p), f"a readable TOML file ({e.strerror})") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError("scenario", str(p), f"valid TOML ({e})") from None
+        return cls.from_dict(data, name=p.stem)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], name: str = "scenario") -> Scenario:
+        """Build from the mapping a TOML file parses to."""
+        allowed = {
+            "scheme", "name", "duration", "dt", "control_dt", "initial_state", "vehicle", "pid",
+            "reference", "disturbance", "divergence", "metrics",
+        }  # fmt: skip
+        for key in data:
+            if key not in allowed:
+                raise ConfigError(key, data[key], "a scenario key: " + ", ".join(sorted(allowed)))
+        kw: dict[str, Any] = {"name": data.get("name", name)}
+        for key in ("scheme", "duration", "dt", "control_dt"):
+            if key in data:
+                kw[key] = data[key]
+        if "vehicle" in data:
+            kw["vehicle"] = VehicleParams.from_dict(data["vehicle"])
+        if "pid" in data:
+            kw["pid"] = CascadePIDConfig.from_dict(data["pid"])
+        if "reference" in data:
+            kw["reference"] = reference_from_dict(data["reference"])
+        if "disturbance" in data:
+            d = data["disturbance"]
+            if not isinstance(d, list):
+                raise ConfigError("disturbance", d, "an array of tables: [[disturbance]]")
+            kw["disturbances"] = tuple(
+                disturbance_from_dict(c, f"disturbance[{i}]") for i, c in enumerate(d)
+            )
+        if "initial_state" in data:
+            kw["initial_state"] = _initial_state(data["initial_state"])
+        if "divergence" in data:
+            kw["divergence"] = _table(DivergenceCriteria, data["divergence"], "divergence")
+        if "metrics" in data:
+            kw["metrics"] = MetricsConfig.from_dict(data["metrics"])
+        return cls(**kw)
+
+
+def _initial_state(value: Any) -> tuple[float, ...]:
+    if isinstance(value, list):
+        return tuple(value)
+    if not isinstance(value, dict):
+        raise ConfigError("initial_state", value, "a table of state names or a list of 12 numbers")
+    x0 = [0.0] * 12
+    for k, v in value.items():
+        if k not in STATE_NAMES:
+            raise ConfigError(f"initial_state.{k}", v, "a state name: " + ", ".join(STATE_NAMES))
+        x0[STATE_NAMES.index(k)] = v
+    return tuple(x0)
+
+
+def _table(cls: type, value: Any, prefix: str) -> Any:
+    if not isinstance(value, dict):
+        raise ConfigError(prefix, value, "a table")
+    names = [f.name for f in dataclasses.fields(cls)]
+    for k in value:
+        if k not in names:
+            raise ConfigError(f"{prefix}.{k}", value[k], "one of " + ", ".join(names))
+    return cls(**value)

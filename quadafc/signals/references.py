@@ -1,0 +1,196 @@
+"""Reference signals for x, y, z [m] and psi [rad].
+
+Every reference packs into a list of segments ``(t0, duration, p0, p1)``: from ``t0`` the
+reference moves from ``p0`` to ``p1`` along a minimum-jerk quintic over ``duration``
+(duration 0 means a jump). Before the first segment the reference is its ``p0``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numba as nb
+import numpy as np
+
+from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0
+from quadafc.errors import ConfigError, require_choice, require_number
+
+__all__ = [
+    "MinimumJerk",
+    "Reference",
+    "StepReference",
+    "Waypoints",
+    "evaluate",
+    "reference_from_dict",
+]
+
+_AXES = ("x", "y", "z", "psi")
+
+
+@dataclass(frozen=True)
+class StepReference:
+    """Set-point step at ``time`` [s] from the initial pose to (x, y, z [m], psi [rad]).
+
+    The paper's default scenario: x = y = z = 1 m, psi = 0, from t = 0.
+    """
+
+    x: float = 1.0
+    y: float = 1.0
+    z: float = 1.0
+    psi: float = 0.0
+    time: float = 0.0
+    kind: ClassVar[str] = "step"
+
+    def __post_init__(self) -> None:
+        for a in (*_AXES, "time"):
+            object.__setattr__(
+                self, a, require_number(f"reference.{a}", getattr(self, a), nonneg=a == "time")
+            )
+
+    def segments(self, start: Sequence[float]) -> np.ndarray:
+        target = [self.x, self.y, self.z, self.psi]
+        rows = [_seg(0.0, 0.0, start, start)] if self.time > 0 else []
+        rows.append(_seg(self.time, 0.0, target, target))
+        return np.array(rows)
+
+
+@dataclass(frozen=True)
+class MinimumJerk:
+    """Minimum-jerk quintic from the initial pose to (x, y, z, psi) over ``duration`` [s].
+
+    s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan 1985): zero velocity and
+    acceleration at both ends, so the reference itself contributes a smooth, bounded jerk.
+    """
+
+    x: float = 1.0
+    y: float = 1.0
+    z: float = 1.0
+    psi: float = 0.0
+    duration: float = 5.0
+    start_time: float = 0.0
+    kind: ClassVar[str] = "min_jerk"
+
+    def __post_init__(self) -> None:
+        for a in _AXES:
+            object.__setattr__(self, a, require_number(f"reference.{a}", getattr(self, a)))
+        d = require_number("reference.duration", self.duration, positive=True)
+        object.__setattr__(self, "duration", d)
+        st = require_number("reference.start_time", self.start_time, nonneg=True)
+        object.__setattr__(self, "start_time", st)
+
+    def segments(self, start: Sequence[float]) -> np.ndarray:
+        target = [self.x, self.y, self.z, self.psi]
+        return np.array([_seg(self.start_time, self.duration, start, target)])
+
+
+@dataclass(frozen=True)
+class Waypoints:
+    """Waypoints ``[(t, x, y, z, psi), ...]`` with times increasing.
+
+    ``interpolation="hold"`` jumps to each waypoint at its time; ``"min_jerk"`` arrives at
+    each waypoint at its time, leaving the previous one (the initial pose at t = 0 for the
+    first) along a minimum-jerk quintic.
+    """
+
+    points: tuple[tuple[float, float, float, float, float], ...] = ((0.0, 1.0, 1.0, 1.0, 0.0),)
+    interpolation: str = "hold"
+    kind: ClassVar[str] = "waypoints"
+
+    def __post_init__(self) -> None:
+        require_choice("reference.interpolation", self.interpolation, ("hold", "min_jerk"))
+        pts = self.points
+        if not isinstance(pts, (list, tuple)) or len(pts) == 0:
+            raise ConfigError("reference.points", pts, "a non-empty list of [t, x, y, z, psi]")
+        clean = []
+        for i, p in enumerate(pts):
+            if not isinstance(p, (list, tuple)) or len(p) != 5:
+                raise ConfigError(f"reference.points[{i}]", p, "a list [t, x, y, z, psi]")
+            clean.append(tuple(require_number(f"reference.points[{i}]", v) for v in p))
+        times = [p[0] for p in clean]
+        if times[0] < 0 or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+            raise ConfigError("reference.points", times, "times >= 0 and strictly increasing")
+        if self.interpolation == "min_jerk" and times[0] <= 0:
+            raise ConfigError(
+                "reference.points[0]", clean[0], "a first time > 0 with min_jerk interpolation"
+            )
+        object.__setattr__(self, "points", tuple(clean))
+
+    def segments(self, start: Sequence[float]) -> np.ndarray:
+        rows = []
+        if self.interpolation == "hold":
+            if self.points[0][0] > 0:
+                rows.append(_seg(0.0, 0.0, start, start))
+            for p in self.points:
+                rows.append(_seg(p[0], 0.0, p[1:], p[1:]))
+        else:
+            t_prev, prev = 0.0, list(start)
+            for p in self.points:
+                rows.append(_seg(t_prev, p[0] - t_prev, prev, p[1:]))
+                t_prev, prev = p[0], list(p[1:])
+        return np.array(rows)
+
+
+Reference = StepReference | MinimumJerk | Waypoints
+_KINDS: dict[str, type] = {"step": StepReference, "min_jerk": MinimumJerk, "waypoints": Waypoints}
+
+
+def _seg(t0: float, dur: float, p0: Sequence[float], p1: Sequence[float]) -> list[float]:
+    r = [0.0] * N_REF_FIELDS
+    r[R_T0], r[R_DUR] = t0, dur
+    r[R_P0 : R_P0 + 4] = list(p0)
+    r[R_P1 : R_P1 + 4] = list(p1)
+    return r
+
+
+def reference_from_dict(data: dict[str, Any]) -> Reference:
+    """Build a reference from a TOML ``[reference]`` table with a ``kind`` key."""
+    if not isinstance(data, dict):
+        raise ConfigError("reference", data, "a table with a 'kind' key")
+    data = dict(data)
+    kind = require_choice("reference.kind", data.pop("kind", "step"), tuple(_KINDS))
+    cls = _KINDS[kind]
+    allowed = [k for k in cls.__dataclass_fields__ if k != "kind"]
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"reference.{key}", data[key], f"a {kind} key: " + ", ".join(allowed))
+    if "points" in data and isinstance(data["points"], list):
+        data["points"] = tuple(tuple(p) if isinstance(p, list) else p for p in data["points"])
+    return cls(**data)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _reference_at(segs, n, t, out):
+    """Reference (x, y, z, psi) at time ``t`` [s] into ``out`` (4,)."""
+    j = -1
+    for i in range(n):
+        if segs[i, R_T0] <= t + 1e-12:
+            j = i
+    if j < 0:
+        for a in range(4):
+            out[a] = segs[0, R_P0 + a]
+        return
+    dur = segs[j, R_DUR]
+    tau = 1.0
+    if dur > 0.0:
+        tau = min(max((t - segs[j, R_T0]) / dur, 0.0), 1.0)
+    s = tau * tau * tau * (10.0 + tau * (-15.0 + 6.0 * tau))
+    for a in range(4):
+        p0 = segs[j, R_P0 + a]
+        out[a] = p0 + (segs[j, R_P1 + a] - p0) * s
+
+
+@nb.njit(cache=True)
+def _evaluate_many(segs, n, t, out):
+    for k in range(t.shape[0]):
+        _reference_at(segs, n, t[k], out[k])
+
+
+def evaluate(ref: Reference, t: np.ndarray, start: Sequence[float] = (0, 0, 0, 0)) -> np.ndarray:
+    """Reference at times ``t`` [s], shape (len(t), 4): x, y, z [m], psi [rad]."""
+    t = np.ascontiguousarray(np.atleast_1d(t), dtype=np.float64)
+    segs = np.ascontiguousarray(ref.segments(start), dtype=np.float64)
+    out = np.empty((t.shape[0], 4))
+    _evaluate_many(segs, segs.shape[0], t, out)
+    return out

@@ -1,0 +1,196 @@
+"""The compiled time loop: RK4 plant, zero-order-hold controller, recording, divergence.
+
+One scenario per ``prange`` iteration; each iteration keeps its state in small local arrays.
+Time is ``t = k * dt`` from the integer step ``k``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from quadafc._layout import (
+    B_POS,
+    B_RATE,
+    B_TILT,
+    DIVERGED,
+    N_CSTATE,
+    N_STATE,
+    OK,
+    PHI,
+    THETA,
+)
+from quadafc.control.cascade import _cascade_eval
+from quadafc.model.dynamics import _derivative, _relative_rotor_speed, _rotor_speed_squares
+from quadafc.signals.disturbances import _disturbance_at
+from quadafc.signals.references import _reference_at
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _diverged(s, bounds):
+    for i in range(N_STATE):
+        if not math.isfinite(s[i]):
+            return True
+    if abs(s[PHI]) > bounds[B_TILT] or abs(s[THETA]) > bounds[B_TILT]:
+        return True
+    for i in range(3):
+        if abs(s[i]) > bounds[B_POS] or abs(s[9 + i]) > bounds[B_RATE]:
+            return True
+    return False
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _rk4_step(s, u, wr, vp, dist, nd, t, dt, d, k1, k2, k3, k4, tmp):
+    """One classical RK4 step of the plant with U held; ``k1`` must hold f(t, s) on entry."""
+    h2 = 0.5 * dt
+    for i in range(N_STATE):
+        tmp[i] = s[i] + h2 * k1[i]
+    _disturbance_at(dist, nd, t + h2, d)
+    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k2)
+    for i in range(N_STATE):
+        tmp[i] = s[i] + h2 * k2[i]
+    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k3)
+    for i in range(N_STATE):
+        tmp[i] = s[i] + dt * k3[i]
+    _disturbance_at(dist, nd, t + dt, d)
+    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k4)
+    h6 = dt / 6.0
+    for i in range(N_STATE):
+        s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def _run_one(
+    b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+    o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
+):  # fmt: skip
+    s = x0[b].copy()
+    cs = np.zeros(N_CSTATE)
+    rates = np.empty(N_CSTATE)
+    u = np.zeros(4)
+    ref = np.empty(4)
+    d = np.empty(6)
+    w2 = np.zeros(4)
+    k1 = np.empty(N_STATE)
+    k2 = np.empty(N_STATE)
+    k3 = np.empty(N_STATE)
+    k4 = np.empty(N_STATE)
+    tmp = np.empty(N_STATE)
+    vpb = vp[b]
+    cpb = cp[b]
+    distb = dist[b]
+    segb = segs[b]
+    ndb = nd[b]
+    nsb = nseg[b]
+    ts = dt * n_sub
+    wr = 0.0
+    j = 0
+    clipped = 0
+    status[b] = OK
+    for k in range(n_steps + 1):
+        t = k * dt
+        if k % n_sub == 0:
+            _reference_at(segb, nsb, t, ref)
+            _cascade_eval(cpb, cs, s, ref, u, rates)
+            for i in range(N_CSTATE):
+                cs[i] += ts * rates[i]
+            clipped += _rotor_speed_squares(u[0], u[1], u[2], u[3], vpb, w2)
+            wr = _relative_rotor_speed(w2)
+        _disturbance_at(distb, ndb, t, d)
+        _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, k1)
+        if k % save_every == 0:
+            _reference_at(segb, nsb, t, o_ref[b, j])
+            for i in range(N_STATE):
+                o_x[b, j, i] = s[i]
+            for i in range(4):
+                o_u[b, j, i] = u[i]
+                o_w[b, j, i] = math.sqrt(w2[i])
+            for i in range(6):
+                o_acc[b, j, i] = k1[6 + i]
+                o_d[b, j, i] = d[i]
+            j += 1
+        if k == n_steps:
+            break
+        _rk4_step(s, u, wr, vpb, distb, ndb, t, dt, d, k1, k2, k3, k4, tmp)
+        if _diverged(s, bounds[b]):
+            status[b] = DIVERGED
+            t_fail[b] = (k + 1) * dt
+            for i in range(N_STATE):
+                bad_state[b, i] = s[i]
+            break
+    n_valid[b] = j
+    clip_count[b] = clipped
+
+
+@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def run_batch(
+    x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+    o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
+):  # fmt: skip
+    """Simulate B scenarios of the cascaded-PID scheme; all outputs are preallocated."""
+    for b in nb.prange(x0.shape[0]):
+        _run_one(
+            b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+            o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
+        )  # fmt: skip
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def plant_step_batch(s, u, vp, dist, nd, t, dt, active, acc, dvals, w, clipped):
+    """RK4 step of every active lane with U held (Python engine). Also returns, per lane,
+    the accelerations and disturbance at ``t`` and the rotor speeds used."""
+    w2 = np.empty(4)
+    d = np.empty(6)
+    k1 = np.empty(N_STATE)
+    k2 = np.empty(N_STATE)
+    k3 = np.empty(N_STATE)
+    k4 = np.empty(N_STATE)
+    tmp = np.empty(N_STATE)
+    for b in range(s.shape[0]):
+        clipped[b] = _rotor_speed_squares(u[b, 0], u[b, 1], u[b, 2], u[b, 3], vp[b], w2)
+        wr = _relative_rotor_speed(w2)
+        for i in range(4):
+            w[b, i] = math.sqrt(w2[i])
+        _disturbance_at(dist[b], nd[b], t, d)
+        _derivative(s[b], u[b, 0], u[b, 1], u[b, 2], u[b, 3], wr, vp[b], d, k1)
+        for i in range(6):
+            acc[b, i] = k1[6 + i]
+            dvals[b, i] = d[i]
+        if active[b] and dt > 0.0:
+            _rk4_step(s[b], u[b], wr, vp[b], dist[b], nd[b], t, dt, d, k1, k2, k3, k4, tmp)
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def diverged_batch(s, bounds, out):
+    for b in range(s.shape[0]):
+        out[b] = _diverged(s[b], bounds[b])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def signals_batch(dist, nd, segs, nseg, t, d_out, ref_out):
+    """Disturbance (B, 6) and reference (B, 4) of every lane at time ``t``."""
+    for b in range(dist.shape[0]):
+        _disturbance_at(dist[b], nd[b], t, d_out[b])
+        _reference_at(segs[b], nseg[b], t, ref_out[b])
+
+
+@nb.njit(cache=True, nogil=True, error_model="numpy")
+def ivp_rhs(t, y, vp, cp, dist, nd, segs, nseg, out, u):
+    """Continuous-time closed loop for solve_ivp: plant (12) + PID integrator/filter states
+    (12); the PID runs in continuous time. Writes dy/dt into ``out`` and U into ``u``."""
+    ref = np.empty(4)
+    d = np.empty(6)
+    w2 = np.empty(4)
+    rates = np.empty(N_CSTATE)
+    s = y[:N_STATE]
+    cs = y[N_STATE:]
+    _reference_at(segs, nseg, t, ref)
+    _cascade_eval(cp, cs, s, ref, u, rates)
+    _rotor_speed_squares(u[0], u[1], u[2], u[3], vp, w2)
+    wr = _relative_rotor_speed(w2)
+    _disturbance_at(dist, nd, t, d)
+    _derivative(s, u[0], u[1], u[2], u[3], wr, vp, d, out[:N_STATE])
+    for i in range(N_CSTATE):
+        out[N_STATE + i] = rates[i]
