@@ -224,16 +224,18 @@ def _run_python(
                 raise TypeError(f"{name}.step returned u of shape {u_new.shape}; expected ({b}, 4)")
             u = np.where(active[:, None], u_new, u)
         last = k == n_steps
+        save = k % save_every == 0
+        if save:  # the state at t, before the step advances it in place
+            out["state"][active, k // save_every] = s[active]
         kernels.plant_step_batch(
             s, u, packed.vp, packed.dist, packed.nd, t, 0.0 if last else dt, active, acc, d, w,
             clip_now,
         )  # fmt: skip
         if k % n_sub == 0:
             clipped += np.where(active, clip_now, 0)
-        if k % save_every == 0:
+        if save:
             j = k // save_every
             sel = active
-            out["state"][sel, j] = s[sel] if last else out["state"][sel, j]
             out["reference"][sel, j] = ref[sel]
             out["u"][sel, j] = u[sel]
             out["rotor_speed"][sel, j] = w[sel]
