@@ -70,25 +70,53 @@ def build_parser() -> argparse.ArgumentParser:
         "Writes DIR/timeseries.csv, DIR/metrics.json and DIR/response.png and prints a "
         "metrics table. Exit status: 0 completed, 2 bad input, 3 the run diverged.",
     )
-    r.add_argument("scenario", nargs="?", type=Path, metavar="SCENARIO.toml",
-                   help="scenario file (default: the paper's scenario, steps to x = y = z = 1 m)")
+    r.add_argument(
+        "scenario",
+        nargs="?",
+        type=Path,
+        metavar="SCENARIO.toml",
+        help="scenario file (default: the paper's scenario, steps to x = y = z = 1 m)",
+    )
     r.add_argument("--scheme", choices=tuple(SCHEMES), help="control scheme (default: pid)")
-    r.add_argument("--disturbance", choices=("none", "sine", "pulse"),
-                   help="replace the scenario's disturbances with one of the paper's: sine "
-                   "(amplitude 1, 1 Hz) or pulse (amplitude 1, period 2 s, width 30 %%, delay 1 s)")
-    r.add_argument("--axes", type=_axes, default=None,
-                   help="channels the --disturbance acts on, comma-separated from "
-                   "x,y,z,phi,theta,psi (default: z,phi,theta)")
-    r.add_argument("--frequency-unit", choices=("Hz", "rad/s"), default="Hz",
-                   help="unit of the paper's '1 Hz' sine (default Hz; rad/s is Simulink's field)")
+    r.add_argument(
+        "--disturbance",
+        choices=("none", "sine", "pulse"),
+        help="replace the scenario's disturbances with one of the paper's: sine "
+        "(amplitude 1, 1 Hz) or pulse (amplitude 1, period 2 s, width 30 %%, delay 1 s)",
+    )
+    r.add_argument(
+        "--axes",
+        type=_axes,
+        default=None,
+        help="channels the --disturbance acts on, comma-separated from "
+        "x,y,z,phi,theta,psi (default: z,phi,theta)",
+    )
+    r.add_argument(
+        "--frequency-unit",
+        choices=("Hz", "rad/s"),
+        default="Hz",
+        help="unit of the paper's '1 Hz' sine (default Hz; rad/s is Simulink's field)",
+    )
     r.add_argument("--duration", type=_number("--duration"), help="simulated time, s (default 20)")
     r.add_argument("--dt", type=_number("--dt"), help="plant step, s (default 0.001)")
-    r.add_argument("--control-dt", type=_number("--control-dt"),
-                   help="controller sample time, s, a multiple of --dt (default: --dt)")
-    r.add_argument("--engine", choices=("compiled", "python", "ivp"), default="compiled",
-                   help="compiled fixed-step RK4 (default), python, or solve_ivp RK45 rtol 1e-3")
-    r.add_argument("--out", type=Path, default=Path("results/run"), metavar="DIR",
-                   help="output folder (default results/run)")
+    r.add_argument(
+        "--control-dt",
+        type=_number("--control-dt"),
+        help="controller sample time, s, a multiple of --dt (default: --dt)",
+    )
+    r.add_argument(
+        "--engine",
+        choices=("compiled", "python", "ivp"),
+        default="compiled",
+        help="compiled fixed-step RK4 (default), python, or solve_ivp RK45 rtol 1e-3",
+    )
+    r.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results/run"),
+        metavar="DIR",
+        help="output folder (default results/run)",
+    )
     r.add_argument("--no-plot", action="store_true", help="skip response.png")
 
     sub.add_parser("schemes", help="list the control schemes", description="List the schemes.")

@@ -46,8 +46,13 @@ def test_rk4_converges_at_fourth_order():
     errors = []
     dts = (0.04, 0.02, 0.01)
     for dt in dts:
-        scn = Scenario(initial_state=tuple(x0), duration=duration, dt=dt, disturbances=SINE,
-                       pid=CascadePIDConfig(filter_coefficient=10.0))
+        scn = Scenario(
+            initial_state=tuple(x0),
+            duration=duration,
+            dt=dt,
+            disturbances=SINE,
+            pid=CascadePIDConfig(filter_coefficient=10.0),
+        )
         r = simulate(scn, controller=ConstantInput(U_SMOOTH))
         errors.append(np.max(np.abs(r.state[0, -1] - exact)))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
@@ -92,7 +97,9 @@ def test_batch_equals_single_runs():
     for i, s in enumerate(batch):
         r1 = simulate(s)
         for name in ("state", "u", "accel", "reference", "disturbance", "rotor_speed"):
-            np.testing.assert_allclose(getattr(rb, name)[i], getattr(r1, name)[0], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(
+                getattr(rb, name)[i], getattr(r1, name)[0], rtol=0, atol=1e-12
+            )
 
 
 def test_same_input_same_bits():
@@ -120,8 +127,7 @@ def test_control_sample_time_holds_inputs():
 
 
 def test_divergence_stops_and_reports_without_nan():
-    huge = (Step_dist := Pulse(amplitude=500.0, period=1.0, width=50.0, delay=0.2, channels=("phi",)),)
-    del Step_dist
+    huge = (Pulse(amplitude=500.0, period=1.0, width=50.0, delay=0.2, channels=("phi",)),)
     scn = Scenario(disturbances=huge, duration=5.0)
     r = simulate(scn)
     assert r.outcomes[0] == "diverged"

@@ -62,7 +62,8 @@ def _x_loop_poles(derivative: str) -> np.ndarray:
         inner = control.feedback((gt.kp + gt.kd * dfilt) * att, 1)
     else:  # D on the measurement: a rate feedback inside, P on the error
         inner = control.feedback(gt.kp * control.feedback(att, gt.kd * dfilt), 1)
-    outer = (gx.kp + gx.kd * dfilt) * (1 / P.gravity) * inner * control.tf([P.gravity], [1, P.k1, 0])
+    x_plant = control.tf([P.gravity], [1, P.k1, 0])
+    outer = (gx.kp + gx.kd * dfilt) * (1 / P.gravity) * inner * x_plant
     return control.poles(control.feedback(outer, 1))
 
 
@@ -98,5 +99,5 @@ def test_anti_windup_clamps_the_integrator():
 def test_derivative_filter_stability_is_checked():
     from quadafc import ConfigError
 
-    with pytest.raises(ConfigError, match="pid.filter_coefficient"):
+    with pytest.raises(ConfigError, match=r"pid\.filter_coefficient"):
         Scenario(pid=CascadePIDConfig(filter_coefficient=100.0), dt=0.01, control_dt=0.03)

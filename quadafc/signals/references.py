@@ -7,6 +7,7 @@ reference moves from ``p0`` to ``p1`` along a minimum-jerk quintic over ``durati
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -109,7 +110,7 @@ class Waypoints:
                 raise ConfigError(f"reference.points[{i}]", p, "a list [t, x, y, z, psi]")
             clean.append(tuple(require_number(f"reference.points[{i}]", v) for v in p))
         times = [p[0] for p in clean]
-        if times[0] < 0 or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        if times[0] < 0 or any(b <= a for a, b in itertools.pairwise(times)):
             raise ConfigError("reference.points", times, "times >= 0 and strictly increasing")
         if self.interpolation == "min_jerk" and times[0] <= 0:
             raise ConfigError(

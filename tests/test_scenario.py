@@ -1,0 +1,78 @@
+"""Scenario construction and TOML loading."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from quadafc import ConfigError, Pulse, Scenario, Sine, VehicleParams, simulate
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "default.toml"
+
+
+def test_example_file_equals_the_defaults_with_the_sine():
+    s = Scenario.from_toml(EXAMPLE)
+    d = Scenario()
+    assert s.vehicle == d.vehicle and s.pid == d.pid and s.reference == d.reference
+    assert s.metrics == d.metrics and s.divergence == d.divergence
+    assert s.disturbances == (Sine(1.0, 1.0, "Hz", 0.0, 0.0, ("z", "phi", "theta")),)
+    assert s.name == "paper-default-sine"
+
+
+def _load(tmp_path, text):
+    p = tmp_path / "s.toml"
+    p.write_text(text)
+    return Scenario.from_toml(p)
+
+
+@pytest.mark.parametrize(
+    "text,field",
+    [
+        ("[vehicle]\nmass = -1.0\n", "vehicle.mass"),
+        ("[vehicle]\nmas = 1.0\n", "vehicle.mas"),
+        ("[vehicle]\nmass = 'heavy'\n", "vehicle.mass"),
+        ("colour = 'red'\n", "colour"),
+        ("dt = 0.5\nduration = 0.1\n", "dt"),
+        ("dt = 0.003\nduration = 1.0\n", "duration"),
+        ("control_dt = 0.0015\n", "control_dt"),
+        ("scheme = 'lqr'\n", "scheme"),
+        ("[pid]\nderivative = 'both'\n", "pid.derivative"),
+        ("[pid.gains]\nz = { kp = -1 }\n", "pid.gains.z.kp"),
+        ("[pid.gains]\nw = { kp = 1 }\n", "pid.gains.w"),
+        ("[reference]\nkind = 'circle'\n", "reference.kind"),
+        ("[[disturbance]]\nkind = 'pulse'\nwidth = 300\n", "disturbance.width"),
+        ("[[disturbance]]\nkind = 'sine'\nfreq = 1\n", "disturbance[0].freq"),
+        ("[metrics]\njerk_method = 'magic'\n", "metrics.jerk_method"),
+        ("initial_state = [0, 0]\n", "initial_state"),
+        ("[initial_state]\nzz = 1\n", "initial_state.zz"),
+    ],
+)
+def test_bad_files_name_the_field(tmp_path, text, field):
+    with pytest.raises(ConfigError) as e:
+        _load(tmp_path, text)
+    assert e.value.field == field, str(e.value)
+    assert "allowed" in str(e.value)
+
+
+def test_malformed_toml(tmp_path):
+    with pytest.raises(ConfigError, match="valid TOML"):
+        _load(tmp_path, "[vehicle\nmass = 1")
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ConfigError, match="readable TOML"):
+        Scenario.from_toml(tmp_path / "nope.toml")
+
+
+def test_partial_file_overrides_and_runs(tmp_path):
+    s = _load(
+        tmp_path,
+        "duration = 2.0\n[vehicle]\nmass = 0.8\n[[disturbance]]\nkind = 'pulse'\n"
+        "channels = ['x']\n[initial_state]\nz = 0.5\n",
+    )
+    assert s.vehicle == VehicleParams(mass=0.8)
+    assert s.disturbances == (Pulse(channels=("x",)),)
+    assert s.initial_state[2] == 0.5
+    r = simulate(s)
+    assert r.t[-1] == pytest.approx(2.0) and r.state[0, 0, 2] == 0.5
