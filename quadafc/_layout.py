@@ -16,7 +16,12 @@ STATE_NAMES = (
     V_M, V_L, V_IXX, V_IYY, V_IZZ, V_G, V_KF, V_KM, V_JR,
     V_K1, V_K2, V_K3, V_K4, V_K5, V_K6,
 ) = range(15)  # fmt: skip
-N_VEHICLE = 15
+# Derived constants appended by VehicleParams.as_array, so the hot loop multiplies instead
+# of dividing: 1/m, l/Ixx, l/Iyy, 1/Izz, Jr/Ixx, Jr/Iyy and the three inertia ratios.
+(
+    V_INV_M, V_L_IXX, V_L_IYY, V_INV_IZZ, V_JR_IXX, V_JR_IYY, V_RX, V_RY, V_RZ,
+) = range(15, 24)  # fmt: skip
+N_VEHICLE = 24
 
 # Disturbance / acceleration channels: d1, d2, d3 (m/s^2) and M_dp, M_dq, M_dr (rad/s^2).
 CHANNELS = ("x", "y", "z", "phi", "theta", "psi")

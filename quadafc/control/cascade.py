@@ -14,6 +14,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from quadafc._jit import JIT
 from quadafc._layout import (
     C_ATT,
     C_GRAV,
@@ -29,6 +30,7 @@ from quadafc._layout import (
     Y,
     Z,
 )
+from quadafc._math import sincos
 from quadafc.control.base import Observation
 from quadafc.control.pid import PIDGains, _pid_eval, check_derivative, check_filter, pack_loop
 from quadafc.errors import ConfigError, require_number
@@ -166,7 +168,7 @@ class CascadePIDConfig:
         )
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def _cascade_eval(cp, cs, s, ref, u, rates):
     """Cascaded PID: writes U1..U4 into ``u`` (4,) and the controller-state rates (12,).
 
@@ -181,9 +183,10 @@ def _cascade_eval(cp, cs, s, ref, u, rates):
     phi = s[PHI]
     theta = s[THETA]
     psi = s[PSI]
-    u1 = m * (cp[C_GRAV] + uz) / (math.cos(phi) * math.cos(theta))
-    spsi = math.sin(psi)
-    cpsi = math.cos(psi)
+    cphi = sincos(phi)[1]
+    cth = sincos(theta)[1]
+    u1 = m * (cp[C_GRAV] + uz) / (cphi * cth)
+    spsi, cpsi = sincos(psi)
     k = m / u1
     phi_d = min(max(k * (ux * spsi - uy * cpsi), -lim), lim)  # eq. (26)
     theta_d = min(max(k * (ux * cpsi + uy * spsi), -lim), lim)  # eq. (27)
@@ -194,7 +197,7 @@ def _cascade_eval(cp, cs, s, ref, u, rates):
     u[3] = _pid_eval(cp, 5 * P_PER_LOOP, cs, 5, psi_d - psi, psi, rates)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def _cascade_step_batch(cp, cs, states, refs, ts, u):
     """Discrete update for a batch: ``u`` (B, 4) from the state, then ``cs += ts * rates``."""
     rates = np.empty(N_CSTATE)

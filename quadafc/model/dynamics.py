@@ -13,6 +13,7 @@ import math
 import numba as nb
 import numpy as np
 
+from quadafc._jit import JIT
 from quadafc._layout import (
     N_STATE,
     PHI,
@@ -22,10 +23,10 @@ from quadafc._layout import (
     THETA,
     THETAD,
     V_G,
-    V_IXX,
-    V_IYY,
-    V_IZZ,
-    V_JR,
+    V_INV_IZZ,
+    V_INV_M,
+    V_JR_IXX,
+    V_JR_IYY,
     V_K1,
     V_K2,
     V_K3,
@@ -34,20 +35,22 @@ from quadafc._layout import (
     V_K6,
     V_KF,
     V_KM,
-    V_L,
-    V_M,
+    V_L_IXX,
+    V_L_IYY,
+    V_RX,
+    V_RY,
+    V_RZ,
     XD,
     YD,
     ZD,
 )
+from quadafc._math import sincos
 from quadafc.model.params import VehicleParams
 
 __all__ = ["rotor_speeds", "state_derivative"]
 
-_JIT = dict(cache=True, nogil=True, error_model="numpy")
 
-
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
     """Invert eq. (21): squared rotor speeds from U1..U4. Negative squares are clipped to 0.
 
@@ -70,13 +73,13 @@ def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
     return clipped
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _relative_rotor_speed(w2):
     """omega_r = omega_1 + omega_2 - omega_3 - omega_4 (eq. 16), rad/s."""
     return math.sqrt(w2[0]) + math.sqrt(w2[1]) - math.sqrt(w2[2]) - math.sqrt(w2[3])
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _derivative(s, u1, u2, u3, u4, omega_r, vp, d, out):
     """State derivative of eqs. (10)-(12) and (18)-(20), written into ``out`` (shape (12,)).
 
@@ -86,38 +89,31 @@ def _derivative(s, u1, u2, u3, u4, omega_r, vp, d, out):
     u1..u4 : control inputs: thrust [N], roll and pitch inputs [N] (moment l*U2, l*U3),
         yaw moment [N m].
     omega_r : relative rotor speed [rad/s] for the gyroscopic term.
-    vp : vehicle parameters (15,).
+    vp : vehicle parameters with derived constants (24,), VehicleParams.as_array().
     d : disturbance accelerations (6,): d1..d3 [m/s^2], M_dp, M_dq, M_dr [rad/s^2].
     """
-    m = vp[V_M]
     phi = s[PHI]
     theta = s[THETA]
     psi = s[PSI]
     p = s[PHID]
     q = s[THETAD]
     r = s[PSID]
-    cphi = math.cos(phi)
-    sphi = math.sin(phi)
-    cth = math.cos(theta)
-    sth = math.sin(theta)
-    cpsi = math.cos(psi)
-    spsi = math.sin(psi)
-    a = u1 / m
-    ixx = vp[V_IXX]
-    iyy = vp[V_IYY]
-    izz = vp[V_IZZ]
-    jw = vp[V_JR] * omega_r
+    sphi, cphi = sincos(phi)
+    sth, cth = sincos(theta)
+    spsi, cpsi = sincos(psi)
+    a = u1 * vp[V_INV_M]
     for i in range(6):
         out[i] = s[i + 6]
     out[6] = a * (cphi * sth * cpsi + sphi * spsi) - vp[V_K1] * s[XD] + d[0]  # (10)
     out[7] = a * (cphi * sth * spsi - sphi * cpsi) - vp[V_K2] * s[YD] + d[1]  # (11)
     out[8] = a * (cphi * cth) - vp[V_G] - vp[V_K3] * s[ZD] + d[2]  # (12)
-    out[9] = d[3] + vp[V_L] * u2 / ixx - q * jw / ixx + r * q * (iyy - izz) / ixx - vp[V_K4] * p
-    out[10] = d[4] + vp[V_L] * u3 / iyy + p * jw / iyy + r * p * (izz - ixx) / iyy - vp[V_K5] * q
-    out[11] = d[5] + u4 / izz + p * q * (ixx - iyy) / izz - vp[V_K6] * r  # (20)
+    # (18)-(20): l U/I, gyroscopic -/+ rate Jr omega_r / I, inertia coupling, friction.
+    out[9] = d[3] + vp[V_L_IXX] * u2 - q * omega_r * vp[V_JR_IXX] + r * q * vp[V_RX] - vp[V_K4] * p
+    out[10] = d[4] + vp[V_L_IYY] * u3 + p * omega_r * vp[V_JR_IYY] + r * p * vp[V_RY] - vp[V_K5] * q
+    out[11] = d[5] + u4 * vp[V_INV_IZZ] + p * q * vp[V_RZ] - vp[V_K6] * r
 
 
-@nb.njit(**_JIT)
+@nb.njit(**JIT)
 def _derivative_batch(states, u, vp, d, out, clipped):
     w2 = np.empty(4)
     for b in range(states.shape[0]):

@@ -82,5 +82,13 @@ class VehicleParams:
         return self.mass * self.gravity
 
     def as_array(self) -> np.ndarray:
-        """Pack in the engine's order (see :mod:`quadafc._layout`), shape (15,)."""
-        return np.array([getattr(self, f.name) for f in fields(self)], dtype=np.float64)
+        """Pack in the engine's order (see :mod:`quadafc._layout`), shape (24,): the 15 fields,
+        then derived constants (1/m, l/Ixx, l/Iyy, 1/Izz, Jr/Ixx, Jr/Iyy, inertia ratios)."""
+        base = [getattr(self, f.name) for f in fields(self)]
+        ixx, iyy, izz, l = self.ixx, self.iyy, self.izz, self.arm_length
+        derived = [
+            1.0 / self.mass, l / ixx, l / iyy, 1.0 / izz,
+            self.rotor_inertia / ixx, self.rotor_inertia / iyy,
+            (iyy - izz) / ixx, (izz - ixx) / iyy, (ixx - iyy) / izz,
+        ]  # fmt: skip
+        return np.array(base + derived, dtype=np.float64)

@@ -16,6 +16,7 @@ from typing import Any, ClassVar
 import numba as nb
 import numpy as np
 
+from quadafc._jit import JIT
 from quadafc._layout import (
     CHANNELS,
     D_AMP,
@@ -184,17 +185,18 @@ def disturbance_from_dict(data: dict[str, Any], field: str = "disturbance") -> D
 
 
 def pack(components: Sequence[Disturbance]) -> np.ndarray:
-    """Engine table, one row per (component, channel), shape (n, N_DIST_FIELDS)."""
+    """Engine table, one row per component, shape (n, N_DIST_FIELDS)."""
     rows = []
     for c in components:
-        for ch in c.channels:
-            r = c._row()
-            r[D_CHANNEL] = CHANNELS.index(ch)
-            rows.append(r)
+        r = c._row()
+        # One row per component; the channel field is a bit mask, so a source acting on
+        # several channels is evaluated once per time.
+        r[D_CHANNEL] = float(sum(1 << CHANNELS.index(ch) for ch in c.channels))
+        rows.append(r)
     return np.array(rows, dtype=np.float64).reshape(-1, N_DIST_FIELDS)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def _disturbance_at(table, n, t, out):
     """Sum of the ``n`` first components of ``table`` at time ``t`` [s] into ``out`` (6,)."""
     for i in range(6):
@@ -215,10 +217,13 @@ def _disturbance_at(table, n, t, out):
         elif kind == KIND_STEP:
             if t >= table[j, D_DELAY] - _EDGE:
                 v = table[j, D_AMP]
-        out[int(table[j, D_CHANNEL])] += v
+        mask = int(table[j, D_CHANNEL])
+        for c in range(6):
+            if mask & (1 << c):
+                out[c] += v
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _evaluate_many(table, n, t, out):
     for k in range(t.shape[0]):
         _disturbance_at(table, n, t[k], out[k])

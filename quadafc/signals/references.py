@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 import numba as nb
 import numpy as np
 
+from quadafc._jit import JIT
 from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0
 from quadafc.errors import ConfigError, require_choice, require_number
 
@@ -161,7 +162,7 @@ def reference_from_dict(data: dict[str, Any]) -> Reference:
     return cls(**data)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def _reference_at(segs, n, t, out):
     """Reference (x, y, z, psi) at time ``t`` [s] into ``out`` (4,)."""
     j = -1
@@ -182,7 +183,7 @@ def _reference_at(segs, n, t, out):
         out[a] = p0 + (segs[j, R_P1 + a] - p0) * s
 
 
-@nb.njit(cache=True)
+@nb.njit(**JIT)
 def _evaluate_many(segs, n, t, out):
     for k in range(t.shape[0]):
         _reference_at(segs, n, t[k], out[k])

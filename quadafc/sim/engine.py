@@ -228,8 +228,8 @@ def _run_python(
         if save:  # the state at t, before the step advances it in place
             out["state"][active, k // save_every] = s[active]
         kernels.plant_step_batch(
-            s, u, packed.vp, packed.dist, packed.nd, t, 0.0 if last else dt, active, acc, d, w,
-            clip_now,
+            s, u, packed.vp, packed.dist, packed.nd, t, (k + 1) * dt, 0.0 if last else dt, active,
+            acc, d, w, clip_now,
         )  # fmt: skip
         if k % n_sub == 0:
             clipped += np.where(active, clip_now, 0)

@@ -11,6 +11,7 @@ import math
 import numba as nb
 import numpy as np
 
+from quadafc._jit import JIT
 from quadafc._layout import (
     B_POS,
     B_RATE,
@@ -28,7 +29,7 @@ from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.references import _reference_at
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def _diverged(s, bounds):
     for i in range(N_STATE):
         if not math.isfinite(s[i]):
@@ -41,9 +42,13 @@ def _diverged(s, bounds):
     return False
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def _rk4_step(s, u, wr, vp, dist, nd, t, dt, d, k1, k2, k3, k4, tmp):
-    """One classical RK4 step of the plant with U held; ``k1`` must hold f(t, s) on entry."""
+@nb.njit(**JIT)
+def _rk4_step(s, u, wr, vp, dist, nd, t, t_next, dt, d, k1, k2, k3, k4, tmp):
+    """One classical RK4 step of the plant with U held; ``k1`` must hold f(t, s) on entry.
+
+    ``t_next`` is (k + 1) dt computed from the integer step; on return ``d`` holds the
+    disturbance at ``t_next``, which the caller may reuse as the next step's d(t).
+    """
     h2 = 0.5 * dt
     for i in range(N_STATE):
         tmp[i] = s[i] + h2 * k1[i]
@@ -54,14 +59,14 @@ def _rk4_step(s, u, wr, vp, dist, nd, t, dt, d, k1, k2, k3, k4, tmp):
     _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k3)
     for i in range(N_STATE):
         tmp[i] = s[i] + dt * k3[i]
-    _disturbance_at(dist, nd, t + dt, d)
+    _disturbance_at(dist, nd, t_next, d)
     _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k4)
     h6 = dt / 6.0
     for i in range(N_STATE):
         s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def _run_one(
     b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
     o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
@@ -98,7 +103,8 @@ def _run_one(
                 cs[i] += ts * rates[i]
             clipped += _rotor_speed_squares(u[0], u[1], u[2], u[3], vpb, w2)
             wr = _relative_rotor_speed(w2)
-        _disturbance_at(distb, ndb, t, d)
+        if k == 0:
+            _disturbance_at(distb, ndb, t, d)  # later steps reuse d(t) from the RK4 stage
         _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, k1)
         if k % save_every == 0:
             _reference_at(segb, nsb, t, o_ref[b, j])
@@ -113,7 +119,7 @@ def _run_one(
             j += 1
         if k == n_steps:
             break
-        _rk4_step(s, u, wr, vpb, distb, ndb, t, dt, d, k1, k2, k3, k4, tmp)
+        _rk4_step(s, u, wr, vpb, distb, ndb, t, (k + 1) * dt, dt, d, k1, k2, k3, k4, tmp)
         if _diverged(s, bounds[b]):
             status[b] = DIVERGED
             t_fail[b] = (k + 1) * dt
@@ -124,7 +130,7 @@ def _run_one(
     clip_count[b] = clipped
 
 
-@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT, parallel=True)
 def run_batch(
     x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
     o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
@@ -137,8 +143,8 @@ def run_batch(
         )  # fmt: skip
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
-def plant_step_batch(s, u, vp, dist, nd, t, dt, active, acc, dvals, w, clipped):
+@nb.njit(**JIT)
+def plant_step_batch(s, u, vp, dist, nd, t, t_next, dt, active, acc, dvals, w, clipped):
     """RK4 step of every active lane with U held (Python engine). Also returns, per lane,
     the accelerations and disturbance at ``t`` and the rotor speeds used."""
     w2 = np.empty(4)
@@ -159,16 +165,16 @@ def plant_step_batch(s, u, vp, dist, nd, t, dt, active, acc, dvals, w, clipped):
             acc[b, i] = k1[6 + i]
             dvals[b, i] = d[i]
         if active[b] and dt > 0.0:
-            _rk4_step(s[b], u[b], wr, vp[b], dist[b], nd[b], t, dt, d, k1, k2, k3, k4, tmp)
+            _rk4_step(s[b], u[b], wr, vp[b], dist[b], nd[b], t, t_next, dt, d, k1, k2, k3, k4, tmp)
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def diverged_batch(s, bounds, out):
     for b in range(s.shape[0]):
         out[b] = _diverged(s[b], bounds[b])
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def signals_batch(dist, nd, segs, nseg, t, d_out, ref_out):
     """Disturbance (B, 6) and reference (B, 4) of every lane at time ``t``."""
     for b in range(dist.shape[0]):
@@ -176,7 +182,7 @@ def signals_batch(dist, nd, segs, nseg, t, d_out, ref_out):
         _reference_at(segs[b], nseg[b], t, ref_out[b])
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy")
+@nb.njit(**JIT)
 def ivp_rhs(t, y, vp, cp, dist, nd, segs, nseg, out, u):
     """Continuous-time closed loop for solve_ivp: plant (12) + PID integrator/filter states
     (12); the PID runs in continuous time. Writes dy/dt into ``out`` and U into ``u``."""
