@@ -112,8 +112,10 @@ def test_python_engine_equals_compiled_engine():
     scn = Scenario(disturbances=paper_disturbance("pulse"), duration=5.0)
     c = simulate(scn, engine="compiled")
     p = simulate(scn, engine="python")
+    # Same kernels, compiled in two contexts: fastmath reassociation may order sums
+    # differently (~1e-16 relative per operation), which the closed loop carries along.
     for name in ("state", "u", "accel", "reference", "disturbance", "rotor_speed"):
-        np.testing.assert_allclose(getattr(c, name), getattr(p, name), rtol=0, atol=1e-12)
+        np.testing.assert_allclose(getattr(c, name), getattr(p, name), rtol=1e-9, atol=1e-12)
     assert c.clipped_rotors[0] == p.clipped_rotors[0]
 
 
