@@ -1,0 +1,87 @@
+"""Engine throughput in vehicle-simulated-seconds per wall-second, with ratios.
+
+Usage: ``make bench`` (or ``python benchmarks/bench_engine.py [--quick]``).
+
+Every figure is the best of several repetitions after a warm-up call (compilation excluded;
+compile time from the on-disk cache is reported separately). The baseline is the
+plain-Python RK4 transcription of the same model and PID (``quadafc.sim.reference``),
+measured in the same run, so ratios are comparable across machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+
+import numba
+
+from quadafc import Scenario, paper_disturbance, simulate
+from quadafc.sim.reference import simulate_reference
+
+DURATION = 20.0
+
+
+def best_of(fn, reps: int) -> float:
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def cold_import_seconds() -> float:
+    """Wall time of a fresh process's first simulate() (compile or load from cache)."""
+    code = (
+        "import time; t0 = time.perf_counter(); import quadafc; "
+        "quadafc.simulate(quadafc.Scenario(duration=0.01)); print(time.perf_counter() - t0)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions, B = 200")
+    args = ap.parse_args()
+    reps = 3 if args.quick else 10
+    big = 200 if args.quick else 1000
+    scn = Scenario(disturbances=paper_disturbance("sine"), duration=DURATION)
+    simulate(scn)  # warm-up / compile
+
+    rows = []
+    py_dur = 0.5 if args.quick else 2.0
+    t_py = best_of(lambda: simulate_reference(scn, duration=py_dur), 1 if args.quick else 3)
+    base = py_dur / t_py
+    rows.append(("plain-Python RK4 (baseline), B=1", py_dur, t_py))
+
+    t1 = best_of(lambda: simulate(scn), reps)
+    rows.append(("compiled engine, B=1, every sample saved", DURATION, t1))
+    t1n = best_of(lambda: simulate(scn, save_every=100), reps)
+    rows.append(("compiled engine, B=1, saved at 10 Hz", DURATION, t1n))
+    batch = [scn] * big
+    tb = best_of(lambda: simulate(batch, save_every=100), max(2, reps // 3))
+    rows.append((f"compiled engine, B={big}, saved at 10 Hz", DURATION * big, tb))
+    tp = best_of(lambda: simulate(scn.replace(duration=2.0), engine="python"), 2)
+    rows.append(("python engine (user-controller path), B=1", 2.0, tp))
+    ti = best_of(lambda: simulate(scn, engine="ivp"), 3)
+    rows.append(("solve_ivp RK45 rtol 1e-3, B=1", DURATION, ti))
+
+    print(f"# quadafc engine benchmark, {platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} CPUs, {numba.get_num_threads()} Numba threads, "
+          f"numba {numba.__version__}")  # fmt: skip
+    print(f"{'case':<46} {'wall s':>9} {'veh-s/wall-s':>13} {'x baseline':>11}")
+    for name, sim_s, wall in rows:
+        rate = sim_s / wall
+        print(f"{name:<46} {wall:>9.4f} {rate:>13,.0f} {rate / base:>11,.0f}")
+    print(f"20 s PID run at 1 kHz, B=1: {t1 * 1e3:.2f} ms (target <= 5 ms)")
+    print(f"B={big}: {DURATION * big / tb:,.0f} vehicle-s per wall-s (target >= 8,000 at B=1000)")
+    print(f"first simulate() in a fresh process (cache warm): {cold_import_seconds():.2f} s")
+
+
+if __name__ == "__main__":
+    main()
