@@ -52,7 +52,7 @@ def response_figure(result: SimulationResult, b: int = 0, title: str | None = No
             axes[4].plot(t, dist[:, i], lw=1.2, ls=styles[shown], label=names[i])
             shown += 1
     if shown:
-        axes[4].legend(loc="upper right", fontsize=8, ncol=3)
+        axes[4].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=3)
     else:
         axes[4].text(0.5, 0.5, "no disturbance", ha="center", va="center",
                      transform=axes[4].transAxes)  # fmt: skip

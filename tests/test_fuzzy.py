@@ -1,0 +1,76 @@
+"""The exact-centroid Mamdani engine against scikit-fuzzy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import skfuzzy as fuzz
+
+from quadafc import ConfigError
+from quadafc.control.fuzzy import MamdaniSystem
+
+SML = ((-0.5, 0.0, 0.5), (0.0, 0.5, 1.0), (0.5, 1.0, 1.5))
+TABLE1 = ((2, 2, 1), (2, 1, 1), (1, 1, 0))  # paper Table 1: S=0, M=1, L=2
+
+SYSTEMS = {
+    "flafc": MamdaniSystem(SML, SML, SML, TABLE1, (0.0, 1.0)),
+    "zhao-alpha": MamdaniSystem(
+        tuple((c - 0.5, c, c + 0.5) for c in (-1.0, -0.5, 0.0, 0.5, 1.0)),
+        tuple((c - 0.5, c, c + 0.5) for c in (-1.0, -0.5, 0.0, 0.5, 1.0)),
+        ((1.0, 2.0, 3.0), (2.0, 3.0, 4.0), (3.0, 4.0, 5.0), (4.0, 5.0, 6.0)),
+        # Zhao's alpha table at the 5 x 5 sampling (values 2..5 as set indices 0..3)
+        ((0, 0, 0, 0, 0), (1, 1, 0, 1, 1), (3, 2, 1, 2, 3), (1, 1, 0, 1, 1), (0, 0, 0, 0, 0)),
+        (2.0, 5.0),
+    ),
+    "asymmetric": MamdaniSystem(
+        ((0.0, 0.0, 0.7), (0.2, 0.5, 0.9), (0.4, 1.0, 1.0)),
+        ((0.0, 0.3, 0.6), (0.1, 0.6, 1.0)),
+        ((-1.0, -0.2, 0.3), (-0.5, 0.1, 0.9), (0.2, 0.25, 1.4)),
+        ((2, 0), (1, 1), (0, 2)),
+        (-1.0, 1.2),
+    ),
+}
+
+
+def _skfuzzy(system: MamdaniSystem, x1: np.ndarray, x2: np.ndarray, n: int = 10_001) -> np.ndarray:
+    """Reference: scikit-fuzzy membership functions, min/max inference, centroid on a
+    10,001-point universe."""
+    lo, hi = system.output_range
+    u = np.linspace(lo, hi, n)
+    out_mf = [fuzz.trimf(u, list(m)) for m in system.output]
+    mu1 = np.array([fuzz.trimf(x1, list(m)) for m in system.input1])  # (n1, N)
+    mu2 = np.array([fuzz.trimf(x2, list(m)) for m in system.input2])
+    result = np.empty(x1.size)
+    for s in range(x1.size):
+        clip = np.zeros(len(system.output))
+        for i, row in enumerate(system.rules):
+            for j, k in enumerate(row):
+                clip[k] = max(clip[k], min(mu1[i, s], mu2[j, s]))
+        agg = np.zeros_like(u)
+        for k, mf in enumerate(out_mf):
+            agg = np.fmax(agg, np.fmin(clip[k], mf))
+        result[s] = 0.5 * (lo + hi) if agg.sum() == 0 else fuzz.defuzz(u, agg, "centroid")
+    return result
+
+
+@pytest.mark.parametrize("name", SYSTEMS)
+def test_exact_centroid_matches_skfuzzy(name):
+    system = SYSTEMS[name]
+    rng = np.random.default_rng(11)
+    lo1 = min(m[0] for m in system.input1)
+    hi1 = max(m[2] for m in system.input1)
+    lo2 = min(m[0] for m in system.input2)
+    hi2 = max(m[2] for m in system.input2)
+    n = 2000 if name == "flafc" else 300
+    x1 = rng.uniform(lo1, hi1, n)
+    x2 = rng.uniform(lo2, hi2, n)
+    ours = system(x1, x2)
+    theirs = _skfuzzy(system, x1, x2)
+    assert np.max(np.abs(ours - theirs)) <= 1e-6
+
+
+def test_fuzzy_system_validation():
+    with pytest.raises(ConfigError, match="fuzzy.rules"):
+        MamdaniSystem(SML, SML, SML, ((0, 1), (1, 2)), (0.0, 1.0))
+    with pytest.raises(ConfigError, match="fuzzy.input1"):
+        MamdaniSystem(((0.5, 0.0, 1.0),), SML, SML, ((0, 0, 0),), (0.0, 1.0))
