@@ -6,7 +6,19 @@ Active Force Control of a Quadrotor With Improved Body Jerk Performance", IEEE A
 """
 
 from quadafc.analysis.metrics import MetricsConfig
-from quadafc.control import CascadePID, CascadePIDConfig, Controller, Observation, PIDGains
+from quadafc.control import (
+    AFCConfig,
+    CascadePID,
+    CascadePIDConfig,
+    Controller,
+    FuzzyInertiaConfig,
+    LearningConfig,
+    MamdaniSystem,
+    Observation,
+    PIDGains,
+    SchemeController,
+    SelfTuningConfig,
+)
 from quadafc.errors import ConfigError, SimulationDiverged
 from quadafc.model import VehicleParams
 from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
@@ -17,11 +29,15 @@ __version__ = "0.1.0"
 
 __all__ = [
     "COLUMNS",
+    "AFCConfig",
     "CascadePID",
     "CascadePIDConfig",
     "ConfigError",
     "Controller",
     "DivergenceCriteria",
+    "FuzzyInertiaConfig",
+    "LearningConfig",
+    "MamdaniSystem",
     "MetricsConfig",
     "MinimumJerk",
     "Observation",
@@ -29,6 +45,8 @@ __all__ = [
     "PIDGains",
     "Pulse",
     "Scenario",
+    "SchemeController",
+    "SelfTuningConfig",
     "SimulationDiverged",
     "SimulationResult",
     "Sine",

@@ -15,8 +15,12 @@ from typing import Any
 
 from quadafc._layout import STATE_NAMES
 from quadafc.analysis.metrics import MetricsConfig
+from quadafc.control.afc import AFCConfig
 from quadafc.control.cascade import CascadePIDConfig
+from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
+from quadafc.control.learning import LearningConfig
 from quadafc.control.registry import SCHEMES
+from quadafc.control.selftuning import SelfTuningConfig
 from quadafc.errors import ConfigError, require_choice, require_number
 from quadafc.model.params import VehicleParams
 from quadafc.signals.disturbances import Disturbance, Pulse, Sine, disturbance_from_dict
@@ -68,6 +72,14 @@ class Scenario:
         Control scheme name (``quadafc schemes`` lists them).
     vehicle : VehicleParams
     pid : CascadePIDConfig
+    afc : AFCConfig
+        Active force control (schemes ending in -afc, pid-ilafc, pid-flafc).
+    learning : LearningConfig
+        Iterative learning of the estimated inertia (pid-ilafc).
+    fuzzy_inertia : FuzzyInertiaConfig
+        Fuzzy estimated inertia (pid-flafc).
+    self_tuning : SelfTuningConfig
+        Fuzzy gain schedule (st-fpid, st-fpid-afc).
     reference : StepReference, MinimumJerk or Waypoints
     disturbances : tuple of Sine, Pulse, Step
         Summed per channel.
@@ -86,6 +98,10 @@ class Scenario:
     scheme: str = "pid"
     vehicle: VehicleParams = field(default_factory=VehicleParams)
     pid: CascadePIDConfig = field(default_factory=CascadePIDConfig)
+    afc: AFCConfig = field(default_factory=AFCConfig)
+    learning: LearningConfig = field(default_factory=LearningConfig)
+    fuzzy_inertia: FuzzyInertiaConfig = field(default_factory=FuzzyInertiaConfig)
+    self_tuning: SelfTuningConfig = field(default_factory=SelfTuningConfig)
     reference: Reference = field(default_factory=StepReference)
     disturbances: tuple[Disturbance, ...] = ()
     initial_state: tuple[float, ...] = (0.0,) * 12
@@ -163,7 +179,8 @@ class Scenario:
         """Build from the mapping a TOML file parses to."""
         allowed = {
             "scheme", "name", "duration", "dt", "control_dt", "initial_state", "vehicle", "pid",
-            "reference", "disturbance", "divergence", "metrics",
+            "reference", "disturbance", "divergence", "metrics", "afc", "learning",
+            "fuzzy_inertia", "self_tuning",
         }  # fmt: skip
         for key in data:
             if key not in allowed:
@@ -176,6 +193,14 @@ class Scenario:
             kw["vehicle"] = VehicleParams.from_dict(data["vehicle"])
         if "pid" in data:
             kw["pid"] = CascadePIDConfig.from_dict(data["pid"])
+        for key, part in (
+            ("afc", AFCConfig),
+            ("learning", LearningConfig),
+            ("fuzzy_inertia", FuzzyInertiaConfig),
+            ("self_tuning", SelfTuningConfig),
+        ):
+            if key in data:
+                kw[key] = part.from_dict(data[key])
         if "reference" in data:
             kw["reference"] = reference_from_dict(data["reference"])
         if "disturbance" in data:

@@ -66,11 +66,20 @@ def test_exact_centroid_matches_skfuzzy(name):
     x2 = rng.uniform(lo2, hi2, n)
     ours = system(x1, x2)
     theirs = _skfuzzy(system, x1, x2)
-    assert np.max(np.abs(ours - theirs)) <= 1e-6
+    diff = np.abs(ours - theirs)
+    if name != "asymmetric":
+        assert np.max(diff) <= 1e-6
+    else:
+        # A 0.05-wide output set: the sampled centroid's O(h^2) error shows at 10,001
+        # points. The worst case must converge to our exact value as the grid refines.
+        i = int(np.argmax(diff))
+        fine = _skfuzzy(system, x1[i : i + 1], x2[i : i + 1], n=1_000_001)[0]
+        assert abs(fine - ours[i]) < 1e-8 < diff[i] / 100
+        assert np.max(diff) <= 1e-5
 
 
 def test_fuzzy_system_validation():
-    with pytest.raises(ConfigError, match="fuzzy.rules"):
+    with pytest.raises(ConfigError, match=r"fuzzy\.rules"):
         MamdaniSystem(SML, SML, SML, ((0, 1), (1, 2)), (0.0, 1.0))
-    with pytest.raises(ConfigError, match="fuzzy.input1"):
+    with pytest.raises(ConfigError, match=r"fuzzy\.input1"):
         MamdaniSystem(((0.5, 0.0, 1.0),), SML, SML, ((0, 0, 0),), (0.0, 1.0))

@@ -16,15 +16,63 @@ import numpy as np
 
 from quadafc._jit import JIT
 from quadafc._layout import (
+    A_BAND,
+    A_BASE,
+    A_IN0,
+    A_INMAX,
+    A_INMIN,
+    A_ON,
+    A_PER,
+    A_PHI,
+    A_PSI,
+    A_WF,
+    C_ARM,
     C_ATT,
     C_GRAV,
+    C_IN_MODE,
     C_MASS,
+    C_USE_AFC,
+    C_USE_ST,
+    CS_EPREV,
+    CS_IN,
+    CS_INIT,
+    F_BASE,
+    F_ESCALE,
+    F_INHI,
+    F_INLO,
+    F_PER,
+    F_YSCALE,
+    FZ_E,
+    FZ_OUT,
+    FZ_RULES,
+    FZ_Y,
+    IN_FUZZY,
+    IN_LEARNED,
     LOOPS,
     N_CPARAM,
     N_CSTATE,
+    P_KD,
+    P_KI,
+    P_KP,
     P_PER_LOOP,
     PHI,
     PSI,
+    S_BASE,
+    S_DESCALE,
+    S_ESCALE,
+    S_KDMAX,
+    S_KDMIN,
+    S_KIMODE,
+    S_KPMAX,
+    S_KPMIN,
+    S_ON,
+    S_PER,
+    ST_AL_OUT,
+    ST_AL_RULES,
+    ST_GAIN_OUT,
+    ST_IN,
+    ST_KD_RULES,
+    ST_KP_RULES,
     THETA,
     X,
     Y,
@@ -32,11 +80,12 @@ from quadafc._layout import (
 )
 from quadafc._math import sincos
 from quadafc.control.base import Observation
+from quadafc.control.fuzzy import _MAX_CAND, infer
 from quadafc.control.pid import PIDGains, _pid_eval, check_derivative, check_filter, pack_loop
 from quadafc.errors import ConfigError, require_number
 from quadafc.model.params import VehicleParams
 
-__all__ = ["TABLE4_GAINS", "CascadePID", "CascadePIDConfig"]
+__all__ = ["TABLE4_GAINS", "CascadePID", "CascadePIDConfig", "SchemeController"]
 
 #: Paper Table 4, gains tuned heuristically by the authors.
 TABLE4_GAINS: dict[str, PIDGains] = {
@@ -158,6 +207,7 @@ class CascadePIDConfig:
         out[C_MASS] = self.model_mass if self.model_mass is not None else vehicle.mass
         out[C_GRAV] = self.model_gravity if self.model_gravity is not None else vehicle.gravity
         out[C_ATT] = math.radians(self.attitude_limit_deg)
+        out[C_ARM] = vehicle.arm_length
         return out
 
     def __repr__(self) -> str:
@@ -168,70 +218,191 @@ class CascadePIDConfig:
         )
 
 
-@nb.njit(**JIT)
-def _cascade_eval(cp, cs, s, ref, u, rates):
-    """Cascaded PID: writes U1..U4 into ``u`` (4,) and the controller-state rates (12,).
+# Scratch layout of the controller kernel's ``work`` array.
+W_ERR = 0  # the six loop errors of this sample
+W_CLIP = 6  # fuzzy rule strengths (<= 5 output sets)
+W_CAND = 11  # fuzzy centroid candidates
+N_WORK = W_CAND + _MAX_CAND
 
-    ``s`` is the state (12,), ``ref`` the set-point (x, y, z, psi), ``cs`` the controller
-    state (12,): integrator and derivative-filter state of loops x, y, z, phi, theta, psi.
+
+@nb.njit(**JIT)
+def _loop_gains(cp, cs, i, e, ts, first, work):
+    """Gains (kp, ki, kd) of loop ``i``: Table 4, or the fuzzy self-tuning schedule of
+    Zhao, Tomizuka & Isaka (1993) from the normalised error and its rate (paper III.D.2):
+    Kp = Kp_min + (Kp_max - Kp_min) Kp', Kd likewise, Ki = Kp^2 / (alpha Kd) (eq. 35)."""
+    base = i * P_PER_LOOP
+    sb = S_BASE + i * S_PER
+    if cp[C_USE_ST] == 0.0 or cp[sb + S_ON] == 0.0:
+        return cp[base + P_KP], cp[base + P_KI], cp[base + P_KD]
+    de = 0.0 if first else (e - cs[CS_EPREV + i]) / ts
+    en = min(max(e / cp[sb + S_ESCALE], -1.0), 1.0)
+    dn = min(max(de / cp[sb + S_DESCALE], -1.0), 1.0)
+    inmf = cp[ST_IN : ST_IN + 15].reshape((5, 3))
+    gout = cp[ST_GAIN_OUT : ST_GAIN_OUT + 6].reshape((2, 3))
+    aout = cp[ST_AL_OUT : ST_AL_OUT + 12].reshape((4, 3))
+    cand = work[W_CAND:]
+    kp_rules = cp[ST_KP_RULES : ST_KP_RULES + 25].reshape((5, 5))
+    kd_rules = cp[ST_KD_RULES : ST_KD_RULES + 25].reshape((5, 5))
+    al_rules = cp[ST_AL_RULES : ST_AL_RULES + 25].reshape((5, 5))
+    kpn = infer(en, dn, inmf, inmf, kp_rules, gout, 0.0, 1.0, work[W_CLIP : W_CLIP + 2], cand)
+    kdn = infer(en, dn, inmf, inmf, kd_rules, gout, 0.0, 1.0, work[W_CLIP : W_CLIP + 2], cand)
+    alpha = infer(en, dn, inmf, inmf, al_rules, aout, 2.0, 5.0, work[W_CLIP : W_CLIP + 4], cand)
+    kp = cp[sb + S_KPMIN] + (cp[sb + S_KPMAX] - cp[sb + S_KPMIN]) * kpn
+    kd = cp[sb + S_KDMIN] + (cp[sb + S_KDMAX] - cp[sb + S_KDMIN]) * kdn
+    ki = 0.0
+    if cp[sb + S_KIMODE] != 0.0 and kd > 0.0:
+        ki = kp * kp / (alpha * kd)
+    return kp, ki, kd
+
+
+@nb.njit(**JIT)
+def _afc_term(cp, cs, c, e, y, t_meas, acc, scale, work, discrete):
+    """Active force control (Hewit & Burdess 1981; paper eqs. 28-30) on channel ``c``:
+    Q* = WF (T' - IN alpha'), returned in the units of the channel's command (divided by
+    ``scale``: m for x, y, z; l for phi, theta; 1 for psi). ``t_meas`` is the measured
+    force or torque net of what the command model already accounts for (gravity), so
+    only the disturbance and unmodelled dynamics are estimated."""
+    ab = A_BASE + c * A_PER
+    if cp[ab + A_ON] == 0.0:
+        return 0.0
+    inertia = cs[CS_IN + c]
+    if cp[C_IN_MODE] == IN_FUZZY:
+        fb = F_BASE + c * F_PER
+        en = min(abs(e) / cp[fb + F_ESCALE], 1.0)
+        yn = min(abs(y) / cp[fb + F_YSCALE], 1.0)
+        mf_e = cp[FZ_E : FZ_E + 9].reshape((3, 3))
+        mf_y = cp[FZ_Y : FZ_Y + 9].reshape((3, 3))
+        mf_o = cp[FZ_OUT : FZ_OUT + 9].reshape((3, 3))
+        rules = cp[FZ_RULES : FZ_RULES + 9].reshape((3, 3))
+        n = infer(en, yn, mf_e, mf_y, rules, mf_o, 0.0, 1.0, work[W_CLIP : W_CLIP + 3],
+                  work[W_CAND:])  # fmt: skip
+        inertia = cp[fb + F_INLO] + (cp[fb + F_INHI] - cp[fb + F_INLO]) * n
+        if discrete:
+            cs[CS_IN + c] = inertia
+    return cp[ab + A_WF] * (t_meas - inertia * acc) / scale
+
+
+@nb.njit(**JIT)
+def _scheme_eval(cp, cs, s, ref, acc, up, ts, u, rates, work, discrete):
+    """The cascade of every built-in scheme: U1..U4 into ``u`` (4,), PID-state rates into
+    ``rates`` (first 12 of N_CSTATE).
+
+    ``s`` state (12,); ``ref`` set-points (x, y, z, psi); ``acc`` (6,) measured
+    accelerations and ``up`` (4,) the inputs of the previous sample, used by AFC (ignored by
+    plain PID). When ``discrete``, the sample's discrete states (estimated inertia,
+    previous errors) are advanced here; the caller advances the PID states with ``rates``.
     """
-    ux = _pid_eval(cp, 0 * P_PER_LOOP, cs, 0, ref[0] - s[X], s[X], rates)
-    uy = _pid_eval(cp, 1 * P_PER_LOOP, cs, 1, ref[1] - s[Y], s[Y], rates)
-    uz = _pid_eval(cp, 2 * P_PER_LOOP, cs, 2, ref[2] - s[Z], s[Z], rates)
+    first = cs[CS_INIT] == 0.0
+    if first and discrete:
+        for c in range(6):
+            cs[CS_IN + c] = cp[A_BASE + c * A_PER + A_IN0]
+    afc = cp[C_USE_AFC] != 0.0
     m = cp[C_MASS]
     lim = cp[C_ATT]
+    arm = cp[C_ARM]
     phi = s[PHI]
     theta = s[THETA]
     psi = s[PSI]
-    cphi = sincos(phi)[1]
-    cth = sincos(theta)[1]
-    u1 = m * (cp[C_GRAV] + uz) / (cphi * cth)
+    sphi, cphi = sincos(phi)
+    sth, cth = sincos(theta)
     spsi, cpsi = sincos(psi)
+    err = work[W_ERR : W_ERR + 6]
+    # Outer loop x, y and the altitude loop z.
+    err[0] = ref[0] - s[X]
+    err[1] = ref[1] - s[Y]
+    err[2] = ref[2] - s[Z]
+    out = np.empty(3)
+    for i in range(3):
+        kp, ki, kd = _loop_gains(cp, cs, i, err[i], ts, first, work)
+        out[i] = _pid_eval(cp, i * P_PER_LOOP, cs, i, err[i], s[i], kp, ki, kd, rates)
+    ux = out[0]
+    uy = out[1]
+    uz = out[2]
+    if afc:
+        u1p = up[0]
+        ux += _afc_term(cp, cs, 0, err[0], s[X], u1p * (cphi * sth * cpsi + sphi * spsi), acc[0],
+                        m, work, discrete)  # fmt: skip
+        uy += _afc_term(cp, cs, 1, err[1], s[Y], u1p * (cphi * sth * spsi - sphi * cpsi), acc[1],
+                        m, work, discrete)  # fmt: skip
+        uz += _afc_term(cp, cs, 2, err[2], s[Z], u1p * cphi * cth - m * cp[C_GRAV], acc[2], m,
+                        work, discrete)  # fmt: skip
+    u1 = m * (cp[C_GRAV] + uz) / (cphi * cth)
     k = m / u1
-    phi_d = min(max(k * (ux * spsi - uy * cpsi), -lim), lim)  # eq. (26)
-    theta_d = min(max(k * (ux * cpsi + uy * spsi), -lim), lim)  # eq. (27)
-    psi_d = min(max(ref[3], -lim), lim)
+    att = np.empty(3)
+    att[0] = min(max(k * (ux * spsi - uy * cpsi), -lim), lim)  # eq. (26)
+    att[1] = min(max(k * (ux * cpsi + uy * spsi), -lim), lim)  # eq. (27)
+    att[2] = min(max(ref[3], -lim), lim)
     u[0] = u1
-    u[1] = _pid_eval(cp, 3 * P_PER_LOOP, cs, 3, phi_d - phi, phi, rates)
-    u[2] = _pid_eval(cp, 4 * P_PER_LOOP, cs, 4, theta_d - theta, theta, rates)
-    u[3] = _pid_eval(cp, 5 * P_PER_LOOP, cs, 5, psi_d - psi, psi, rates)
+    for j in range(3):
+        i = 3 + j
+        err[i] = att[j] - s[i]
+        kp, ki, kd = _loop_gains(cp, cs, i, err[i], ts, first, work)
+        u[1 + j] = _pid_eval(cp, i * P_PER_LOOP, cs, i, err[i], s[i], kp, ki, kd, rates)
+    if afc:
+        u[1] += _afc_term(cp, cs, 3, err[3], phi, arm * up[1], acc[3], arm, work, discrete)
+        u[2] += _afc_term(cp, cs, 4, err[4], theta, arm * up[2], acc[4], arm, work, discrete)
+        u[3] += _afc_term(cp, cs, 5, err[5], psi, up[3], acc[5], 1.0, work, discrete)
+    for i in range(12, N_CSTATE):
+        rates[i] = 0.0
+    if discrete:
+        if afc and cp[C_IN_MODE] == IN_LEARNED:
+            _learn(cp, cs, err, ts, first)
+        for i in range(6):
+            cs[CS_EPREV + i] = err[i]
+        cs[CS_INIT] = 1.0
 
 
 @nb.njit(**JIT)
-def _cascade_step_batch(cp, cs, states, refs, ts, u):
-    """Discrete update for a batch: ``u`` (B, 4) from the state, then ``cs += ts * rates``."""
+def _learn(cp, cs, err, ts, first):
+    """PD-type iterative learning of the estimated inertia, paper eq. (32) after Arimoto et
+    al. (1984): IN <- IN + phi e + psi de/dt, applied on line every sample; frozen while
+    |e| is inside the band (the stopping criterion), clipped to [IN_min, IN_max]."""
+    for c in range(6):
+        ab = A_BASE + c * A_PER
+        if cp[ab + A_ON] == 0.0 or abs(err[c]) < cp[ab + A_BAND]:
+            continue
+        de = 0.0 if first else (err[c] - cs[CS_EPREV + c]) / ts
+        v = cs[CS_IN + c] + cp[ab + A_PHI] * err[c] + cp[ab + A_PSI] * de
+        cs[CS_IN + c] = min(max(v, cp[ab + A_INMIN]), cp[ab + A_INMAX])
+
+
+@nb.njit(**JIT)
+def _controller_step(cp, cs, s, ref, acc, up, ts, u, rates, work):
+    """One discrete control sample: outputs into ``u``, all states advanced (forward Euler
+    for the PID states, Simulink's default discretisation)."""
+    _scheme_eval(cp, cs, s, ref, acc, up, ts, u, rates, work, True)
+    for i in range(12):
+        cs[i] += ts * rates[i]
+
+
+@nb.njit(**JIT)
+def _controller_step_batch(cp, cs, states, refs, accs, ups, ts, u):
+    """Discrete control sample for a batch (the Python-facing path)."""
     rates = np.empty(N_CSTATE)
+    work = np.empty(N_WORK)
     for b in range(states.shape[0]):
-        _cascade_eval(cp[b], cs[b], states[b], refs[b], u[b], rates)
-        for i in range(N_CSTATE):
-            cs[b, i] += ts * rates[i]
+        _controller_step(cp[b], cs[b], states[b], refs[b], accs[b], ups[b], ts, u[b], rates, work)
 
 
-class CascadePID:
-    """The cascaded PID as a batched explicit-state :class:`~quadafc.control.Controller`.
+class SchemeController:
+    """Any built-in scheme as a batched explicit-state :class:`~quadafc.control.Controller`.
 
-    The compiled engine runs the same kernel (``_cascade_eval``) inside its loop; this class
-    exposes it step by step, for tests and as a model of the interface.
+    The compiled engine runs the same kernel (``_controller_step``) inside its loop; this
+    class exposes it step by step, for tests, for the Python engine and as a model of the
+    interface.
 
     Parameters
     ----------
-    config : CascadePIDConfig
-    vehicle : VehicleParams
-        Supplies the model mass and gravity when the config leaves them unset.
-    control_dt : float
-        Control sample time, s.
+    scenario : Scenario
+        Supplies the scheme, its settings, the vehicle model and the control sample time.
     """
 
-    def __init__(
-        self,
-        config: CascadePIDConfig | None = None,
-        vehicle: VehicleParams | None = None,
-        control_dt: float = 1e-3,
-    ) -> None:
-        self.config = config or CascadePIDConfig()
-        self.vehicle = vehicle or VehicleParams()
-        self.control_dt = require_number("control_dt", control_dt, positive=True)
-        self._cp = self.config.pack(self.vehicle, self.control_dt)
+    def __init__(self, scenario) -> None:
+        from quadafc.control.registry import pack_controller
+
+        self.scenario = scenario
+        self.control_dt = scenario.control_sample_time
+        self._cp = pack_controller(scenario)
 
     def init(self, batch: int) -> np.ndarray:
         return np.zeros((batch, N_CSTATE))
@@ -241,23 +412,48 @@ class CascadePID:
         cp = np.ascontiguousarray(np.broadcast_to(self._cp, (batch, N_CPARAM)))
         new = np.array(state, dtype=np.float64, copy=True)
         u = np.empty((batch, 4))
-        _cascade_step_batch(
+        _controller_step_batch(
             cp,
             new,
             np.ascontiguousarray(obs.state, dtype=np.float64),
             np.ascontiguousarray(obs.reference, dtype=np.float64),
+            np.ascontiguousarray(obs.accel, dtype=np.float64),
+            np.ascontiguousarray(obs.u_prev, dtype=np.float64),
             obs.dt,
             u,
         )
         return u, new
 
     def components(self, state: np.ndarray) -> dict[str, np.ndarray]:
-        """Integrator outputs I and derivative-filter states per loop, shape (B,) each."""
+        """Integrator outputs I, derivative-filter states per loop and the estimated inertia
+        per channel, shape (B,) each."""
         out = {}
         for i, name in enumerate(LOOPS):
             out[f"{name}.I"] = state[:, 2 * i]
             out[f"{name}.filter"] = state[:, 2 * i + 1]
+            out[f"{name}.IN"] = state[:, CS_IN + i]
         return out
+
+    def __repr__(self) -> str:
+        return f"SchemeController({self.scenario.scheme!r}, control_dt={self.control_dt:g})"
+
+
+class CascadePID(SchemeController):
+    """The cascaded PID of ``config`` on ``vehicle`` at ``control_dt`` (scheme ``pid``)."""
+
+    def __init__(
+        self,
+        config: CascadePIDConfig | None = None,
+        vehicle: VehicleParams | None = None,
+        control_dt: float = 1e-3,
+    ) -> None:
+        from quadafc.scenario import Scenario
+
+        cdt = require_number("control_dt", control_dt, positive=True)
+        scn = Scenario(pid=config or CascadePIDConfig(), vehicle=vehicle or VehicleParams(),
+                       dt=cdt, duration=max(1.0, cdt))  # fmt: skip
+        super().__init__(scn)
+        self.config = scn.pid
 
     def __repr__(self) -> str:
         return f"CascadePID({self.config!r}, control_dt={self.control_dt:g})"

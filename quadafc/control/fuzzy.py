@@ -133,7 +133,7 @@ def fire(x1, x2, mf1, mf2, rules, clip):
             continue
         for j in range(mf2.shape[0]):
             w = min(m1, tri(x2, mf2[j, 0], mf2[j, 1], mf2[j, 2]))
-            k = rules[i, j]
+            k = int(rules[i, j])
             if w > clip[k]:
                 clip[k] = w
 

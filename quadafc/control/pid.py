@@ -79,21 +79,22 @@ def check_derivative(value: str) -> str:
 
 
 @nb.njit(**JIT)
-def _pid_eval(cp, base, cs, i, e, y, rates):
-    """Output of loop ``i`` and the rates of its two states (integrator, derivative filter).
+def _pid_eval(cp, base, cs, i, e, y, kp, ki, kd, rates):
+    """Output of loop ``i`` with gains ``kp, ki, kd`` and the rates of its two states.
 
-    ``cp[base:base+P_PER_LOOP]`` holds the loop's parameters; ``cs[2i]`` is the integrator
-    output I, ``cs[2i+1]`` the derivative filter state f with D = N (Kd s - f), f' = D, where
-    s is the error or minus the measurement. The caller advances the states:
-    forward Euler ``cs += Ts * rates`` (discrete) or an ODE solver (continuous).
+    ``cp[base:base+P_PER_LOOP]`` holds the loop's filter, derivative mode and limits;
+    ``cs[2i]`` is the integrator output I, ``cs[2i+1]`` the derivative filter state f with
+    D = N (Kd s - f), f' = D, where s is the error or minus the measurement. The caller
+    advances the states: forward Euler ``cs += Ts * rates`` (discrete) or an ODE solver.
+    Gains come in as arguments so a scheduler (ST-FPID) can change them every sample.
     """
     sig = e
     if cp[base + P_DMEAS] != 0.0:
         sig = -y
-    d = cp[base + P_N] * (cp[base + P_KD] * sig - cs[2 * i + 1])
-    u = cp[base + P_KP] * e + cs[2 * i] + d
+    d = cp[base + P_N] * (kd * sig - cs[2 * i + 1])
+    u = kp * e + cs[2 * i] + d
     usat = min(max(u, cp[base + P_UMIN]), cp[base + P_UMAX])
-    ri = cp[base + P_KI] * e
+    ri = ki * e
     # Clamping (Simulink): stop integrating while saturated and the error pushes further out.
     if cp[base + P_AW] != 0.0 and usat != u and ri * (u - usat) > 0.0:
         ri = 0.0

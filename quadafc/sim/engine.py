@@ -10,8 +10,9 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from quadafc._layout import DIVERGED, N_CPARAM, N_CSTATE, N_DIST_FIELDS, N_STATE
+from quadafc._layout import CS_IN, DIVERGED, N_CPARAM, N_CSTATE, N_DIST_FIELDS, N_STATE
 from quadafc.control.base import Controller, Observation
+from quadafc.control.registry import pack_controller
 from quadafc.errors import ConfigError, SimulationDiverged
 from quadafc.model.dynamics import _derivative_batch
 from quadafc.scenario import Scenario
@@ -42,7 +43,7 @@ class _Packed:
         self.n_sub = first.control_every
         self.x0 = np.array([s.initial_state for s in scenarios], dtype=np.float64)
         self.vp = np.array([s.vehicle.as_array() for s in scenarios])
-        self.cp = np.array([s.pid.pack(s.vehicle, s.control_sample_time) for s in scenarios])
+        self.cp = np.array([pack_controller(s) for s in scenarios])
         tables = [pack_disturbances(s.disturbances) for s in scenarios]
         nmax = max(1, max(t.shape[0] for t in tables))
         self.dist = np.zeros((b, nmax, N_DIST_FIELDS))
@@ -78,6 +79,7 @@ def _outputs(b: int, n: int) -> dict[str, np.ndarray]:
         "rotor_speed": np.zeros((b, n, 4)),
         "accel": np.zeros((b, n, 6)),
         "disturbance": np.zeros((b, n, 6)),
+        "inertia": np.zeros((b, n, 6)),
     }
 
 
@@ -136,14 +138,24 @@ def simulate(
         result = _run_compiled(packed, scenarios, save_every)
     elif engine == "python":
         if controller is None:
-            from quadafc.control.cascade import CascadePID
+            from quadafc.control.cascade import SchemeController
 
-            if len({repr(s.pid) + repr(s.vehicle) for s in scenarios}) > 1:
-                raise ConfigError("engine", engine, "'compiled' for a batch of different PIDs")
-            s0 = scenarios[0]
-            controller = CascadePID(s0.pid, s0.vehicle, s0.control_sample_time)
+            for i, s in enumerate(scenarios[1:], 1):
+                if not np.array_equal(packed.cp[i], packed.cp[0]):
+                    raise ConfigError(
+                        f"scenarios[{i}]", s.name,
+                        "the controller settings of scenarios[0] with engine='python' "
+                        "(use engine='compiled' for a batch of different controllers)",
+                    )  # fmt: skip
+            controller = SchemeController(scenarios[0])
         result = _run_python(packed, scenarios, controller, save_every)
     else:
+        for i, s in enumerate(scenarios):
+            if s.scheme != "pid":
+                raise ConfigError(
+                    f"scenarios[{i}].scheme", s.scheme,
+                    "'pid' with engine='ivp' (AFC has an algebraic loop; ST-FPID is discrete)",
+                )  # fmt: skip
         result = _run_ivp(packed, scenarios, save_every)
     if raise_on_divergence:
         for i, d in enumerate(result.divergences):
@@ -182,7 +194,7 @@ def _run_compiled(packed: _Packed, scenarios: list[Scenario], save_every: int) -
         packed.x0, packed.vp, packed.cp, packed.dist, packed.nd, packed.segs, packed.nseg,
         packed.bounds, packed.dt, packed.n_steps, packed.n_sub, save_every,
         out["state"], out["reference"], out["u"], out["rotor_speed"], out["accel"],
-        out["disturbance"], status, n_valid, t_fail, bad, clipped,
+        out["disturbance"], out["inertia"], status, n_valid, t_fail, bad, clipped,
     )  # fmt: skip
     return _finish(packed, scenarios, t, out, n_valid, status, t_fail, bad, clipped, "compiled")
 
@@ -212,6 +224,9 @@ def _run_python(
     deriv = np.empty((b, N_STATE))
     div_now = np.zeros(b, dtype=np.bool_)
     name = type(controller).__name__
+    from quadafc.control.cascade import SchemeController
+
+    track_inertia = isinstance(controller, SchemeController)
     for k in range(n_steps + 1):
         t = k * dt
         kernels.signals_batch(packed.dist, packed.nd, packed.segs, packed.nseg, t, d, ref)
@@ -241,6 +256,8 @@ def _run_python(
             out["rotor_speed"][sel, j] = w[sel]
             out["accel"][sel, j] = acc[sel]
             out["disturbance"][sel, j] = d[sel]
+            if track_inertia:
+                out["inertia"][sel, j] = cstate[sel, CS_IN : CS_IN + 6]
             n_valid[sel] = j + 1
         if last:
             break
@@ -275,14 +292,14 @@ def _run_ivp(packed: _Packed, scenarios: list[Scenario], save_every: int) -> Sim
             packed.segs[i],
             packed.nseg[i],
         )
-        buf = np.empty(N_STATE + N_CSTATE)
+        buf = np.empty(N_STATE + 12)
         ubuf = np.empty(4)
 
         def rhs(t, y, args=args, buf=buf, ubuf=ubuf):
             kernels.ivp_rhs(t, y, *args, buf, ubuf)
             return buf.copy()
 
-        y0 = np.concatenate([packed.x0[i], np.zeros(N_CSTATE)])
+        y0 = np.concatenate([packed.x0[i], np.zeros(12)])
         sol = solve_ivp(rhs, (0.0, t_grid[-1]), y0, method="RK45", rtol=1e-3, t_eval=t_grid)
         ys = sol.y.T
         n_ok = ys.shape[0]

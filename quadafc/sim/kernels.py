@@ -16,6 +16,8 @@ from quadafc._layout import (
     B_POS,
     B_RATE,
     B_TILT,
+    C_USE_AFC,
+    CS_IN,
     DIVERGED,
     N_CSTATE,
     N_STATE,
@@ -23,7 +25,7 @@ from quadafc._layout import (
     PHI,
     THETA,
 )
-from quadafc.control.cascade import _cascade_eval
+from quadafc.control.cascade import N_WORK, _controller_step, _scheme_eval
 from quadafc.model.dynamics import _derivative, _relative_rotor_speed, _rotor_speed_squares
 from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.references import _reference_at
@@ -69,12 +71,14 @@ def _rk4_step(s, u, wr, vp, dist, nd, t, t_next, dt, d, k1, k2, k3, k4, tmp):
 @nb.njit(**JIT)
 def _run_one(
     b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
-    o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
+    o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state, clip_count,
 ):  # fmt: skip
     s = x0[b].copy()
     cs = np.zeros(N_CSTATE)
     rates = np.empty(N_CSTATE)
+    work = np.empty(N_WORK)
     u = np.zeros(4)
+    up = np.zeros(4)
     ref = np.empty(4)
     d = np.empty(6)
     w2 = np.zeros(4)
@@ -90,21 +94,24 @@ def _run_one(
     ndb = nd[b]
     nsb = nseg[b]
     ts = dt * n_sub
+    afc = cpb[C_USE_AFC] != 0.0
     wr = 0.0
     j = 0
     clipped = 0
     status[b] = OK
     for k in range(n_steps + 1):
         t = k * dt
-        if k % n_sub == 0:
-            _reference_at(segb, nsb, t, ref)
-            _cascade_eval(cpb, cs, s, ref, u, rates)
-            for i in range(N_CSTATE):
-                cs[i] += ts * rates[i]
-            clipped += _rotor_speed_squares(u[0], u[1], u[2], u[3], vpb, w2)
-            wr = _relative_rotor_speed(w2)
         if k == 0:
             _disturbance_at(distb, ndb, t, d)  # later steps reuse d(t) from the RK4 stage
+        if k % n_sub == 0:
+            if afc:  # measured acceleration at t with the previous command still applied
+                _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, tmp)
+            for i in range(4):
+                up[i] = u[i]
+            _reference_at(segb, nsb, t, ref)
+            _controller_step(cpb, cs, s, ref, tmp[6:], up, ts, u, rates, work)
+            clipped += _rotor_speed_squares(u[0], u[1], u[2], u[3], vpb, w2)
+            wr = _relative_rotor_speed(w2)
         _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, k1)
         if k % save_every == 0:
             _reference_at(segb, nsb, t, o_ref[b, j])
@@ -116,6 +123,7 @@ def _run_one(
             for i in range(6):
                 o_acc[b, j, i] = k1[6 + i]
                 o_d[b, j, i] = d[i]
+                o_in[b, j, i] = cs[CS_IN + i]
             j += 1
         if k == n_steps:
             break
@@ -133,13 +141,14 @@ def _run_one(
 @nb.njit(**JIT, parallel=True)
 def run_batch(
     x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
-    o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
+    o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state, clip_count,
 ):  # fmt: skip
-    """Simulate B scenarios of the cascaded-PID scheme; all outputs are preallocated."""
+    """Simulate B scenarios of any built-in scheme; all outputs are preallocated."""
     for b in nb.prange(x0.shape[0]):
         _run_one(
             b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
-            o_x, o_ref, o_u, o_w, o_acc, o_d, status, n_valid, t_fail, bad_state, clip_count,
+            o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state,
+            clip_count,
         )  # fmt: skip
 
 
@@ -184,19 +193,25 @@ def signals_batch(dist, nd, segs, nseg, t, d_out, ref_out):
 
 @nb.njit(**JIT)
 def ivp_rhs(t, y, vp, cp, dist, nd, segs, nseg, out, u):
-    """Continuous-time closed loop for solve_ivp: plant (12) + PID integrator/filter states
-    (12); the PID runs in continuous time. Writes dy/dt into ``out`` and U into ``u``."""
+    """Continuous-time closed loop for solve_ivp: plant (12) + the PID integrator and filter
+    states (12). Scheme pid only (its other controller states stay zero, and are left out
+    of the ODE so they do not dilute the solver's error norm). Writes dy/dt into ``out``
+    (24,) and U into ``u``."""
     ref = np.empty(4)
     d = np.empty(6)
     w2 = np.empty(4)
     rates = np.empty(N_CSTATE)
+    work = np.empty(N_WORK)
+    zeros = np.zeros(6)
     s = y[:N_STATE]
-    cs = y[N_STATE:]
+    cs = np.zeros(N_CSTATE)
+    for i in range(12):
+        cs[i] = y[N_STATE + i]
     _reference_at(segs, nseg, t, ref)
-    _cascade_eval(cp, cs, s, ref, u, rates)
+    _scheme_eval(cp, cs, s, ref, zeros, zeros[:4], 1.0, u, rates, work, False)
     _rotor_speed_squares(u[0], u[1], u[2], u[3], vp, w2)
     wr = _relative_rotor_speed(w2)
     _disturbance_at(dist, nd, t, d)
     _derivative(s, u[0], u[1], u[2], u[3], wr, vp, d, out[:N_STATE])
-    for i in range(N_CSTATE):
+    for i in range(12):
         out[N_STATE + i] = rates[i]

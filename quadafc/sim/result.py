@@ -12,6 +12,7 @@ import numpy as np
 from quadafc._layout import CHANNELS, STATE_NAMES
 from quadafc.analysis.jerk import jerk as _jerk
 from quadafc.analysis.metrics import axis_metrics
+from quadafc.control.registry import SCHEMES
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -70,6 +71,8 @@ class SimulationResult:
     rotor_speed : (B, n, 4) rad/s from the inverse of eq. (21)
     accel : (B, n, 6) model accelerations (x'', y'', z'', phi'', theta'', psi'')
     disturbance : (B, n, 6) d1, d2, d3, M_dp, M_dq, M_dr
+    inertia : (B, n, 6) AFC estimated inertia IN per channel x, y, z [kg], phi, theta, psi
+        [kg m^2] (meaningful for AFC schemes only)
     clipped_rotors : (B,) count of rotor-samples whose omega^2 was negative and clipped
     """
 
@@ -91,6 +94,7 @@ class SimulationResult:
         self.rotor_speed = arrays["rotor_speed"]
         self.accel = arrays["accel"]
         self.disturbance = arrays["disturbance"]
+        self.inertia = arrays["inertia"]
         self.n_valid = n_valid
         self.outcomes = outcomes
         self.divergences = divergences
@@ -128,6 +132,7 @@ class SimulationResult:
             "rotor_speed": self.rotor_speed[b, :n],
             "accel": self.accel[b, :n],
             "disturbance": self.disturbance[b, :n],
+            "inertia": self.inertia[b, :n],
         }
 
     def jerk(self, b: int = 0) -> np.ndarray:
@@ -149,7 +154,11 @@ class SimulationResult:
                 s["accel"][:, 3:], s["rotor_speed"], s["disturbance"],
             ]
         )  # fmt: skip
-        return pd.DataFrame(cols, columns=list(COLUMNS))
+        df = pd.DataFrame(cols, columns=list(COLUMNS))
+        if SCHEMES[self.scenarios[b].scheme].afc:
+            for i, c in enumerate(CHANNELS):
+                df[f"IN_{c}"] = s["inertia"][:, i]
+        return df
 
     def metrics(self, b: int = 0) -> dict[str, Any]:
         """Outcome and per-axis metrics (x, y, z, psi) of run ``b``.

@@ -1,0 +1,68 @@
+"""Helpers shared by the scheme configurations: per-channel values and table checks."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from quadafc._layout import LOOPS
+from quadafc.errors import ConfigError, require_number
+
+
+def per_channel(
+    field: str,
+    value: Any,
+    default: dict[str, float] | float,
+    *,
+    positive: bool = False,
+    signed: bool = False,
+) -> dict[str, float]:
+    """A number for every channel (x, y, z, phi, theta, psi) from a scalar or a partial table."""
+    base = dict(default) if isinstance(default, dict) else dict.fromkeys(LOOPS, float(default))
+    if isinstance(value, dict):
+        for k, v in value.items():
+            if k not in LOOPS:
+                raise ConfigError(f"{field}.{k}", v, "a channel: " + ", ".join(LOOPS))
+            base[k] = require_number(
+                f"{field}.{k}", v, positive=positive, nonneg=not (positive or signed)
+            )
+    elif value is not None:
+        v = require_number(field, value, positive=positive, nonneg=not (positive or signed))
+        base = dict.fromkeys(LOOPS, v)
+    return base
+
+
+def channel_tuple(field: str, value: Any, allowed: tuple[str, ...] = LOOPS) -> tuple[str, ...]:
+    if isinstance(value, str):
+        value = (value,)
+    if not isinstance(value, (list, tuple)):
+        raise ConfigError(field, value, "a list of channels from " + ", ".join(allowed))
+    for c in value:
+        if c not in allowed:
+            raise ConfigError(field, value, "channels from " + ", ".join(allowed))
+    if len(set(value)) != len(value):
+        raise ConfigError(field, value, "each channel at most once")
+    return tuple(value)
+
+
+def factor_pair(field: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ConfigError(field, value, "[low, high] factors")
+    lo = require_number(field, value[0], nonneg=True)
+    hi = require_number(field, value[1], positive=True)
+    if not lo < hi:
+        raise ConfigError(field, value, "low < high")
+    return (lo, hi)
+
+
+def from_table(cls: type, data: Any, prefix: str) -> Any:
+    """Build a config dataclass from a TOML table, refusing unknown keys."""
+    import dataclasses
+
+    if not isinstance(data, dict):
+        raise ConfigError(prefix, data, "a table")
+    names = [f.name for f in dataclasses.fields(cls)]
+    for k in data:
+        if k not in names:
+            raise ConfigError(f"{prefix}.{k}", data[k], "one of " + ", ".join(names))
+    data = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
+    return cls(**data)

@@ -1,0 +1,68 @@
+"""Fuzzy estimated inertia (PID-FLAFC), paper section III.D.1, Table 1.
+
+A Mamdani system maps |e(t)| and |y(t)|, each normalised to [0, 1] by a per-channel scale,
+to a normalised inertia in [0, 1], mapped linearly onto ``inertia_range`` x IN_nom.
+Sets Small, Medium, Large are triangles; min/max inference, exact centroid
+(:mod:`quadafc.control.fuzzy`). The paper gives the rule table but not the universes: the
+scales below are choices, recorded in docs/paper-notes.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from quadafc.control._config import factor_pair, from_table, per_channel
+from quadafc.control.fuzzy import MamdaniSystem
+from quadafc.errors import ConfigError
+
+__all__ = ["TABLE1", "FuzzyInertiaConfig"]
+
+SML = ((-0.5, 0.0, 0.5), (0.0, 0.5, 1.0), (0.5, 1.0, 1.5))  # Small, Medium, Large on [0, 1]
+#: Paper Table 1, rows e(t) S, M, L; columns y(t) S, M, L; entries 0 = S, 1 = M, 2 = L.
+TABLE1 = ((2, 2, 1), (2, 1, 1), (1, 1, 0))
+_SCALE = {"x": 1.0, "y": 1.0, "z": 1.0, "phi": 0.35, "theta": 0.35, "psi": 0.35}
+
+
+def _default_system() -> MamdaniSystem:
+    return MamdaniSystem(SML, SML, SML, TABLE1, (0.0, 1.0))
+
+
+@dataclass(frozen=True)
+class FuzzyInertiaConfig:
+    """Settings of the FLAFC inertia estimator.
+
+    Parameters
+    ----------
+    system : MamdaniSystem
+        Three sets per variable on normalised universes; Table 1 rules by default.
+    error_scale, output_scale : float or dict channel -> float
+        |e| and |y| are divided by these (m or rad) and clipped to [0, 1]. Defaults: 1 m
+        (the set-point step) for x, y, z and 0.35 rad (the 20 deg attitude limit) for the
+        angles.
+    inertia_range : (low, high)
+        The normalised output 0..1 maps to [low, high] x IN_nom (default 0.5..1.5).
+    """
+
+    system: MamdaniSystem = field(default_factory=_default_system)
+    error_scale: Any = None
+    output_scale: Any = None
+    inertia_range: tuple[float, float] = (0.5, 1.5)
+
+    def __post_init__(self) -> None:
+        s = self.system
+        if len(s.input1) != 3 or len(s.input2) != 3 or len(s.output) != 3:
+            raise ConfigError("fuzzy_inertia.system", s, "three sets per variable (S, M, L)")
+        for name in ("error_scale", "output_scale"):
+            v = per_channel(f"fuzzy_inertia.{name}", getattr(self, name), _SCALE, positive=True)
+            object.__setattr__(self, name, v)
+        r = factor_pair("fuzzy_inertia.inertia_range", self.inertia_range)
+        object.__setattr__(self, "inertia_range", r)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> FuzzyInertiaConfig:
+        data = dict(data)
+        if "rules" in data:  # a TOML rule table replaces Table 1
+            rules = data.pop("rules")
+            data["system"] = MamdaniSystem(SML, SML, SML, rules, (0.0, 1.0))
+        return from_table(cls, data, "fuzzy_inertia")
