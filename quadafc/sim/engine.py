@@ -10,7 +10,7 @@ from typing import Literal
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from quadafc._layout import CS_IN, DIVERGED, N_CPARAM, N_CSTATE, N_DIST_FIELDS, N_STATE
+from quadafc._layout import CS_IN, DIVERGED, N_CPARAM, N_DIST_FIELDS, N_STATE
 from quadafc.control.base import Controller, Observation
 from quadafc.control.registry import pack_controller
 from quadafc.errors import ConfigError, SimulationDiverged
