@@ -7,3 +7,9 @@ fastmath without ``nnan``/``ninf``: reassociation and contraction change results
 
 FASTMATH = {"nsz", "arcp", "contract", "reassoc"}
 JIT = dict(cache=True, nogil=True, error_model="numpy", fastmath=FASTMATH)
+
+#: For kernels that allocate nothing (all arrays come in from the caller): no Numba runtime,
+#: so no reference counting. With it, every array handed to an inlined helper inside a
+#: branchy loop kept an atomic incref/decref pair, which made the controller six times
+#: slower (docs/performance.md). ``_nrt`` is Numba's own target option for this.
+KERNEL = {**JIT, "_nrt": False}

@@ -14,7 +14,7 @@ from typing import Any
 import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT
+from quadafc._jit import JIT, KERNEL
 from quadafc._layout import (
     A_BAND,
     A_BASE,
@@ -74,9 +74,6 @@ from quadafc._layout import (
     ST_KD_RULES,
     ST_KP_RULES,
     THETA,
-    X,
-    Y,
-    Z,
 )
 from quadafc._math import sincos
 from quadafc.control.base import Observation
@@ -218,35 +215,43 @@ class CascadePIDConfig:
         )
 
 
-# Scratch layout of the controller kernel's ``work`` array.
+# Scratch layout of the controller kernel's ``work`` array (no allocation or array view is
+# made inside the loop: both cost more than the arithmetic here).
 W_ERR = 0  # the six loop errors of this sample
-W_CLIP = 6  # fuzzy rule strengths (<= 5 output sets)
-W_CAND = 11  # fuzzy centroid candidates
+W_ATT = 6  # phi_d, theta_d, psi_d
+W_OUT = 9  # U_x, U_y, u_z
+W_TM = 12  # measured forces / torques T' per channel (AFC)
+W_SC = 18  # command-unit scale per channel (AFC)
+W_CLIP = 24  # fuzzy rule strengths (<= 5 output sets)
+W_CAND = 29  # fuzzy centroid candidates
 N_WORK = W_CAND + _MAX_CAND
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _loop_gains(cp, cs, i, e, ts, first, work):
-    """Gains (kp, ki, kd) of loop ``i``: Table 4, or the fuzzy self-tuning schedule of
-    Zhao, Tomizuka & Isaka (1993) from the normalised error and its rate (paper III.D.2):
-    Kp = Kp_min + (Kp_max - Kp_min) Kp', Kd likewise, Ki = Kp^2 / (alpha Kd) (eq. 35)."""
+    """Gains (kp, ki, kd) of loop ``i``: Table 4, or the fuzzy schedule (:func:`_st_gains`).
+    The schedule is a separate, not-inlined function so the plain PID path stays small."""
+    if cp[C_USE_ST] != 0.0 and cp[S_BASE + i * S_PER + S_ON] != 0.0:
+        return _st_gains(cp, cs, i, e, ts, first, work)
     base = i * P_PER_LOOP
+    return cp[base + P_KP], cp[base + P_KI], cp[base + P_KD]
+
+
+@nb.njit(**KERNEL)
+def _st_gains(cp, cs, i, e, ts, first, work):
+    """Fuzzy self-tuning schedule of Zhao, Tomizuka & Isaka (1993) from the normalised error
+    and its rate (paper III.D.2): Kp = Kp_min + (Kp_max - Kp_min) Kp', Kd likewise,
+    Ki = Kp^2 / (alpha Kd) (eq. 35)."""
     sb = S_BASE + i * S_PER
-    if cp[C_USE_ST] == 0.0 or cp[sb + S_ON] == 0.0:
-        return cp[base + P_KP], cp[base + P_KI], cp[base + P_KD]
     de = 0.0 if first else (e - cs[CS_EPREV + i]) / ts
     en = min(max(e / cp[sb + S_ESCALE], -1.0), 1.0)
     dn = min(max(de / cp[sb + S_DESCALE], -1.0), 1.0)
-    inmf = cp[ST_IN : ST_IN + 15].reshape((5, 3))
-    gout = cp[ST_GAIN_OUT : ST_GAIN_OUT + 6].reshape((2, 3))
-    aout = cp[ST_AL_OUT : ST_AL_OUT + 12].reshape((4, 3))
-    cand = work[W_CAND:]
-    kp_rules = cp[ST_KP_RULES : ST_KP_RULES + 25].reshape((5, 5))
-    kd_rules = cp[ST_KD_RULES : ST_KD_RULES + 25].reshape((5, 5))
-    al_rules = cp[ST_AL_RULES : ST_AL_RULES + 25].reshape((5, 5))
-    kpn = infer(en, dn, inmf, inmf, kp_rules, gout, 0.0, 1.0, work[W_CLIP : W_CLIP + 2], cand)
-    kdn = infer(en, dn, inmf, inmf, kd_rules, gout, 0.0, 1.0, work[W_CLIP : W_CLIP + 2], cand)
-    alpha = infer(en, dn, inmf, inmf, al_rules, aout, 2.0, 5.0, work[W_CLIP : W_CLIP + 4], cand)
+    kpn = infer(en, dn, cp, ST_IN, 5, ST_IN, 5, ST_KP_RULES, ST_GAIN_OUT, 2, 0.0, 1.0, work,
+                W_CLIP, W_CAND)  # fmt: skip
+    kdn = infer(en, dn, cp, ST_IN, 5, ST_IN, 5, ST_KD_RULES, ST_GAIN_OUT, 2, 0.0, 1.0, work,
+                W_CLIP, W_CAND)  # fmt: skip
+    alpha = infer(en, dn, cp, ST_IN, 5, ST_IN, 5, ST_AL_RULES, ST_AL_OUT, 4, 2.0, 5.0, work,
+                  W_CLIP, W_CAND)  # fmt: skip
     kp = cp[sb + S_KPMIN] + (cp[sb + S_KPMAX] - cp[sb + S_KPMIN]) * kpn
     kd = cp[sb + S_KDMIN] + (cp[sb + S_KDMAX] - cp[sb + S_KDMIN]) * kdn
     ki = 0.0
@@ -255,118 +260,133 @@ def _loop_gains(cp, cs, i, e, ts, first, work):
     return kp, ki, kd
 
 
-@nb.njit(**JIT)
-def _afc_term(cp, cs, c, e, y, t_meas, acc, scale, work, discrete):
+@nb.njit(**KERNEL)
+def _afc_term(cp, cs, c, t_meas, acc, scale):
     """Active force control (Hewit & Burdess 1981; paper eqs. 28-30) on channel ``c``:
     Q* = WF (T' - IN alpha'), returned in the units of the channel's command (divided by
     ``scale``: m for x, y, z; l for phi, theta; 1 for psi). ``t_meas`` is the measured
     force or torque net of what the command model already accounts for (gravity), so
-    only the disturbance and unmodelled dynamics are estimated."""
+    only the disturbance and unmodelled dynamics are estimated. IN is ``cs[CS_IN + c]``:
+    fixed, learned (:func:`_learn`) or set by :func:`_fuzzy_inertia` for this sample."""
     ab = A_BASE + c * A_PER
     if cp[ab + A_ON] == 0.0:
         return 0.0
     inertia = cs[CS_IN + c]
-    if cp[C_IN_MODE] == IN_FUZZY:
-        fb = F_BASE + c * F_PER
-        en = min(abs(e) / cp[fb + F_ESCALE], 1.0)
-        yn = min(abs(y) / cp[fb + F_YSCALE], 1.0)
-        mf_e = cp[FZ_E : FZ_E + 9].reshape((3, 3))
-        mf_y = cp[FZ_Y : FZ_Y + 9].reshape((3, 3))
-        mf_o = cp[FZ_OUT : FZ_OUT + 9].reshape((3, 3))
-        rules = cp[FZ_RULES : FZ_RULES + 9].reshape((3, 3))
-        n = infer(en, yn, mf_e, mf_y, rules, mf_o, 0.0, 1.0, work[W_CLIP : W_CLIP + 3],
-                  work[W_CAND:])  # fmt: skip
-        inertia = cp[fb + F_INLO] + (cp[fb + F_INHI] - cp[fb + F_INLO]) * n
-        if discrete:
-            cs[CS_IN + c] = inertia
     return cp[ab + A_WF] * (t_meas - inertia * acc) / scale
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
+def _thrust_and_attitude(cp, uz, ux, uy, cphi, cth, spsi, cpsi, psi_ref, work):
+    """U1 = m (g + u_z) / (cos phi cos theta) and the attitude set-points of eqs. (26)-(27),
+    clipped to the attitude limit, into ``work[W_ATT:W_ATT+3]``; returns U1."""
+    m = cp[C_MASS]
+    lim = cp[C_ATT]
+    u1 = m * (cp[C_GRAV] + uz) / (cphi * cth)
+    k = m / u1
+    work[W_ATT] = min(max(k * (ux * spsi - uy * cpsi), -lim), lim)  # eq. (26)
+    work[W_ATT + 1] = min(max(k * (ux * cpsi + uy * spsi), -lim), lim)  # eq. (27)
+    work[W_ATT + 2] = min(max(psi_ref, -lim), lim)
+    return u1
+
+
+@nb.njit(**KERNEL)
+def _fuzzy_inertia(cp, cs, s, first, work):
+    """FLAFC (paper III.D.1, Table 1): IN per channel from |e| and |y| through the Mamdani
+    system, into ``cs[CS_IN:CS_IN+6]``. The error is the previous sample's (the current
+    attitude errors need this sample's set-points, which need the AFC terms): the same
+    one-sample delay as the AFC measurements, evaluated in one place."""
+    for c in range(6):
+        fb = F_BASE + c * F_PER
+        if cp[A_BASE + c * A_PER + A_ON] == 0.0:
+            continue
+        e = 0.0 if first else cs[CS_EPREV + c]
+        en = min(abs(e) / cp[fb + F_ESCALE], 1.0)
+        yn = min(abs(s[c]) / cp[fb + F_YSCALE], 1.0)
+        n = infer(en, yn, cp, FZ_E, 3, FZ_Y, 3, FZ_RULES, FZ_OUT, 3, 0.0, 1.0, work, W_CLIP,
+                  W_CAND)  # fmt: skip
+        cs[CS_IN + c] = cp[fb + F_INLO] + (cp[fb + F_INHI] - cp[fb + F_INLO]) * n
+
+
+@nb.njit(**KERNEL)
 def _scheme_eval(cp, cs, s, ref, acc, up, ts, u, rates, work, discrete):
     """The cascade of every built-in scheme: U1..U4 into ``u`` (4,), PID-state rates into
     ``rates`` (first 12 of N_CSTATE).
 
     ``s`` state (12,); ``ref`` set-points (x, y, z, psi); ``acc`` (6,) measured
-    accelerations and ``up`` (4,) the inputs of the previous sample, used by AFC (ignored by
-    plain PID). When ``discrete``, the sample's discrete states (estimated inertia,
-    previous errors) are advanced here; the caller advances the PID states with ``rates``.
+    accelerations and ``up`` (4,) the inputs of the previous sample, used by AFC. When
+    ``discrete``, the sample's discrete states (estimated inertia, previous errors) are
+    advanced here; the caller advances the PID states with ``rates``.
+
+    The six loops run in one loop (x, y, z, then the attitude set-points, then phi, theta,
+    psi) so the gain schedule and the AFC term each appear once in the compiled code.
     """
     first = cs[CS_INIT] == 0.0
     if first and discrete:
         for c in range(6):
             cs[CS_IN + c] = cp[A_BASE + c * A_PER + A_IN0]
     afc = cp[C_USE_AFC] != 0.0
-    m = cp[C_MASS]
-    lim = cp[C_ATT]
-    arm = cp[C_ARM]
-    phi = s[PHI]
-    theta = s[THETA]
-    psi = s[PSI]
-    sphi, cphi = sincos(phi)
-    sth, cth = sincos(theta)
-    spsi, cpsi = sincos(psi)
-    err = work[W_ERR : W_ERR + 6]
-    # Outer loop x, y and the altitude loop z.
-    err[0] = ref[0] - s[X]
-    err[1] = ref[1] - s[Y]
-    err[2] = ref[2] - s[Z]
-    out = np.empty(3)
-    for i in range(3):
-        kp, ki, kd = _loop_gains(cp, cs, i, err[i], ts, first, work)
-        out[i] = _pid_eval(cp, i * P_PER_LOOP, cs, i, err[i], s[i], kp, ki, kd, rates)
-    ux = out[0]
-    uy = out[1]
-    uz = out[2]
+    sphi, cphi = sincos(s[PHI])
+    sth, cth = sincos(s[THETA])
+    spsi, cpsi = sincos(s[PSI])
+    if afc and cp[C_IN_MODE] == IN_FUZZY:
+        _fuzzy_inertia(cp, cs, s, first, work)
     if afc:
-        u1p = up[0]
-        ux += _afc_term(cp, cs, 0, err[0], s[X], u1p * (cphi * sth * cpsi + sphi * spsi), acc[0],
-                        m, work, discrete)  # fmt: skip
-        uy += _afc_term(cp, cs, 1, err[1], s[Y], u1p * (cphi * sth * spsi - sphi * cpsi), acc[1],
-                        m, work, discrete)  # fmt: skip
-        uz += _afc_term(cp, cs, 2, err[2], s[Z], u1p * cphi * cth - m * cp[C_GRAV], acc[2], m,
-                        work, discrete)  # fmt: skip
-    u1 = m * (cp[C_GRAV] + uz) / (cphi * cth)
-    k = m / u1
-    att = np.empty(3)
-    att[0] = min(max(k * (ux * spsi - uy * cpsi), -lim), lim)  # eq. (26)
-    att[1] = min(max(k * (ux * cpsi + uy * spsi), -lim), lim)  # eq. (27)
-    att[2] = min(max(ref[3], -lim), lim)
-    u[0] = u1
-    for j in range(3):
-        i = 3 + j
-        err[i] = att[j] - s[i]
-        kp, ki, kd = _loop_gains(cp, cs, i, err[i], ts, first, work)
-        u[1 + j] = _pid_eval(cp, i * P_PER_LOOP, cs, i, err[i], s[i], kp, ki, kd, rates)
-    if afc:
-        u[1] += _afc_term(cp, cs, 3, err[3], phi, arm * up[1], acc[3], arm, work, discrete)
-        u[2] += _afc_term(cp, cs, 4, err[4], theta, arm * up[2], acc[4], arm, work, discrete)
-        u[3] += _afc_term(cp, cs, 5, err[5], psi, up[3], acc[5], 1.0, work, discrete)
+        # Measured forces and torques T' of the previous command, net of gravity, and the
+        # scale that turns Q* into each channel's command unit.
+        m = cp[C_MASS]
+        arm = cp[C_ARM]
+        work[W_TM] = up[0] * (cphi * sth * cpsi + sphi * spsi)
+        work[W_TM + 1] = up[0] * (cphi * sth * spsi - sphi * cpsi)
+        work[W_TM + 2] = up[0] * cphi * cth - m * cp[C_GRAV]
+        work[W_TM + 3] = arm * up[1]
+        work[W_TM + 4] = arm * up[2]
+        work[W_TM + 5] = up[3]
+        work[W_SC] = m
+        work[W_SC + 1] = m
+        work[W_SC + 2] = m
+        work[W_SC + 3] = arm
+        work[W_SC + 4] = arm
+        work[W_SC + 5] = 1.0
+    for i in range(6):
+        if i == 3:
+            u[0] = _thrust_and_attitude(cp, work[W_OUT + 2], work[W_OUT], work[W_OUT + 1], cphi,
+                                        cth, spsi, cpsi, ref[3], work)  # fmt: skip
+        e = ref[i] - s[i] if i < 3 else work[W_ATT + i - 3] - s[i]
+        work[W_ERR + i] = e
+        kp, ki, kd = _loop_gains(cp, cs, i, e, ts, first, work)
+        v = _pid_eval(cp, i * P_PER_LOOP, cs, i, e, s[i], kp, ki, kd, rates)
+        if afc:
+            v += _afc_term(cp, cs, i, work[W_TM + i], acc[i], work[W_SC + i])
+        if i < 3:
+            work[W_OUT + i] = v
+        else:
+            u[i - 2] = v
     for i in range(12, N_CSTATE):
         rates[i] = 0.0
     if discrete:
         if afc and cp[C_IN_MODE] == IN_LEARNED:
-            _learn(cp, cs, err, ts, first)
+            _learn(cp, cs, work, ts, first)
         for i in range(6):
-            cs[CS_EPREV + i] = err[i]
+            cs[CS_EPREV + i] = work[W_ERR + i]
         cs[CS_INIT] = 1.0
 
 
-@nb.njit(**JIT)
-def _learn(cp, cs, err, ts, first):
+@nb.njit(**KERNEL)
+def _learn(cp, cs, work, ts, first):
     """PD-type iterative learning of the estimated inertia, paper eq. (32) after Arimoto et
     al. (1984): IN <- IN + phi e + psi de/dt, applied on line every sample; frozen while
     |e| is inside the band (the stopping criterion), clipped to [IN_min, IN_max]."""
     for c in range(6):
         ab = A_BASE + c * A_PER
-        if cp[ab + A_ON] == 0.0 or abs(err[c]) < cp[ab + A_BAND]:
+        e = work[W_ERR + c]
+        if cp[ab + A_ON] == 0.0 or abs(e) < cp[ab + A_BAND]:
             continue
-        de = 0.0 if first else (err[c] - cs[CS_EPREV + c]) / ts
-        v = cs[CS_IN + c] + cp[ab + A_PHI] * err[c] + cp[ab + A_PSI] * de
+        de = 0.0 if first else (e - cs[CS_EPREV + c]) / ts
+        v = cs[CS_IN + c] + cp[ab + A_PHI] * e + cp[ab + A_PSI] * de
         cs[CS_IN + c] = min(max(v, cp[ab + A_INMIN]), cp[ab + A_INMAX])
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _controller_step(cp, cs, s, ref, acc, up, ts, u, rates, work):
     """One discrete control sample: outputs into ``u``, all states advanced (forward Euler
     for the PID states, Simulink's default discretisation)."""

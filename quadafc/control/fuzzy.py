@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT
+from quadafc._jit import JIT, KERNEL
 from quadafc.errors import ConfigError
 
 __all__ = ["MamdaniSystem", "mamdani"]
@@ -25,7 +25,7 @@ MAX_OUT_SETS = 5
 _MAX_CAND = 3 * MAX_OUT_SETS + 2 * MAX_OUT_SETS + 4 * 10 + 2 * MAX_OUT_SETS * MAX_OUT_SETS + 2
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def tri(x, a, b, c):
     """Triangular membership (a <= b <= c); a == b or b == c gives a right triangle."""
     if x < a or x > c:
@@ -37,82 +37,86 @@ def tri(x, a, b, c):
     return (c - x) / (c - b)
 
 
-@nb.njit(**JIT)
-def _agg(x, out_mf, clip, n):
+@nb.njit(**KERNEL)
+def _agg(x, p, o_out, n, w, o_clip):
     m = 0.0
     for k in range(n):
-        if clip[k] > 0.0:
-            v = min(clip[k], tri(x, out_mf[k, 0], out_mf[k, 1], out_mf[k, 2]))
-            m = max(m, v)
+        ck = w[o_clip + k]
+        if ck > 0.0:
+            o = o_out + 3 * k
+            m = max(m, min(ck, tri(x, p[o], p[o + 1], p[o + 2])))
     return m
 
 
-@nb.njit(**JIT)
-def _edge(mf, k, rising):
-    """Slope and intercept of a triangle edge; slope 0 and NaN intercept if degenerate."""
-    a, b, c = mf[k, 0], mf[k, 1], mf[k, 2]
+@nb.njit(**KERNEL)
+def _edge(p, o, rising):
+    """Slope and intercept of an edge of the triangle at p[o:o+3]; slope 0 if degenerate."""
+    a, b, c = p[o], p[o + 1], p[o + 2]
     if rising:
         if b > a:
             return 1.0 / (b - a), -a / (b - a)
     elif c > b:
         return -1.0 / (c - b), c / (c - b)
-    return 0.0, np.nan
+    return 0.0, 0.0
 
 
-@nb.njit(**JIT)
-def centroid(out_mf, clip, lo, hi, cand):
-    """Exact centroid over [lo, hi] of max_k min(clip_k, tri_k); (lo + hi) / 2 if empty."""
-    n = out_mf.shape[0]
-    m = 0
-    cand[m] = lo
-    m += 1
-    cand[m] = hi
-    m += 1
+@nb.njit(**KERNEL)
+def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
+    """Exact centroid over [lo, hi] of max_k min(clip_k, tri_k), (lo + hi) / 2 if empty.
+
+    Flat layout, so the compiled loop creates no array views: the n output triangles are
+    ``p[o_out : o_out + 3n]``, the clip levels ``w[o_clip : o_clip + n]``, and
+    ``w[o_cand:]`` is scratch for the candidate kinks.
+    """
+    m = o_cand
+    w[m] = lo
+    w[m + 1] = hi
+    m += 2
     for k in range(n):
-        ck = clip[k]
+        ck = w[o_clip + k]
         if ck <= 0.0:
             continue
+        ok = o_out + 3 * k
         for v in range(3):
-            cand[m] = out_mf[k, v]
+            w[m] = p[ok + v]
             m += 1
         for e in range(2):
-            s1, t1 = _edge(out_mf, k, e == 0)
+            s1, t1 = _edge(p, ok, e == 0)
             if s1 == 0.0:
                 continue
-            for j in range(n):  # edge of k against every clip level (its own included)
-                if clip[j] > 0.0:
-                    cand[m] = (clip[j] - t1) / s1
+            for j in range(n):  # against its own clip level and those of overlapping sets
+                oj = o_out + 3 * j
+                if w[o_clip + j] > 0.0 and (j == k or (p[oj] < p[ok + 2] and p[ok] < p[oj + 2])):
+                    w[m] = (w[o_clip + j] - t1) / s1
                     m += 1
-            for j in range(k + 1, n):  # edge of k against the edges of later sets
-                if clip[j] <= 0.0:
+            for j in range(k + 1, n):  # against the edges of later, overlapping sets
+                oj = o_out + 3 * j
+                if w[o_clip + j] <= 0.0 or not (p[oj] < p[ok + 2] and p[ok] < p[oj + 2]):
                     continue
                 for f in range(2):
-                    s2, t2 = _edge(out_mf, j, f == 0)
+                    s2, t2 = _edge(p, o_out + 3 * j, f == 0)
                     if s2 != 0.0 and s1 != s2:
-                        cand[m] = (t2 - t1) / (s1 - s2)
+                        w[m] = (t2 - t1) / (s1 - s2)
                         m += 1
-    # Keep the candidates inside [lo, hi], then insertion-sort them.
-    w = 0
-    for i in range(m):
-        x = cand[i]
+    # Keep the candidates inside [lo, hi], insertion-sorted.
+    end = o_cand
+    for i in range(o_cand, m):
+        x = w[i]
         if x >= lo and x <= hi:
-            cand[w] = x
-            w += 1
-    for i in range(1, w):
-        x = cand[i]
-        j = i - 1
-        while j >= 0 and cand[j] > x:
-            cand[j + 1] = cand[j]
-            j -= 1
-        cand[j + 1] = x
+            j = end - 1
+            while j >= o_cand and w[j] > x:
+                w[j + 1] = w[j]
+                j -= 1
+            w[j + 1] = x
+            end += 1
     area = 0.0
     moment = 0.0
-    x0 = cand[0]
-    y0 = _agg(x0, out_mf, clip, n)
-    for i in range(1, w):
-        x1 = cand[i]
+    x0 = w[o_cand]
+    y0 = _agg(x0, p, o_out, n, w, o_clip)
+    for i in range(o_cand + 1, end):
+        x1 = w[i]
         if x1 > x0:
-            y1 = _agg(x1, out_mf, clip, n)
+            y1 = _agg(x1, p, o_out, n, w, o_clip)
             h = x1 - x0
             area += 0.5 * h * (y0 + y1)
             moment += h * (x0 * (2.0 * y0 + y1) + x1 * (y0 + 2.0 * y1)) / 6.0
@@ -122,35 +126,42 @@ def centroid(out_mf, clip, lo, hi, cand):
     return moment / area
 
 
-@nb.njit(**JIT)
-def fire(x1, x2, mf1, mf2, rules, clip):
-    """Rule strengths: clip[k] = max over rules (i, j) -> k of min(mu1_i(x1), mu2_j(x2))."""
-    for k in range(clip.shape[0]):
-        clip[k] = 0.0
-    for i in range(mf1.shape[0]):
-        m1 = tri(x1, mf1[i, 0], mf1[i, 1], mf1[i, 2])
+@nb.njit(**KERNEL)
+def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
+    """Rule strengths into ``w[o_clip:o_clip+n_out]``: max over rules (i, j) -> k of
+    min(mu1_i(x1), mu2_j(x2)); the rule table ``p[o_rules:]`` is n1 x n2, row-major."""
+    for k in range(n_out):
+        w[o_clip + k] = 0.0
+    for i in range(n1):
+        o = o_mf1 + 3 * i
+        m1 = tri(x1, p[o], p[o + 1], p[o + 2])
         if m1 <= 0.0:
             continue
-        for j in range(mf2.shape[0]):
-            w = min(m1, tri(x2, mf2[j, 0], mf2[j, 1], mf2[j, 2]))
-            k = int(rules[i, j])
-            if w > clip[k]:
-                clip[k] = w
+        for j in range(n2):
+            o = o_mf2 + 3 * j
+            v = min(m1, tri(x2, p[o], p[o + 1], p[o + 2]))
+            k = o_clip + int(p[o_rules + i * n2 + j])
+            if v > w[k]:
+                w[k] = v
+
+
+@nb.njit(**KERNEL)
+def infer(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, o_out, n_out, lo, hi, w, o_clip, o_cand):
+    """Crisp output of a two-input Mamdani system stored flat in ``p`` (see :func:`fire`,
+    :func:`centroid`); ``w`` is scratch."""
+    fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out)
+    return centroid(p, o_out, n_out, w, o_clip, lo, hi, o_cand)
 
 
 @nb.njit(**JIT)
-def infer(x1, x2, mf1, mf2, rules, out_mf, lo, hi, clip, cand):
-    """Crisp output of a two-input Mamdani system (inputs are not clipped here)."""
-    fire(x1, x2, mf1, mf2, rules, clip)
-    return centroid(out_mf, clip, lo, hi, cand)
-
-
-@nb.njit(**JIT)
-def _infer_many(x1, x2, mf1, mf2, rules, out_mf, lo, hi, out):
-    clip = np.empty(out_mf.shape[0])
-    cand = np.empty(_MAX_CAND)
+def _infer_many(x1, x2, p, n1, n2, n_out, lo, hi, out):
+    o_mf2 = 3 * n1
+    o_rules = o_mf2 + 3 * n2
+    o_out = o_rules + n1 * n2
+    w = np.empty(MAX_OUT_SETS + _MAX_CAND)
     for i in range(x1.shape[0]):
-        out[i] = infer(x1[i], x2[i], mf1, mf2, rules, out_mf, lo, hi, clip, cand)
+        out[i] = infer(x1[i], x2[i], p, 0, n1, o_mf2, n2, o_rules, o_out, n_out, lo, hi, w, 0,
+                       MAX_OUT_SETS)  # fmt: skip
 
 
 def _mf_array(name: str, mfs: Sequence[Sequence[float]]) -> np.ndarray:
@@ -210,6 +221,7 @@ class MamdaniSystem:
         object.__setattr__(self, "output_range", (float(lo), float(hi)))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Input-1 sets (n1, 3), input-2 sets (n2, 3), rules (n1, n2), output sets (n, 3)."""
         return (
             np.array(self.input1),
             np.array(self.input2),
@@ -217,13 +229,18 @@ class MamdaniSystem:
             np.array(self.output),
         )
 
+    def flat(self) -> np.ndarray:
+        """The engine's flat layout: input-1 sets, input-2 sets, rules, output sets."""
+        mf1, mf2, rules, out = self.arrays()
+        return np.concatenate([mf1.ravel(), mf2.ravel(), rules.ravel().astype(float), out.ravel()])
+
     def __call__(self, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-        """Evaluate for arrays of inputs (same shape); returns the crisp outputs."""
+        """Evaluate for arrays of inputs (broadcast together); returns the crisp outputs."""
         a = np.ascontiguousarray(np.broadcast_to(x1, np.broadcast(x1, x2).shape), dtype=float)
         b = np.ascontiguousarray(np.broadcast_to(x2, a.shape), dtype=float)
-        mf1, mf2, rules, out_mf = self.arrays()
         out = np.empty(a.size)
-        _infer_many(a.ravel(), b.ravel(), mf1, mf2, rules, out_mf, *self.output_range, out)
+        n1, n2, n_out = len(self.input1), len(self.input2), len(self.output)
+        _infer_many(a.ravel(), b.ravel(), self.flat(), n1, n2, n_out, *self.output_range, out)
         return out.reshape(a.shape)
 
 

@@ -13,7 +13,7 @@ from typing import Any
 
 import numba as nb
 
-from quadafc._jit import JIT
+from quadafc._jit import KERNEL
 from quadafc._layout import P_AW, P_DMEAS, P_KD, P_KI, P_KP, P_N, P_PER_LOOP, P_UMAX, P_UMIN
 from quadafc.errors import ConfigError, require_choice, require_number
 
@@ -78,7 +78,7 @@ def check_derivative(value: str) -> str:
     return require_choice("pid.derivative", value, ("error", "measurement"))
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _pid_eval(cp, base, cs, i, e, y, kp, ki, kd, rates):
     """Output of loop ``i`` with gains ``kp, ki, kd`` and the rates of its two states.
 

@@ -13,7 +13,7 @@ import math
 import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT
+from quadafc._jit import JIT, KERNEL
 from quadafc._layout import (
     N_STATE,
     PHI,
@@ -50,7 +50,7 @@ from quadafc.model.params import VehicleParams
 __all__ = ["rotor_speeds", "state_derivative"]
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
     """Invert eq. (21): squared rotor speeds from U1..U4. Negative squares are clipped to 0.
 
@@ -73,13 +73,13 @@ def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
     return clipped
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _relative_rotor_speed(w2):
     """omega_r = omega_1 + omega_2 - omega_3 - omega_4 (eq. 16), rad/s."""
     return math.sqrt(w2[0]) + math.sqrt(w2[1]) - math.sqrt(w2[2]) - math.sqrt(w2[3])
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _derivative(s, u1, u2, u3, u4, omega_r, vp, d, out):
     """State derivative of eqs. (10)-(12) and (18)-(20), written into ``out`` (shape (12,)).
 

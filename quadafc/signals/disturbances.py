@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT
+from quadafc._jit import JIT, KERNEL
 from quadafc._layout import (
     CHANNELS,
     D_AMP,
@@ -196,7 +196,7 @@ def pack(components: Sequence[Disturbance]) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, N_DIST_FIELDS)
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _disturbance_at(table, n, t, out):
     """Sum of the ``n`` first components of ``table`` at time ``t`` [s] into ``out`` (6,)."""
     for i in range(6):

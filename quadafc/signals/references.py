@@ -15,7 +15,7 @@ from typing import Any, ClassVar
 import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT
+from quadafc._jit import JIT, KERNEL
 from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0
 from quadafc.errors import ConfigError, require_choice, require_number
 
@@ -162,7 +162,7 @@ def reference_from_dict(data: dict[str, Any]) -> Reference:
     return cls(**data)
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _reference_at(segs, n, t, out):
     """Reference (x, y, z, psi) at time ``t`` [s] into ``out`` (4,)."""
     j = -1

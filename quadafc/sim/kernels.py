@@ -11,7 +11,7 @@ import math
 import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT
+from quadafc._jit import JIT, KERNEL
 from quadafc._layout import (
     B_POS,
     B_RATE,
@@ -31,7 +31,7 @@ from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.references import _reference_at
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _diverged(s, bounds):
     for i in range(N_STATE):
         if not math.isfinite(s[i]):
@@ -44,7 +44,7 @@ def _diverged(s, bounds):
     return False
 
 
-@nb.njit(**JIT)
+@nb.njit(**KERNEL)
 def _rk4_step(s, u, wr, vp, dist, nd, t, t_next, dt, d, k1, k2, k3, k4, tmp):
     """One classical RK4 step of the plant with U held; ``k1`` must hold f(t, s) on entry.
 
@@ -68,25 +68,56 @@ def _rk4_step(s, u, wr, vp, dist, nd, t, t_next, dt, d, k1, k2, k3, k4, tmp):
         s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@nb.njit(**JIT)
+# One scenario's scratch space, carved out of one buffer that run_batch allocates, so the
+# time loop itself allocates nothing and runs without the Numba runtime.
+_SCRATCH = 5 * N_STATE + N_STATE + 2 * N_CSTATE + N_WORK + 4 * 4 + 6 + 6 + 4
+
+
+@nb.njit(**KERNEL)
 def _run_one(
     b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
     o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state, clip_count,
+    buf,
 ):  # fmt: skip
-    s = x0[b].copy()
-    cs = np.zeros(N_CSTATE)
-    rates = np.empty(N_CSTATE)
-    work = np.empty(N_WORK)
-    u = np.zeros(4)
-    up = np.zeros(4)
-    ref = np.empty(4)
-    d = np.empty(6)
-    w2 = np.zeros(4)
-    k1 = np.empty(N_STATE)
-    k2 = np.empty(N_STATE)
-    k3 = np.empty(N_STATE)
-    k4 = np.empty(N_STATE)
-    tmp = np.empty(N_STATE)
+    o = 0
+    s = buf[o : o + N_STATE]
+    o += N_STATE
+    k1 = buf[o : o + N_STATE]
+    o += N_STATE
+    k2 = buf[o : o + N_STATE]
+    o += N_STATE
+    k3 = buf[o : o + N_STATE]
+    o += N_STATE
+    k4 = buf[o : o + N_STATE]
+    o += N_STATE
+    tmp = buf[o : o + N_STATE]
+    o += N_STATE
+    cs = buf[o : o + N_CSTATE]
+    o += N_CSTATE
+    rates = buf[o : o + N_CSTATE]
+    o += N_CSTATE
+    work = buf[o : o + N_WORK]
+    o += N_WORK
+    u = buf[o : o + 4]
+    o += 4
+    up = buf[o : o + 4]
+    o += 4
+    ref = buf[o : o + 4]
+    o += 4
+    w2 = buf[o : o + 4]
+    o += 4
+    acc = buf[o : o + 6]
+    o += 6
+    d = buf[o : o + 6]
+    for i in range(N_STATE):
+        s[i] = x0[b, i]
+    for i in range(N_CSTATE):
+        cs[i] = 0.0
+    for i in range(4):
+        u[i] = 0.0
+        w2[i] = 0.0
+    for i in range(6):
+        acc[i] = 0.0
     vpb = vp[b]
     cpb = cp[b]
     distb = dist[b]
@@ -106,15 +137,19 @@ def _run_one(
         if k % n_sub == 0:
             if afc:  # measured acceleration at t with the previous command still applied
                 _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, tmp)
+                for i in range(6):
+                    acc[i] = tmp[6 + i]
             for i in range(4):
                 up[i] = u[i]
             _reference_at(segb, nsb, t, ref)
-            _controller_step(cpb, cs, s, ref, tmp[6:], up, ts, u, rates, work)
+            _controller_step(cpb, cs, s, ref, acc, up, ts, u, rates, work)
             clipped += _rotor_speed_squares(u[0], u[1], u[2], u[3], vpb, w2)
             wr = _relative_rotor_speed(w2)
         _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, k1)
         if k % save_every == 0:
-            _reference_at(segb, nsb, t, o_ref[b, j])
+            _reference_at(segb, nsb, t, tmp)
+            for i in range(4):
+                o_ref[b, j, i] = tmp[i]
             for i in range(N_STATE):
                 o_x[b, j, i] = s[i]
             for i in range(4):
@@ -145,10 +180,11 @@ def run_batch(
 ):  # fmt: skip
     """Simulate B scenarios of any built-in scheme; all outputs are preallocated."""
     for b in nb.prange(x0.shape[0]):
+        buf = np.empty(_SCRATCH)
         _run_one(
             b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
             o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state,
-            clip_count,
+            clip_count, buf,
         )  # fmt: skip
 
 
@@ -202,12 +238,12 @@ def ivp_rhs(t, y, vp, cp, dist, nd, segs, nseg, out, u):
     w2 = np.empty(4)
     rates = np.empty(N_CSTATE)
     work = np.empty(N_WORK)
-    zeros = np.zeros(6)
     s = y[:N_STATE]
     cs = np.zeros(N_CSTATE)
     for i in range(12):
         cs[i] = y[N_STATE + i]
     _reference_at(segs, nseg, t, ref)
+    zeros = np.zeros(6)
     _scheme_eval(cp, cs, s, ref, zeros, zeros[:4], 1.0, u, rates, work, False)
     _rotor_speed_squares(u[0], u[1], u[2], u[3], vp, w2)
     wr = _relative_rotor_speed(w2)
