@@ -77,7 +77,7 @@ from quadafc._layout import (
 )
 from quadafc._math import sincos
 from quadafc.control.base import Observation
-from quadafc.control.fuzzy import _MAX_CAND, infer
+from quadafc.control.fuzzy import _MAX_CAND, centroid, fire_memberships, infer, memberships
 from quadafc.control.pid import PIDGains, _pid_eval, check_derivative, check_filter, pack_loop
 from quadafc.errors import ConfigError, require_number
 from quadafc.model.params import VehicleParams
@@ -222,8 +222,9 @@ W_ATT = 6  # phi_d, theta_d, psi_d
 W_OUT = 9  # U_x, U_y, u_z
 W_TM = 12  # measured forces / torques T' per channel (AFC)
 W_SC = 18  # command-unit scale per channel (AFC)
-W_CLIP = 24  # fuzzy rule strengths (<= 5 output sets)
-W_CAND = 29  # fuzzy centroid candidates
+W_MU = 24  # fuzzy input memberships (2 x 5)
+W_CLIP = 34  # fuzzy rule strengths (<= 5 output sets)
+W_CAND = 39  # fuzzy centroid candidates
 N_WORK = W_CAND + _MAX_CAND
 
 
@@ -246,12 +247,15 @@ def _st_gains(cp, cs, i, e, ts, first, work):
     de = 0.0 if first else (e - cs[CS_EPREV + i]) / ts
     en = min(max(e / cp[sb + S_ESCALE], -1.0), 1.0)
     dn = min(max(de / cp[sb + S_DESCALE], -1.0), 1.0)
-    kpn = infer(en, dn, cp, ST_IN, 5, ST_IN, 5, ST_KP_RULES, ST_GAIN_OUT, 2, 0.0, 1.0, work,
-                W_CLIP, W_CAND)  # fmt: skip
-    kdn = infer(en, dn, cp, ST_IN, 5, ST_IN, 5, ST_KD_RULES, ST_GAIN_OUT, 2, 0.0, 1.0, work,
-                W_CLIP, W_CAND)  # fmt: skip
-    alpha = infer(en, dn, cp, ST_IN, 5, ST_IN, 5, ST_AL_RULES, ST_AL_OUT, 4, 2.0, 5.0, work,
-                  W_CLIP, W_CAND)  # fmt: skip
+    # One fuzzification of (e, de/dt), three rule tables, three exact centroids.
+    memberships(en, cp, ST_IN, 5, work, W_MU)
+    memberships(dn, cp, ST_IN, 5, work, W_MU + 5)
+    fire_memberships(work, W_MU, 5, W_MU + 5, 5, cp, ST_KP_RULES, W_CLIP, 2)
+    kpn = centroid(cp, ST_GAIN_OUT, 2, work, W_CLIP, 0.0, 1.0, W_CAND)
+    fire_memberships(work, W_MU, 5, W_MU + 5, 5, cp, ST_KD_RULES, W_CLIP, 2)
+    kdn = centroid(cp, ST_GAIN_OUT, 2, work, W_CLIP, 0.0, 1.0, W_CAND)
+    fire_memberships(work, W_MU, 5, W_MU + 5, 5, cp, ST_AL_RULES, W_CLIP, 4)
+    alpha = centroid(cp, ST_AL_OUT, 4, work, W_CLIP, 2.0, 5.0, W_CAND)
     kp = cp[sb + S_KPMIN] + (cp[sb + S_KPMAX] - cp[sb + S_KPMIN]) * kpn
     kd = cp[sb + S_KDMIN] + (cp[sb + S_KDMAX] - cp[sb + S_KDMIN]) * kdn
     ki = 0.0

@@ -146,6 +146,30 @@ def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
 
 
 @nb.njit(**KERNEL)
+def memberships(x, p, o_mf, n, w, o_mu):
+    """mu_i(x) of the n triangles ``p[o_mf:]`` into ``w[o_mu:o_mu+n]``."""
+    for i in range(n):
+        o = o_mf + 3 * i
+        w[o_mu + i] = tri(x, p[o], p[o + 1], p[o + 2])
+
+
+@nb.njit(**KERNEL)
+def fire_memberships(w, o_mu1, n1, o_mu2, n2, p, o_rules, o_clip, n_out):
+    """Rule strengths from precomputed memberships (several rule tables, one fuzzification)."""
+    for k in range(n_out):
+        w[o_clip + k] = 0.0
+    for i in range(n1):
+        m1 = w[o_mu1 + i]
+        if m1 <= 0.0:
+            continue
+        for j in range(n2):
+            v = min(m1, w[o_mu2 + j])
+            k = o_clip + int(p[o_rules + i * n2 + j])
+            if v > w[k]:
+                w[k] = v
+
+
+@nb.njit(**KERNEL)
 def infer(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, o_out, n_out, lo, hi, w, o_clip, o_cand):
     """Crisp output of a two-input Mamdani system stored flat in ``p`` (see :func:`fire`,
     :func:`centroid`); ``w`` is scratch."""
