@@ -21,16 +21,16 @@ demo: $(STAMP)
 	$(BIN)/quadafc run --disturbance pulse --out results/pid-pulse
 
 test: $(STAMP)
-	$(BIN)/ruff check quadafc tests benchmarks
-	$(BIN)/ruff format --check quadafc tests benchmarks
+	$(BIN)/ruff check quadafc tests benchmarks docs/scripts
+	$(BIN)/ruff format --check quadafc tests benchmarks docs/scripts
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks
 
 format: $(STAMP)
-	$(BIN)/ruff format quadafc tests benchmarks
-	$(BIN)/ruff check --fix quadafc tests benchmarks
+	$(BIN)/ruff format quadafc tests benchmarks docs/scripts
+	$(BIN)/ruff check --fix quadafc tests benchmarks docs/scripts
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_engine.py

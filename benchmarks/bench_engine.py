@@ -44,6 +44,31 @@ def cold_import_seconds() -> float:
     return float(out.stdout.strip())
 
 
+def _skfuzzy_seconds(system, x1, x2) -> float:
+    """Seconds per evaluation of the same system with scikit-fuzzy (test dependency)."""
+    import numpy as np
+
+    try:
+        import skfuzzy as fuzz
+    except ImportError:  # pragma: no cover - skfuzzy is a test extra
+        return float("nan")
+    lo, hi = system.output_range
+    u = np.linspace(lo, hi, 10_001)
+    out_mf = [fuzz.trimf(u, list(m)) for m in system.output]
+
+    def run():
+        for a, b in zip(x1, x2, strict=True):
+            mu1 = [fuzz.trimf(np.array([a]), list(m))[0] for m in system.input1]
+            mu2 = [fuzz.trimf(np.array([b]), list(m))[0] for m in system.input2]
+            agg = np.zeros_like(u)
+            for i, row in enumerate(system.rules):
+                for j, k in enumerate(row):
+                    agg = np.fmax(agg, np.fmin(min(mu1[i], mu2[j]), out_mf[k]))
+            fuzz.defuzz(u, agg, "centroid")
+
+    return best_of(run, 2) / len(x1)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repetitions, B = 200")
@@ -71,6 +96,27 @@ def main() -> None:
     ti = best_of(lambda: simulate(scn, engine="ivp"), 3)
     rows.append(("solve_ivp RK45 rtol 1e-3, B=1", DURATION, ti))
 
+    # Every scheme at B = 1 (saved at 10 Hz), as a ratio to PID measured in this run.
+    from quadafc.control import SCHEMES
+
+    scheme_rows = []
+    for name in SCHEMES:
+        sc = scn.replace(scheme=name)
+        simulate(sc)
+        scheme_rows.append((name, best_of(lambda sc=sc: simulate(sc, save_every=100), reps)))
+
+    # The fuzzy engine per evaluation against scikit-fuzzy (10,001-point universe).
+    import numpy as np
+
+    from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
+
+    system = FuzzyInertiaConfig().system
+    rng = np.random.default_rng(0)
+    x1, x2 = rng.uniform(0, 1, 20_000), rng.uniform(0, 1, 20_000)
+    system(x1[:10], x2[:10])
+    t_ours = best_of(lambda: system(x1, x2), 5) / x1.size
+    t_sk = _skfuzzy_seconds(system, x1[:50], x2[:50])
+
     print(f"# quadafc engine benchmark, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {numba.get_num_threads()} Numba threads, "
           f"numba {numba.__version__}")  # fmt: skip
@@ -80,6 +126,13 @@ def main() -> None:
         print(f"{name:<46} {wall:>9.4f} {rate:>13,.0f} {rate / base:>11,.0f}")
     print(f"20 s PID run at 1 kHz, B=1: {t1 * 1e3:.2f} ms (target <= 5 ms)")
     print(f"B={big}: {DURATION * big / tb:,.0f} vehicle-s per wall-s (target >= 8,000 at B=1000)")
+    pid_t = scheme_rows[0][1]
+    print(f"{'scheme, B=1, 20 s, saved at 10 Hz':<46} {'wall ms':>9} {'x PID':>8}")
+    for name, t in scheme_rows:
+        print(f"{name:<46} {t * 1e3:>9.2f} {t / pid_t:>8.2f}")
+    print(f"Mamdani inference + exact centroid (FLAFC system): {t_ours * 1e9:,.0f} ns per "
+          f"evaluation; scikit-fuzzy centroid on 10,001 points: {t_sk * 1e6:,.0f} us "
+          f"({t_sk / t_ours:,.0f}x)")  # fmt: skip
     print(f"first simulate() in a fresh process (cache warm): {cold_import_seconds():.2f} s")
 
 

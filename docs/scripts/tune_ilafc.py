@@ -30,13 +30,13 @@ def main() -> None:
             disturbances=dist,
             learning=LearningConfig(phi=p, psi=q),
             name=f"phi={p:g},psi={q:g}",
-        )  # fmt: skip
+        )
         for p, q in grid
     ]
     r = simulate(scenarios, save_every=10)
     late = r.t >= 3.0
     costs = []
-    for b, (p, q) in enumerate(grid):
+    for b in range(len(grid)):
         if r.outcomes[b] != "completed":
             costs.append(np.inf)
             continue
