@@ -149,3 +149,36 @@ def test_python_and_compiled_engines_agree_for_every_scheme(scheme):
     p = simulate(scn, controller=SchemeController(scn))
     np.testing.assert_allclose(c.state, p.state, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(c.inertia, p.inertia, rtol=1e-9, atol=1e-12)
+
+
+def test_trial_to_trial_learning_reports_each_trial():
+    """The classical mode: IN(t) learned across repeated trials, error norm per trial.
+    (The paper's law has no convergence guarantee for a parameter; docs/paper-notes.md
+    shows it drifting or diverging on the paper's scenario, so no convergence is asserted.)"""
+    from quadafc.control.learning import learn_over_trials
+
+    scn = Scenario(disturbances=paper_disturbance("sine"), duration=5.0,
+                   afc=AFCConfig(inertia_factor=1.5))  # fmt: skip
+    res = learn_over_trials(scn, trials=3, phi=-0.1, psi=0.0)
+    assert res.error_rms.shape == (3, 6) and res.outcomes == ["completed"] * 3
+    assert not np.array_equal(res.inertia[0], res.inertia[-1])  # it learned
+    lo, hi = scn.learning.bounds
+    assert np.all(res.inertia[:, :, 2] >= lo * 0.65 - 1e-12)
+    assert np.all(res.inertia[:, :, 2] <= hi * 0.65 + 1e-12)
+    # Trial 0 is plain PID-AFC with the crude inertia.
+    ref = simulate(scn.replace(scheme="pid-afc"))
+    np.testing.assert_allclose(res.inertia[0, :, 2], 1.5 * 0.65)
+    assert res.error_rms[0, 2] == pytest.approx(
+        np.sqrt(np.mean((ref.reference[0, :, 2] - ref.state[0, :, 2]) ** 2)), rel=1e-3
+    )
+
+
+def test_trial_learning_stops_at_a_diverged_trial():
+    from quadafc.control.learning import learn_over_trials
+
+    scn = Scenario(disturbances=paper_disturbance("sine"), duration=5.0,
+                   afc=AFCConfig(inertia_factor=1.5))  # fmt: skip
+    res = learn_over_trials(scn, trials=5, phi=-3.0, psi=0.0)
+    assert res.outcomes[-1] == "diverged" and len(res.outcomes) < 5
+    assert res.error_rms.shape[0] == len(res.outcomes)
+    assert np.all(np.isfinite(res.error_rms))

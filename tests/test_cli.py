@@ -134,3 +134,14 @@ def test_help_is_complete(capsys):
         assert flag in text
     assert main(["schemes"]) == 0
     assert "pid" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("scheme", ["pid-afc", "pid-ilafc", "pid-flafc", "st-fpid", "st-fpid-afc"])
+def test_every_scheme_runs_from_the_cli(tmp_path, scheme):
+    out = tmp_path / scheme
+    argv = ["run", "--scheme", scheme, "--disturbance", "sine", "--duration", "2"]
+    assert main([*argv, "--out", str(out), "--no-plot"]) == 0
+    df = pd.read_csv(out / "timeseries.csv")
+    assert np.isfinite(df.to_numpy()).all()
+    if scheme != "st-fpid":
+        assert "IN_z" in df.columns

@@ -76,3 +76,30 @@ def test_partial_file_overrides_and_runs(tmp_path):
     assert s.initial_state[2] == 0.5
     r = simulate(s)
     assert r.t[-1] == pytest.approx(2.0) and r.state[0, 0, 2] == 0.5
+
+
+def test_afc_example_file_loads_with_the_defaults():
+    from quadafc import AFCConfig, FuzzyInertiaConfig, LearningConfig, SelfTuningConfig
+
+    s = Scenario.from_toml(EXAMPLE.parent / "afc.toml")
+    assert s.scheme == "pid-ilafc"
+    assert s.afc == AFCConfig() and s.learning == LearningConfig()
+    assert s.fuzzy_inertia == FuzzyInertiaConfig() and s.self_tuning == SelfTuningConfig()
+
+
+@pytest.mark.parametrize(
+    "text,field",
+    [
+        ("[afc]\nchannels = ['w']\n", "afc.channels"),
+        ("[afc]\ninertia_factor = 0\n", "afc.inertia_factor"),
+        ("[learning]\nbounds = [2.0, 1.0]\n", "learning.bounds"),
+        ("[learning]\nrate = 1\n", "learning.rate"),
+        ("[fuzzy_inertia]\nrules = [[0, 1], [1, 0]]\n", "fuzzy.rules"),
+        ("[self_tuning]\nkp_rules = [[0, 1]]\n", "self_tuning.kp_rules"),
+        ("[self_tuning]\nintegral = 'none'\n", "self_tuning.integral"),
+    ],
+)
+def test_bad_afc_family_keys_name_the_field(tmp_path, text, field):
+    with pytest.raises(ConfigError) as e:
+        _load(tmp_path, text)
+    assert e.value.field == field, str(e.value)
