@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 
-.PHONY: demo test lint format bench clean
+.PHONY: demo test lint format bench clean clean-cache
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -37,3 +37,8 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(VENV) results build *.egg-info
+
+# Numba's on-disk cache is keyed by each function's own file: after editing a module that
+# kernels take constants from (quadafc/_layout.py), clear it.
+clean-cache:
+	find quadafc -name '*.nbi' -delete -o -name '*.nbc' -delete

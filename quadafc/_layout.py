@@ -58,23 +58,24 @@ A_PER = 8
 F_BASE = A_BASE + 6 * A_PER
 F_ESCALE, F_YSCALE, F_INLO, F_INHI = range(4)
 F_PER = 4
-# FLAFC Mamdani system on normalised [0, 1] universes: 3 sets for e, y and IN, 3 x 3 rules.
+# FLAFC Mamdani system on normalised [0, 1] universes: 3 sets (4 numbers each, triangles
+# as trapezoids) for e, y and IN, 3 x 3 rules.
 FZ_BASE = F_BASE + 6 * F_PER
-FZ_E, FZ_Y, FZ_OUT, FZ_RULES = FZ_BASE, FZ_BASE + 9, FZ_BASE + 18, FZ_BASE + 27
+FZ_E, FZ_Y, FZ_OUT, FZ_RULES = FZ_BASE, FZ_BASE + 12, FZ_BASE + 24, FZ_BASE + 36
 # Self-tuning fuzzy PID (Zhao et al. 1993), per loop.
-S_BASE = FZ_BASE + 36
+S_BASE = FZ_BASE + 45
 S_ON, S_KPMIN, S_KPMAX, S_KDMIN, S_KDMAX, S_ESCALE, S_DESCALE, S_KIMODE = range(8)
 S_PER = 8
 # ST tables: 5 input sets on [-1, 1] (shared by e and de/dt), 5 x 5 rules for Kp', Kd'
 # (output sets S, B on [0, 1]) and alpha (sets 2, 3, 4, 5 on [2, 5]).
 ST_BASE = S_BASE + 6 * S_PER
 ST_IN = ST_BASE
-ST_KP_RULES = ST_IN + 15
+ST_KP_RULES = ST_IN + 20
 ST_KD_RULES = ST_KP_RULES + 25
 ST_AL_RULES = ST_KD_RULES + 25
-ST_GAIN_OUT = ST_AL_RULES + 25  # 2 sets x 3
-ST_AL_OUT = ST_GAIN_OUT + 6  # 4 sets x 3
-N_CPARAM = ST_AL_OUT + 12
+ST_GAIN_OUT = ST_AL_RULES + 25  # 2 sets x 4
+ST_AL_OUT = ST_GAIN_OUT + 8  # 4 sets x 4
+N_CPARAM = ST_AL_OUT + 16
 # Controller state: integrator and filter per loop, previous error per loop, estimated
 # inertia per channel, an initialised flag.
 CS_EPREV = 12

@@ -22,6 +22,13 @@ SYSTEMS = {
         ((0, 0, 0, 0, 0), (1, 1, 0, 1, 1), (3, 2, 1, 2, 3), (1, 1, 0, 1, 1), (0, 0, 0, 0, 0)),
         (2.0, 5.0),
     ),
+    "trapezoids": MamdaniSystem(
+        ((0.0, 0.0, 0.2, 0.5), (0.2, 0.5, 0.5, 0.8), (0.5, 0.8, 1.0, 1.0)),
+        ((-1.0, -1.0, -0.4, 0.1), (-0.4, 0.1, 0.3, 1.0)),
+        ((0.0, 0.1, 0.2, 0.4), (0.2, 0.4, 0.4, 0.6), (0.5, 0.6, 0.8, 0.9), (0.7, 0.95, 1.0, 1.0)),
+        ((1, -1), (2, 0), (0, 3)),
+        (0.0, 1.0),
+    ),
     "asymmetric": MamdaniSystem(
         ((0.0, 0.0, 0.7), (0.2, 0.5, 0.9), (0.4, 1.0, 1.0)),
         ((0.0, 0.3, 0.6), (0.1, 0.6, 1.0)),
@@ -32,20 +39,28 @@ SYSTEMS = {
 }
 
 
+def _mf(x: np.ndarray, m) -> np.ndarray:
+    """scikit-fuzzy membership: trimf for a triangle (stored as a, b, b, c), else trapmf."""
+    if m[1] == m[2]:
+        return fuzz.trimf(x, [m[0], m[1], m[3]])
+    return fuzz.trapmf(x, list(m))
+
+
 def _skfuzzy(system: MamdaniSystem, x1: np.ndarray, x2: np.ndarray, n: int = 10_001) -> np.ndarray:
     """Reference: scikit-fuzzy membership functions, min/max inference, centroid on a
     10,001-point universe."""
     lo, hi = system.output_range
     u = np.linspace(lo, hi, n)
-    out_mf = [fuzz.trimf(u, list(m)) for m in system.output]
-    mu1 = np.array([fuzz.trimf(x1, list(m)) for m in system.input1])  # (n1, N)
-    mu2 = np.array([fuzz.trimf(x2, list(m)) for m in system.input2])
+    out_mf = [_mf(u, m) for m in system.output]
+    mu1 = np.array([_mf(x1, m) for m in system.input1])  # (n1, N)
+    mu2 = np.array([_mf(x2, m) for m in system.input2])
     result = np.empty(x1.size)
     for s in range(x1.size):
         clip = np.zeros(len(system.output))
         for i, row in enumerate(system.rules):
             for j, k in enumerate(row):
-                clip[k] = max(clip[k], min(mu1[i, s], mu2[j, s]))
+                if k >= 0:
+                    clip[k] = max(clip[k], min(mu1[i, s], mu2[j, s]))
         agg = np.zeros_like(u)
         for k, mf in enumerate(out_mf):
             agg = np.fmax(agg, np.fmin(clip[k], mf))
@@ -58,9 +73,9 @@ def test_exact_centroid_matches_skfuzzy(name):
     system = SYSTEMS[name]
     rng = np.random.default_rng(11)
     lo1 = min(m[0] for m in system.input1)
-    hi1 = max(m[2] for m in system.input1)
+    hi1 = max(m[3] for m in system.input1)
     lo2 = min(m[0] for m in system.input2)
-    hi2 = max(m[2] for m in system.input2)
+    hi2 = max(m[3] for m in system.input2)
     n = 2000 if name == "flafc" else 300
     x1 = rng.uniform(lo1, hi1, n)
     x2 = rng.uniform(lo2, hi2, n)

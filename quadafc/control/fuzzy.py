@@ -1,9 +1,9 @@
 """Mamdani fuzzy inference with an exact centroid, compiled and vectorised over the batch.
 
-Two inputs, triangular membership functions, min for AND and implication, max for
+Two inputs, triangular or trapezoidal membership functions, min for AND and implication, max for
 aggregation, centroid defuzzification (MATLAB Fuzzy Logic Toolbox defaults, used by the
-paper). The aggregate of clipped triangles is piecewise linear, so its centroid is computed
-exactly: the kinks are the triangles' vertices, the points where an edge meets a clip level,
+paper). The aggregate of clipped trapezoids is piecewise linear, so its centroid is computed
+exactly: the kinks are the sets' vertices, the points where an edge meets a clip level,
 and the crossings of edges of different sets; between consecutive kinks the aggregate is
 linear and integrates in closed form. tests/test_fuzzy.py checks it against scikit-fuzzy.
 """
@@ -22,19 +22,20 @@ from quadafc.errors import ConfigError
 __all__ = ["MamdaniSystem", "mamdani"]
 
 MAX_OUT_SETS = 5
-_MAX_CAND = 3 * MAX_OUT_SETS + 2 * MAX_OUT_SETS + 4 * 10 + 2 * MAX_OUT_SETS * MAX_OUT_SETS + 2
+_MAX_CAND = 4 * MAX_OUT_SETS + 2 * MAX_OUT_SETS * MAX_OUT_SETS + 4 * 10 + 2
 
 
 @nb.njit(**KERNEL)
-def tri(x, a, b, c):
-    """Triangular membership (a <= b <= c); a == b or b == c gives a right triangle."""
-    if x < a or x > c:
+def trap(x, a, b, c, d):
+    """Trapezoidal membership (a <= b <= c <= d); a triangle is (a, b, b, c). An edge of
+    zero width (a == b or c == d) is a vertical side."""
+    if x < a or x > d:
         return 0.0
-    if x == b:
+    if x >= b and x <= c:
         return 1.0
     if x < b:
         return (x - a) / (b - a)
-    return (c - x) / (c - b)
+    return (d - x) / (d - c)
 
 
 @nb.njit(**KERNEL)
@@ -43,29 +44,31 @@ def _agg(x, p, o_out, n, w, o_clip):
     for k in range(n):
         ck = w[o_clip + k]
         if ck > 0.0:
-            o = o_out + 3 * k
-            m = max(m, min(ck, tri(x, p[o], p[o + 1], p[o + 2])))
+            o = o_out + 4 * k
+            m = max(m, min(ck, trap(x, p[o], p[o + 1], p[o + 2], p[o + 3])))
     return m
 
 
 @nb.njit(**KERNEL)
 def _edge(p, o, rising):
-    """Slope and intercept of an edge of the triangle at p[o:o+3]; slope 0 if degenerate."""
-    a, b, c = p[o], p[o + 1], p[o + 2]
+    """Slope and intercept of an edge of the trapezoid at p[o:o+4]; slope 0 if vertical."""
     if rising:
+        a, b = p[o], p[o + 1]
         if b > a:
             return 1.0 / (b - a), -a / (b - a)
-    elif c > b:
-        return -1.0 / (c - b), c / (c - b)
+    else:
+        c, d = p[o + 2], p[o + 3]
+        if d > c:
+            return -1.0 / (d - c), d / (d - c)
     return 0.0, 0.0
 
 
 @nb.njit(**KERNEL)
 def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
-    """Exact centroid over [lo, hi] of max_k min(clip_k, tri_k), (lo + hi) / 2 if empty.
+    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k), (lo + hi) / 2 if empty.
 
-    Flat layout, so the compiled loop creates no array views: the n output triangles are
-    ``p[o_out : o_out + 3n]``, the clip levels ``w[o_clip : o_clip + n]``, and
+    Flat layout, so the compiled loop creates no array views: the n output trapezoids are
+    ``p[o_out : o_out + 4n]``, the clip levels ``w[o_clip : o_clip + n]``, and
     ``w[o_cand:]`` is scratch for the candidate kinks.
     """
     m = o_cand
@@ -76,8 +79,8 @@ def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
         ck = w[o_clip + k]
         if ck <= 0.0:
             continue
-        ok = o_out + 3 * k
-        for v in range(3):
+        ok = o_out + 4 * k
+        for v in range(4):
             w[m] = p[ok + v]
             m += 1
         for e in range(2):
@@ -85,16 +88,16 @@ def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
             if s1 == 0.0:
                 continue
             for j in range(n):  # against its own clip level and those of overlapping sets
-                oj = o_out + 3 * j
-                if w[o_clip + j] > 0.0 and (j == k or (p[oj] < p[ok + 2] and p[ok] < p[oj + 2])):
+                oj = o_out + 4 * j
+                if w[o_clip + j] > 0.0 and (j == k or (p[oj] < p[ok + 3] and p[ok] < p[oj + 3])):
                     w[m] = (w[o_clip + j] - t1) / s1
                     m += 1
             for j in range(k + 1, n):  # against the edges of later, overlapping sets
-                oj = o_out + 3 * j
-                if w[o_clip + j] <= 0.0 or not (p[oj] < p[ok + 2] and p[ok] < p[oj + 2]):
+                oj = o_out + 4 * j
+                if w[o_clip + j] <= 0.0 or not (p[oj] < p[ok + 3] and p[ok] < p[oj + 3]):
                     continue
                 for f in range(2):
-                    s2, t2 = _edge(p, o_out + 3 * j, f == 0)
+                    s2, t2 = _edge(p, oj, f == 0)
                     if s2 != 0.0 and s1 != s2:
                         w[m] = (t2 - t1) / (s1 - s2)
                         m += 1
@@ -133,24 +136,26 @@ def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
     for k in range(n_out):
         w[o_clip + k] = 0.0
     for i in range(n1):
-        o = o_mf1 + 3 * i
-        m1 = tri(x1, p[o], p[o + 1], p[o + 2])
+        o = o_mf1 + 4 * i
+        m1 = trap(x1, p[o], p[o + 1], p[o + 2], p[o + 3])
         if m1 <= 0.0:
             continue
         for j in range(n2):
-            o = o_mf2 + 3 * j
-            v = min(m1, tri(x2, p[o], p[o + 1], p[o + 2]))
-            k = o_clip + int(p[o_rules + i * n2 + j])
-            if v > w[k]:
-                w[k] = v
+            r = int(p[o_rules + i * n2 + j])
+            if r < 0:  # no rule for this pair
+                continue
+            o = o_mf2 + 4 * j
+            v = min(m1, trap(x2, p[o], p[o + 1], p[o + 2], p[o + 3]))
+            if v > w[o_clip + r]:
+                w[o_clip + r] = v
 
 
 @nb.njit(**KERNEL)
 def memberships(x, p, o_mf, n, w, o_mu):
-    """mu_i(x) of the n triangles ``p[o_mf:]`` into ``w[o_mu:o_mu+n]``."""
+    """mu_i(x) of the n trapezoids ``p[o_mf:]`` into ``w[o_mu:o_mu+n]``."""
     for i in range(n):
-        o = o_mf + 3 * i
-        w[o_mu + i] = tri(x, p[o], p[o + 1], p[o + 2])
+        o = o_mf + 4 * i
+        w[o_mu + i] = trap(x, p[o], p[o + 1], p[o + 2], p[o + 3])
 
 
 @nb.njit(**KERNEL)
@@ -163,10 +168,12 @@ def fire_memberships(w, o_mu1, n1, o_mu2, n2, p, o_rules, o_clip, n_out):
         if m1 <= 0.0:
             continue
         for j in range(n2):
+            r = int(p[o_rules + i * n2 + j])
+            if r < 0:
+                continue
             v = min(m1, w[o_mu2 + j])
-            k = o_clip + int(p[o_rules + i * n2 + j])
-            if v > w[k]:
-                w[k] = v
+            if v > w[o_clip + r]:
+                w[o_clip + r] = v
 
 
 @nb.njit(**KERNEL)
@@ -179,8 +186,8 @@ def infer(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, o_out, n_out, lo, hi, w, o_c
 
 @nb.njit(**JIT)
 def _infer_many(x1, x2, p, n1, n2, n_out, lo, hi, out):
-    o_mf2 = 3 * n1
-    o_rules = o_mf2 + 3 * n2
+    o_mf2 = 4 * n1
+    o_rules = o_mf2 + 4 * n2
     o_out = o_rules + n1 * n2
     w = np.empty(MAX_OUT_SETS + _MAX_CAND)
     for i in range(x1.shape[0]):
@@ -188,16 +195,24 @@ def _infer_many(x1, x2, p, n1, n2, n_out, lo, hi, out):
                        MAX_OUT_SETS)  # fmt: skip
 
 
+def as_trapezoid(mf: Sequence[float]) -> tuple[float, float, float, float]:
+    """A triangle [a, b, c] as the trapezoid (a, b, b, c); a trapezoid unchanged."""
+    if len(mf) == 3:
+        return (float(mf[0]), float(mf[1]), float(mf[1]), float(mf[2]))
+    return tuple(float(v) for v in mf)  # type: ignore[return-value]
+
+
 def _mf_array(name: str, mfs: Sequence[Sequence[float]]) -> np.ndarray:
-    arr = np.asarray(mfs, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < 1:
-        raise ConfigError(name, mfs, "a list of triangles [a, b, c]")
-    if (
-        np.any(arr[:, 0] > arr[:, 1])
-        or np.any(arr[:, 1] > arr[:, 2])
-        or np.any(arr[:, 0] == arr[:, 2])
-    ):
-        raise ConfigError(name, mfs, "triangles with a <= b <= c and a < c")
+    if not isinstance(mfs, (list, tuple)) or len(mfs) < 1:
+        raise ConfigError(name, mfs, "a list of triangles [a, b, c] or trapezoids [a, b, c, d]")
+    rows = []
+    for m in mfs:
+        if not isinstance(m, (list, tuple)) or len(m) not in (3, 4):
+            raise ConfigError(name, mfs, "a list of triangles [a, b, c] or trapezoids [a, b, c, d]")
+        rows.append(as_trapezoid(m))
+    arr = np.asarray(rows, dtype=np.float64)
+    if np.any(np.diff(arr, axis=1) < 0) or np.any(arr[:, 0] == arr[:, 3]):
+        raise ConfigError(name, mfs, "sets with a <= b <= c (<= d) and a non-zero width")
     return arr
 
 
@@ -207,12 +222,13 @@ class MamdaniSystem:
 
     Parameters
     ----------
-    input1, input2 : list of [a, b, c]
-        Triangular sets of each input.
-    output : list of [a, b, c]
-        Triangular output sets (at most 5).
+    input1, input2 : list of [a, b, c] or [a, b, c, d]
+        Triangular or trapezoidal sets of each input.
+    output : list of [a, b, c] or [a, b, c, d]
+        Output sets (at most 5).
     rules : n1 x n2 nested list of int
-        ``rules[i][j]`` is the index of the output set fired by (input1 set i AND input2 set j).
+        ``rules[i][j]`` is the index of the output set fired by (input1 set i AND input2 set j),
+        or -1 for no rule.
     output_range : (lo, hi)
         Output universe for the centroid.
     """
@@ -234,18 +250,19 @@ class MamdaniSystem:
             raise ConfigError(
                 "fuzzy.rules", self.rules, f"a {m1.shape[0]} x {m2.shape[0]} table of set indices"
             )
-        if r.min() < 0 or r.max() >= mo.shape[0]:
-            raise ConfigError("fuzzy.rules", self.rules, f"indices 0..{mo.shape[0] - 1}")
+        if r.min() < -1 or r.max() >= mo.shape[0]:
+            raise ConfigError("fuzzy.rules", self.rules, f"indices 0..{mo.shape[0] - 1} or -1")
         lo, hi = self.output_range
         if not lo < hi:
             raise ConfigError("fuzzy.output_range", self.output_range, "lo < hi")
         for name, v in (("input1", m1), ("input2", m2), ("output", mo)):
-            object.__setattr__(self, name, tuple(map(tuple, v.tolist())))
+            object.__setattr__(self, name, tuple(map(tuple, v.tolist())))  # as trapezoids
         object.__setattr__(self, "rules", tuple(map(tuple, r.astype(int).tolist())))
         object.__setattr__(self, "output_range", (float(lo), float(hi)))
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Input-1 sets (n1, 3), input-2 sets (n2, 3), rules (n1, n2), output sets (n, 3)."""
+        """Input-1 sets (n1, 4), input-2 sets (n2, 4), rules (n1, n2), output sets (n, 4), with
+        triangles as trapezoids (a, b, b, c)."""
         return (
             np.array(self.input1),
             np.array(self.input2),

@@ -35,7 +35,9 @@ class FuzzyInertiaConfig:
     Parameters
     ----------
     system : MamdaniSystem
-        Three sets per variable on normalised universes; Table 1 rules by default.
+        Three sets per variable on normalised universes; Table 1 rules by default. In TOML,
+        ``rules = [[...], ...]`` replaces the rule table and ``fis = "file.fis"`` loads a
+        MATLAB Fuzzy Logic Toolbox system (:mod:`quadafc.control.fis`).
     error_scale, output_scale : float or dict channel -> float
         |e| and |y| are divided by these (m or rad) and clipped to [0, 1]. Defaults: 1 m
         (the set-point step) for x, y, z and 0.35 rad (the 20 deg attitude limit) for the
@@ -62,6 +64,10 @@ class FuzzyInertiaConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FuzzyInertiaConfig:
         data = dict(data)
+        if "fis" in data:  # a MATLAB .fis file replaces the whole system
+            from quadafc.control.fis import load_fis
+
+            data["system"] = load_fis(data.pop("fis"))
         if "rules" in data:  # a TOML rule table replaces Table 1
             rules = data.pop("rules")
             data["system"] = MamdaniSystem(SML, SML, SML, rules, (0.0, 1.0))

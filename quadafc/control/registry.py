@@ -135,11 +135,12 @@ def pack_controller(scn: Scenario) -> np.ndarray:
             if scheme.inertia == "fuzzy":
                 cp[ab + A_IN0] = cp[fb + F_INLO]  # overwritten by the first evaluation
         mf1, mf2, rules, out = fz.system.arrays()
-        cp[FZ_E : FZ_E + 9] = mf1.ravel()
-        cp[FZ_Y : FZ_Y + 9] = mf2.ravel()
-        cp[FZ_OUT : FZ_OUT + 9] = out.ravel()
+        cp[FZ_E : FZ_E + 12] = mf1.ravel()
+        cp[FZ_Y : FZ_Y + 12] = mf2.ravel()
+        cp[FZ_OUT : FZ_OUT + 12] = out.ravel()
         cp[FZ_RULES : FZ_RULES + 9] = rules.ravel()
     if scheme.self_tuning:
+        from quadafc.control.fuzzy import as_trapezoid
         from quadafc.control.selftuning import ALPHA_SETS, GAIN_SETS, INPUT_SETS
 
         st = scn.self_tuning
@@ -156,10 +157,10 @@ def pack_controller(scn: Scenario) -> np.ndarray:
             cp[sb + S_KIMODE] = 1.0 if zhao else 0.0
             if st.integral == "zhao" and not zhao:
                 cp[i * P_PER_LOOP + P_KI] = 0.0
-        cp[ST_IN : ST_IN + 15] = np.ravel(INPUT_SETS)
+        cp[ST_IN : ST_IN + 20] = np.ravel([as_trapezoid(m) for m in INPUT_SETS])
         cp[ST_KP_RULES : ST_KP_RULES + 25] = np.ravel(st.kp_rules)
         cp[ST_KD_RULES : ST_KD_RULES + 25] = np.ravel(st.kd_rules)
         cp[ST_AL_RULES : ST_AL_RULES + 25] = np.ravel(st.alpha_rules) - 2
-        cp[ST_GAIN_OUT : ST_GAIN_OUT + 6] = np.ravel(GAIN_SETS)
-        cp[ST_AL_OUT : ST_AL_OUT + 12] = np.ravel(ALPHA_SETS)
+        cp[ST_GAIN_OUT : ST_GAIN_OUT + 8] = np.ravel([as_trapezoid(m) for m in GAIN_SETS])
+        cp[ST_AL_OUT : ST_AL_OUT + 16] = np.ravel([as_trapezoid(m) for m in ALPHA_SETS])
     return cp

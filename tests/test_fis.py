@@ -1,0 +1,60 @@
+"""Loading MATLAB .fis files."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadafc import ConfigError, FuzzyInertiaConfig, Scenario
+from quadafc.control.fis import load_fis, parse_fis
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "flafc.fis"
+
+
+def test_example_fis_is_the_table1_system():
+    assert load_fis(EXAMPLE) == FuzzyInertiaConfig().system
+
+
+def test_fis_from_scenario_toml(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(f"scheme = 'pid-flafc'\n[fuzzy_inertia]\nfis = '{EXAMPLE}'\n")
+    assert Scenario.from_toml(p).fuzzy_inertia == FuzzyInertiaConfig()
+
+
+def _edit(old: str, new: str) -> str:
+    text = EXAMPLE.read_text()
+    assert old in text
+    return text.replace(old, new)
+
+
+def test_trapmf_and_dont_care():
+    old_out = "[Input2]\nName='response'\nRange=[0 1]\nNumMFs=3\nMF1='S':'trimf',[-0.5 0 0.5]"
+    new_out = "[Input2]\nName='response'\nRange=[0 1]\nNumMFs=3\nMF1='S':'trapmf',[-1 -0.5 0 0.5]"
+    system = parse_fis(_edit(old_out, new_out))
+    assert system.input2[0] == (-1.0, -0.5, 0.0, 0.5)
+    head = EXAMPLE.read_text().split("[Rules]")[0]
+    dont_care = parse_fis(head + "[Rules]\n0 1, 2 (1) : 1\n")
+    assert [row[0] for row in dont_care.rules] == [1, 1, 1]
+    assert all(v == -1 for row in dont_care.rules for v in row[1:])
+    assert np.isfinite(dont_care(np.array([0.2]), np.array([0.1]))).all()
+
+
+@pytest.mark.parametrize(
+    "old,new,needle",
+    [
+        ("Type='mamdani'", "Type='sugeno'", "fis.System.Type"),
+        ("DefuzzMethod='centroid'", "DefuzzMethod='bisector'", "fis.System.DefuzzMethod"),
+        ("AndMethod='min'", "AndMethod='prod'", "fis.System.AndMethod"),
+        ("MF1='S':'trimf',[-0.5 0 0.5]", "MF1='S':'gaussmf',[0.2 0]", "gaussmf"),
+        ("1 1, 3 (1) : 1", "1 1, 3 (0.5) : 1", "rule weight"),
+        ("1 1, 3 (1) : 1", "1 1, 3 (1) : 2", "OR connection"),
+        ("1 1, 3 (1) : 1", "-1 1, 3 (1) : 1", "NOT"),
+        ("NumInputs=2", "NumInputs=3", "2 inputs and 1 output"),
+    ],
+)
+def test_unsupported_features_are_named(old, new, needle):
+    with pytest.raises(ConfigError, match=needle) as e:
+        parse_fis(_edit(old, new))
+    assert "unsupported" in str(e.value) or needle.startswith("fis.System")
