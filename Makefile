@@ -17,8 +17,7 @@ $(STAMP): $(BIN)/python pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/quadafc run --disturbance sine --out results/pid-sine
-	$(BIN)/quadafc run --disturbance pulse --out results/pid-pulse
+	$(BIN)/quadafc study --out results
 
 test: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks docs/scripts

@@ -119,6 +119,40 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--no-plot", action="store_true", help="skip response.png")
 
+    st = sub.add_parser(
+        "study",
+        help="run the paper's whole comparative study and write tables, figures and a report",
+        description="Every scheme under the sinusoidal and the pulsating disturbance, the "
+        "body-jerk study (Tables 5, 6) and the paper's claims checked. Writes "
+        "DIR/timeseries/*.csv, characteristics.csv, table5.csv, table6.csv, claims.csv, "
+        "figures/*.png, report.md and report.html.",
+    )
+    st.add_argument(
+        "--out",
+        type=Path,
+        default=Path("results"),
+        metavar="DIR",
+        help="output folder (default results)",
+    )
+    st.add_argument("--svg", action="store_true", help="also write every figure as SVG")
+    st.add_argument(
+        "--sensitivity",
+        action="store_true",
+        help="repeat the claims over the unstated choices and write sensitivity.csv",
+    )
+    st.add_argument(
+        "--frequency-unit",
+        choices=("Hz", "rad/s"),
+        default="Hz",
+        help="unit of the paper's '1 Hz' sine (default Hz)",
+    )
+    st.add_argument(
+        "--reference",
+        choices=("step", "min_jerk"),
+        default="step",
+        help="raw set-point steps (the paper, default) or a 5 s minimum-jerk move",
+    )
+
     sub.add_parser("schemes", help="list the control schemes", description="List the schemes.")
     return p
 
@@ -175,14 +209,14 @@ def metrics_table(metrics: dict) -> str:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from quadafc.io import atomic_write, write_json
+    from quadafc.io import write_csv, write_json
     from quadafc.sim.engine import simulate
 
     scn = _scenario(args)
     result = simulate(scn, engine=args.engine)
     out: Path = args.out
     df = result.to_dataframe(0)
-    atomic_write(out / "timeseries.csv", lambda p: df.to_csv(p, index=False, float_format="%.10g"))
+    write_csv(out / "timeseries.csv", df)
     metrics = result.metrics(0)
     metrics["settings"] = {
         "dt": scn.dt,
@@ -211,6 +245,37 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_study(args: argparse.Namespace) -> int:
+    import time
+
+    from quadafc.study.paper import StudyConfig, run_sensitivity, run_study
+    from quadafc.study.report import write_study
+
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+
+    cfg = StudyConfig(frequency_unit=args.frequency_unit, reference=args.reference)
+    res = run_study(cfg, progress=say)
+    sens = run_sensitivity(progress=say) if args.sensitivity else None
+    write_study(res, args.out, svg=args.svg, sensitivity=sens, progress=say)
+    print()
+    for _, c in res.claims.iterrows():
+        print(f"{c.verdict:>15}  {c.claim}: {c.ours}")
+    print()
+    t5 = res.tables["table5"]
+    print("Table 5 (sine on z), RMS body jerk x, y, z  [ours | paper]")
+    for case in t5.case.unique():
+        rows = t5[t5.case == case]
+        ours = ", ".join(f"{v:.2f}" for v in rows.rms_jerk)
+        paper = ", ".join(f"{v:.2f}" for v in rows.paper_rms_jerk)
+        print(f"  {case:<28} {ours:<28} | {paper}")
+    print(f"wrote {args.out / 'report.md'} and {args.out / 'report.html'} "
+          f"in {time.perf_counter() - t0:.1f} s")  # fmt: skip
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadafc`` command."""
     from quadafc.errors import ConfigError
@@ -220,6 +285,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.command == "run":
             return cmd_run(args)
+        if args.command == "study":
+            return cmd_study(args)
         if args.command == "schemes":
             from quadafc.control.registry import describe_schemes
 
