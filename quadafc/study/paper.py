@@ -258,10 +258,9 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
     rows.append(
         {
             "claim": "ILAFC performs better than FLAFC",
-            "measure": "sum of x, y, z RMS error (whole run | after 5 s), ILAFC vs FLAFC",
+            "measure": "sum of x, y, z RMS error (whole run; after 5 s), ILAFC vs FLAFC",
             "ours": "; ".join(
-                f"{d}: {whole[d][0]:.4f} vs {whole[d][1]:.4f} | {late[d][0]:.4f} vs "
-                f"{late[d][1]:.4f}"
+                f"{d}: {whole[d][0]:.4f} vs {whole[d][1]:.4f}; {late[d][0]:.4f} vs {late[d][1]:.4f}"
                 for d in DISTURBANCES
             ),
             "verdict": _verdict(ok, ok),
@@ -281,16 +280,20 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
             ),
         }
     )
-    imps = {}
+    imps, lates = {}, {}
     for key, dist in (("table5", "sine"), ("table6", "pulse")):
-        t = tables[key]
-        imps[dist] = t[t.case == CASES[2]].set_index("motion").improvement_pct
+        t = tables[key][tables[key].case == CASES[2]].set_index("motion")
+        imps[dist] = t.improvement_pct
+        lates[dist] = t.improvement_after_5s_pct
     zi = [imps[d]["z"] for d in DISTURBANCES]
     rows.append(
         {
             "claim": "ILAFC improves RMS body jerk in z by at least 17 %",
             "measure": "z jerk improvement over PID with disturbance (paper: 17 %, 23 %)",
-            "ours": ", ".join(f"{d}: {imps[d]['z']:.1f} %" for d in DISTURBANCES),
+            "ours": ", ".join(
+                f"{d}: {imps[d]['z']:.1f} % (after 5 s: {lates[d]['z']:.1f} %)"
+                for d in DISTURBANCES
+            ),
             "verdict": _verdict([v >= 17 for v in zi], [v > 0 for v in zi]),
         }
     )
@@ -300,7 +303,9 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
             "claim": "ILAFC improves RMS body jerk in x and y by about 60 %",
             "measure": "x, y jerk improvement over PID with disturbance (paper 59-65 %)",
             "ours": ", ".join(
-                f"{d} {a}: {imps[d][a]:.1f} %" for d in DISTURBANCES for a in ("x", "y")
+                f"{d} {a}: {imps[d][a]:.1f} % (after 5 s: {lates[d][a]:.1f} %)"
+                for d in DISTURBANCES
+                for a in ("x", "y")
             ),
             "verdict": _verdict([v >= 50 for v in xy], [v > 0 for v in xy]),
         }
@@ -353,4 +358,8 @@ def run_sensitivity(progress: Callable[[str], None] | None = None) -> pd.DataFra
         for _, c in res.claims.iterrows():
             row[c.claim] = c.verdict
         rows.append(row)
-    return pd.DataFrame(rows)
+    df = pd.DataFrame(rows)
+    summary = {"variant": "holds under every variant"}
+    for col in df.columns[1:]:
+        summary[col] = "yes" if (df[col] == "reproduced").all() else "no"
+    return pd.concat([df, pd.DataFrame([summary])], ignore_index=True)
