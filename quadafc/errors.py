@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-__all__ = ["ConfigError", "SimulationDiverged"]
+__all__ = ["ConfigError", "SimulationDiverged", "from_kind_table"]
 
 
 class ConfigError(ValueError):
@@ -64,3 +64,18 @@ def require_choice(field: str, value: Any, choices: tuple[str, ...] | list[str])
     if not isinstance(value, str) or value not in choices:
         raise ConfigError(field, value, "one of " + ", ".join(repr(c) for c in choices))
     return value
+
+
+def from_kind_table(data: Any, field: str, kinds: dict[str, type], default: str | None = None):
+    """Split a TOML table with a ``kind`` key into (class, remaining keys), refusing keys the
+    chosen class does not have."""
+    if not isinstance(data, dict):
+        raise ConfigError(field, data, "a table with a 'kind' key")
+    data = dict(data)
+    kind = require_choice(f"{field}.kind", data.pop("kind", default), tuple(kinds))
+    cls = kinds[kind]
+    allowed = [k for k in cls.__dataclass_fields__ if k != "kind"]
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"{field}.{key}", data[key], f"a {kind} key: " + ", ".join(allowed))
+    return cls, data

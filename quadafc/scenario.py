@@ -15,6 +15,7 @@ from typing import Any
 
 from quadafc._layout import STATE_NAMES
 from quadafc.analysis.metrics import MetricsConfig
+from quadafc.control._config import from_table
 from quadafc.control.afc import AFCConfig
 from quadafc.control.cascade import CascadePIDConfig
 from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
@@ -213,7 +214,7 @@ class Scenario:
         if "initial_state" in data:
             kw["initial_state"] = _initial_state(data["initial_state"])
         if "divergence" in data:
-            kw["divergence"] = _table(DivergenceCriteria, data["divergence"], "divergence")
+            kw["divergence"] = from_table(DivergenceCriteria, data["divergence"], "divergence")
         if "metrics" in data:
             kw["metrics"] = MetricsConfig.from_dict(data["metrics"])
         return cls(**kw)
@@ -230,13 +231,3 @@ def _initial_state(value: Any) -> tuple[float, ...]:
             raise ConfigError(f"initial_state.{k}", v, "a state name: " + ", ".join(STATE_NAMES))
         x0[STATE_NAMES.index(k)] = v
     return tuple(x0)
-
-
-def _table(cls: type, value: Any, prefix: str) -> Any:
-    if not isinstance(value, dict):
-        raise ConfigError(prefix, value, "a table")
-    names = [f.name for f in dataclasses.fields(cls)]
-    for k in value:
-        if k not in names:
-            raise ConfigError(f"{prefix}.{k}", value[k], "one of " + ", ".join(names))
-    return cls(**value)

@@ -33,7 +33,7 @@ from quadafc._layout import (
     KIND_STEP,
     N_DIST_FIELDS,
 )
-from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
 
 __all__ = ["Disturbance", "Pulse", "Sine", "Step", "disturbance_from_dict", "evaluate"]
 
@@ -170,15 +170,7 @@ def _set(obj: object, name: str, value: Any) -> None:
 
 def disturbance_from_dict(data: dict[str, Any], field: str = "disturbance") -> Disturbance:
     """Build one component from a TOML table with a ``kind`` key."""
-    if not isinstance(data, dict):
-        raise ConfigError(field, data, "a table with a 'kind' key")
-    data = dict(data)
-    kind = require_choice(f"{field}.kind", data.pop("kind", None), tuple(_KINDS))
-    cls = _KINDS[kind]
-    allowed = [k for k in cls.__dataclass_fields__ if k != "kind"]
-    for key in data:
-        if key not in allowed:
-            raise ConfigError(f"{field}.{key}", data[key], f"a {kind} key: " + ", ".join(allowed))
+    cls, data = from_kind_table(data, field, _KINDS)
     if "channels" in data and isinstance(data["channels"], list):
         data["channels"] = tuple(data["channels"])
     return cls(**data)

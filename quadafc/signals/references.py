@@ -17,7 +17,7 @@ import numpy as np
 
 from quadafc._jit import JIT, KERNEL
 from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0
-from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
 
 __all__ = [
     "MinimumJerk",
@@ -148,15 +148,7 @@ def _seg(t0: float, dur: float, p0: Sequence[float], p1: Sequence[float]) -> lis
 
 def reference_from_dict(data: dict[str, Any]) -> Reference:
     """Build a reference from a TOML ``[reference]`` table with a ``kind`` key."""
-    if not isinstance(data, dict):
-        raise ConfigError("reference", data, "a table with a 'kind' key")
-    data = dict(data)
-    kind = require_choice("reference.kind", data.pop("kind", "step"), tuple(_KINDS))
-    cls = _KINDS[kind]
-    allowed = [k for k in cls.__dataclass_fields__ if k != "kind"]
-    for key in data:
-        if key not in allowed:
-            raise ConfigError(f"reference.{key}", data[key], f"a {kind} key: " + ", ".join(allowed))
+    cls, data = from_kind_table(data, "reference", _KINDS, default="step")
     if "points" in data and isinstance(data["points"], list):
         data["points"] = tuple(tuple(p) if isinstance(p, list) else p for p in data["points"])
     return cls(**data)

@@ -176,6 +176,17 @@ def _finish(packed, scenarios, t, out, n_valid, status, t_fail, bad, clipped, en
     return SimulationResult(t, out, n_valid, outcomes, divs, scenarios, engine, clipped)
 
 
+def _outcome_arrays(b: int) -> tuple[np.ndarray, ...]:
+    """Per-run status, valid-sample count, failure time, failing state, clipped rotors."""
+    return (
+        np.zeros(b, dtype=np.int64),
+        np.zeros(b, dtype=np.int64),
+        np.zeros(b),
+        np.zeros((b, N_STATE)),
+        np.zeros(b, dtype=np.int64),
+    )
+
+
 def _time_grid(packed: _Packed, save_every: int) -> np.ndarray:
     n = packed.n_steps // save_every + 1
     return np.arange(n, dtype=np.float64) * (save_every * packed.dt)
@@ -185,11 +196,7 @@ def _run_compiled(packed: _Packed, scenarios: list[Scenario], save_every: int) -
     t = _time_grid(packed, save_every)
     b = len(scenarios)
     out = _outputs(b, t.size)
-    status = np.zeros(b, dtype=np.int64)
-    n_valid = np.zeros(b, dtype=np.int64)
-    t_fail = np.zeros(b)
-    bad = np.zeros((b, N_STATE))
-    clipped = np.zeros(b, dtype=np.int64)
+    status, n_valid, t_fail, bad, clipped = _outcome_arrays(b)
     kernels.run_batch(
         packed.x0, packed.vp, packed.cp, packed.dist, packed.nd, packed.segs, packed.nseg,
         packed.bounds, packed.dt, packed.n_steps, packed.n_sub, save_every,
@@ -211,11 +218,7 @@ def _run_python(
     u = np.zeros((b, 4))
     cstate = controller.init(b)
     active = np.ones(b, dtype=np.bool_)
-    status = np.zeros(b, dtype=np.int64)
-    n_valid = np.zeros(b, dtype=np.int64)
-    t_fail = np.zeros(b)
-    bad = np.zeros((b, N_STATE))
-    clipped = np.zeros(b, dtype=np.int64)
+    status, n_valid, t_fail, bad, clipped = _outcome_arrays(b)
     d = np.empty((b, 6))
     ref = np.empty((b, 4))
     acc = np.empty((b, 6))
@@ -278,11 +281,7 @@ def _run_ivp(packed: _Packed, scenarios: list[Scenario], save_every: int) -> Sim
     t_grid = _time_grid(packed, save_every)
     b = len(scenarios)
     out = _outputs(b, t_grid.size)
-    status = np.zeros(b, dtype=np.int64)
-    n_valid = np.zeros(b, dtype=np.int64)
-    t_fail = np.zeros(b)
-    bad = np.zeros((b, N_STATE))
-    clipped = np.zeros(b, dtype=np.int64)
+    status, n_valid, t_fail, bad, clipped = _outcome_arrays(b)
     for i in range(b):
         args = (
             packed.vp[i],
