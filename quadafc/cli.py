@@ -153,6 +153,43 @@ def build_parser() -> argparse.ArgumentParser:
         help="raw set-point steps (the paper, default) or a 5 s minimum-jerk move",
     )
 
+    sw = sub.add_parser(
+        "sweep",
+        help="Monte Carlo sweep over perturbed scenarios (docs/sweeps.md)",
+        description="Run every sample of SPEC.toml under every scheme, streaming one Parquet "
+        "part per chunk to DIR/parts with DIR/manifest.json. In process by default; "
+        "--workers N starts a Dask LocalCluster, --scheduler joins an existing cluster. "
+        "The same spec gives the same table whichever way it runs.",
+    )
+    sw.add_argument("spec", type=Path, metavar="SPEC.toml")
+    sw.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="output folder (default results/sweep-NAME)",
+    )
+    sw.add_argument(
+        "--resume",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="finish an interrupted sweep in DIR (same spec only)",
+    )
+    sw.add_argument("--workers", type=int, default=None, help="Dask LocalCluster of N processes")
+    sw.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="tcp://HOST:PORT",
+        help="address of a running Dask scheduler",
+    )
+    sr = sub.add_parser(
+        "sweep-report",
+        help="summary statistics and figures of a sweep folder",
+        description="Write DIR/summary.csv, DIR/summary.md and DIR/figures/.",
+    )
+    sr.add_argument("dir", type=Path, metavar="DIR")
+
     sub.add_parser("schemes", help="list the control schemes", description="List the schemes.")
     return p
 
@@ -276,6 +313,31 @@ def cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from quadafc.errors import ConfigError
+    from quadafc.sweep import load_spec, run_sweep
+
+    spec = load_spec(args.spec)
+    if args.resume is not None and args.out is not None and args.out != args.resume:
+        raise ConfigError("--out", str(args.out), "the same folder as --resume, or nothing")
+    out = args.resume or args.out or Path("results") / f"sweep-{spec.name}"
+    df = run_sweep(spec, out, resume=args.resume is not None, workers=args.workers,
+                   scheduler=args.scheduler, progress=True)  # fmt: skip
+    div = int((df.outcome == "diverged").sum())
+    print(f"{spec.name}: {len(df)} runs ({spec.samples} samples x {len(spec.schemes)} schemes), "
+          f"{div} diverged; parts in {out / 'parts'}")  # fmt: skip
+    return EXIT_OK
+
+
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from quadafc.sweep import read_sweep
+    from quadafc.sweep.report import write_sweep_report
+
+    write_sweep_report(read_sweep(args.dir), args.dir)
+    print(f"wrote {args.dir / 'summary.csv'}, {args.dir / 'summary.md'}, {args.dir / 'figures'}")
+    return EXIT_OK
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadafc`` command."""
     from quadafc.errors import ConfigError
@@ -287,6 +349,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return cmd_run(args)
         if args.command == "study":
             return cmd_study(args)
+        if args.command == "sweep":
+            return cmd_sweep(args)
+        if args.command == "sweep-report":
+            return cmd_sweep_report(args)
         if args.command == "schemes":
             from quadafc.control.registry import describe_schemes
 

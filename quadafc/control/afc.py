@@ -40,7 +40,10 @@ class AFCConfig:
         "Crude approximation" of the estimated inertia: IN = factor x the vehicle's nominal
         mass or inertia (default 1).
     inertia : dict channel -> float
-        Absolute estimated inertia per channel [kg or kg m^2], overriding the factor.
+        Absolute estimated inertia per channel [kg or kg m^2], overriding the factor. It is
+        also the controller's model of that channel for the learning bounds and the fuzzy
+        range: set it (and ``pid.model_mass``) to keep the controller's model fixed while a
+        sweep perturbs the vehicle.
     weight : float or dict channel -> float
         Weighting function WF, a gain per channel (default 1).
     """

@@ -108,7 +108,10 @@ def pack_controller(scn: Scenario) -> np.ndarray:
 
     scheme = SCHEMES[scn.scheme]
     cp = scn.pid.pack(scn.vehicle, scn.control_sample_time)
-    nominal = nominal_inertia(scn.vehicle)
+    # The controller's belief of each channel's inertia: the configured absolute IN where
+    # given (so a sweep that perturbs the vehicle keeps the controller's model fixed), else
+    # the vehicle's value. Learning bounds and the fuzzy range are relative to it.
+    nominal = {**nominal_inertia(scn.vehicle), **scn.afc.inertia}
     if scheme.afc:
         cp[C_USE_AFC] = 1.0
         cp[C_IN_MODE] = {"fixed": IN_FIXED, "learned": IN_LEARNED, "fuzzy": IN_FUZZY}[
