@@ -9,6 +9,7 @@ scales below are choices, recorded in docs/paper-notes.md.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,8 +25,9 @@ TABLE1 = ((2, 2, 1), (2, 1, 1), (1, 1, 0))
 _SCALE = {"x": 1.0, "y": 1.0, "z": 1.0, "phi": 0.35, "theta": 0.35, "psi": 0.35}
 
 
+@functools.cache
 def _default_system() -> MamdaniSystem:
-    return MamdaniSystem(SML, SML, SML, TABLE1, (0.0, 1.0))
+    return MamdaniSystem(SML, SML, SML, TABLE1, (0.0, 1.0))  # frozen, so one can be shared
 
 
 @dataclass(frozen=True)

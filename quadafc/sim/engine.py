@@ -20,7 +20,7 @@ from quadafc.signals.disturbances import pack as pack_disturbances
 from quadafc.sim import kernels
 from quadafc.sim.result import Divergence, Outcome, SimulationResult
 
-__all__ = ["simulate"]
+__all__ = ["simulate", "simulate_metrics"]
 
 Engine = Literal["compiled", "python", "ivp"]
 
@@ -192,18 +192,85 @@ def _time_grid(packed: _Packed, save_every: int) -> np.ndarray:
     return np.arange(n, dtype=np.float64) * (save_every * packed.dt)
 
 
-def _run_compiled(packed: _Packed, scenarios: list[Scenario], save_every: int) -> SimulationResult:
-    t = _time_grid(packed, save_every)
+def _metric_config(packed: _Packed, scenarios: list[Scenario]) -> tuple[np.ndarray, np.ndarray]:
+    """y0 and y_final per axis, and (threshold, rise limits, tail start) per scenario."""
+    from quadafc.signals.references import evaluate as reference_at
+
+    b = len(scenarios)
+    n = packed.n_steps + 1
+    ycfg = np.zeros((b, 4, 2))
+    g = np.zeros((b, 4))
+    t_end = packed.n_steps * packed.dt
+    for i, s in enumerate(scenarios):
+        x0 = s.initial_state
+        ycfg[i, :, 0] = (x0[0], x0[1], x0[2], x0[5])
+        ycfg[i, :, 1] = reference_at(s.reference, np.array([t_end]), [x0[0], x0[1], x0[2], x0[5]])[
+            0
+        ]
+        m = s.metrics
+        g[i] = (m.settling_threshold, *m.rise_limits, n - max(1, round(m.steady_state_window * n)))
+    return ycfg, g
+
+
+def _run_compiled(
+    packed: _Packed, scenarios: list[Scenario], save_every: int, metrics: bool = False
+) -> SimulationResult:
+    from quadafc.analysis.online import init_accumulators
+
+    t = _time_grid(packed, save_every) if save_every > 0 else np.zeros(1)
     b = len(scenarios)
     out = _outputs(b, t.size)
     status, n_valid, t_fail, bad, clipped = _outcome_arrays(b)
+    if metrics:
+        ycfg, g = _metric_config(packed, scenarios)
+        acc = init_accumulators(b)
+    else:
+        ycfg, g, acc = np.zeros((b, 4, 2)), np.zeros((b, 4)), init_accumulators(b)
     kernels.run_batch(
         packed.x0, packed.vp, packed.cp, packed.dist, packed.nd, packed.segs, packed.nseg,
         packed.bounds, packed.dt, packed.n_steps, packed.n_sub, save_every,
         out["state"], out["reference"], out["u"], out["rotor_speed"], out["accel"],
         out["disturbance"], out["inertia"], status, n_valid, t_fail, bad, clipped,
+        metrics, ycfg, g, acc,
     )  # fmt: skip
-    return _finish(packed, scenarios, t, out, n_valid, status, t_fail, bad, clipped, "compiled")
+    result = _finish(packed, scenarios, t, out, n_valid, status, t_fail, bad, clipped, "compiled")
+    result._online = (acc, ycfg, g) if metrics else None
+    return result
+
+
+def simulate_metrics(scenarios: Sequence[Scenario]) -> list[dict]:
+    """Outcome and per-axis metrics of each scenario without recording time series: the
+    compiled loop accumulates the metrics as it goes (quadafc.analysis.online). The same
+    numbers as ``simulate(s).metrics()``; requires metric settings the accumulators
+    support (y_final = reference, backward-difference jerk, no jerk filter)."""
+    import math
+
+    from quadafc.analysis.online import finalize, supports
+
+    scenarios = list(scenarios)
+    for i, s in enumerate(scenarios):
+        if not supports(s):
+            raise ConfigError(
+                f"scenarios[{i}].metrics", s.metrics,
+                "final_value='reference', jerk_method='backward', no jerk filter",
+            )  # fmt: skip
+    packed = _Packed(scenarios)
+    r = _run_compiled(packed, scenarios, 0, metrics=True)
+    acc, ycfg, g = r._online
+    out = []
+    for i, s in enumerate(scenarios):
+        m = {"scenario": s.name, "scheme": s.scheme, "outcome": r.outcomes[i].value,
+             "clipped_rotor_samples": int(r.clipped_rotors[i])}  # fmt: skip
+        div = r.divergences[i]
+        if div is not None:
+            m["divergence"] = {"time": div.time}
+            m["axes"] = None
+        else:
+            axes = finalize(acc[i], ycfg[i], g[i], packed.n_steps + 1, packed.dt)
+            m["axes"] = {a: {k: (None if math.isnan(v) else v) for k, v in d.items()}
+                         for a, d in axes.items()}  # fmt: skip
+        out.append(m)
+    return out
 
 
 def _run_python(

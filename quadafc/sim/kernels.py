@@ -25,6 +25,7 @@ from quadafc._layout import (
     PHI,
     THETA,
 )
+from quadafc.analysis.online import accumulate
 from quadafc.control.cascade import N_WORK, _controller_step, _scheme_eval
 from quadafc.model.dynamics import _derivative, _relative_rotor_speed, _rotor_speed_squares
 from quadafc.signals.disturbances import _disturbance_at
@@ -77,8 +78,11 @@ _SCRATCH = 5 * N_STATE + N_STATE + 2 * N_CSTATE + N_WORK + 4 * 4 + 6 + 6 + 4
 def _run_one(
     b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
     o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state, clip_count,
-    buf,
+    buf, do_metrics, ycfg, gcfg, o_met,
 ):  # fmt: skip
+    """One scenario. ``save_every`` = 0 records nothing; ``do_metrics`` folds every sample
+    into the online metric accumulators ``o_met[b]`` (quadafc.analysis.online)."""
+    record = save_every > 0
     o = 0
     s = buf[o : o + N_STATE]
     o += N_STATE
@@ -146,7 +150,10 @@ def _run_one(
             clipped += _rotor_speed_squares(u[0], u[1], u[2], u[3], vpb, w2)
             wr = _relative_rotor_speed(w2)
         _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, k1)
-        if k % save_every == 0:
+        if do_metrics:
+            _reference_at(segb, nsb, t, tmp)
+            accumulate(o_met[b], ycfg[b], gcfg[b], k, s, tmp, k1[6:], dt)
+        if record and k % save_every == 0:
             _reference_at(segb, nsb, t, tmp)
             for i in range(4):
                 o_ref[b, j, i] = tmp[i]
@@ -177,6 +184,7 @@ def _run_one(
 def run_batch(
     x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
     o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state, clip_count,
+    do_metrics, ycfg, gcfg, o_met,
 ):  # fmt: skip
     """Simulate B scenarios of any built-in scheme; all outputs are preallocated."""
     for b in nb.prange(x0.shape[0]):
@@ -184,7 +192,7 @@ def run_batch(
         _run_one(
             b, x0, vp, cp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
             o_x, o_ref, o_u, o_w, o_acc, o_d, o_in, status, n_valid, t_fail, bad_state,
-            clip_count, buf,
+            clip_count, buf, do_metrics, ycfg, gcfg, o_met,
         )  # fmt: skip
 
 

@@ -13,9 +13,10 @@ from typing import Any
 
 import pandas as pd
 
+from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write, write_json
-from quadafc.sim.engine import simulate
+from quadafc.sim.engine import simulate, simulate_metrics
 from quadafc.sweep.spec import SweepSpec
 
 __all__ = ["read_sweep", "run_chunk", "run_sweep"]
@@ -46,16 +47,25 @@ def run_chunk(spec: SweepSpec, chunk: int) -> pd.DataFrame:
         groups.setdefault((scn.dt, scn.n_steps, scn.control_every), []).append(k)
     rows: list[dict | None] = [None] * len(jobs)
     for idx in groups.values():
-        for s in range(0, len(idx), _SUB_BATCH):
-            part = idx[s : s + _SUB_BATCH]
-            r = simulate([jobs[k][2] for k in part])
+        # Metrics accumulated in the compiled loop when the settings allow (no time series
+        # recorded); otherwise record at 1 kHz in sub-batches and compute them afterwards.
+        online = all(supports(jobs[k][2]) for k in idx)
+        step = len(idx) if online else _SUB_BATCH
+        for s in range(0, len(idx), step):
+            part = idx[s : s + step]
+            scns = [jobs[k][2] for k in part]
+            if online:
+                mets = simulate_metrics(scns)
+            else:
+                r = simulate(scns)
+                mets = [r.metrics(b) for b in range(len(part))]
             for b, k in enumerate(part):
                 i, draws, scn = jobs[k]
-                m = r.metrics(b)
+                m = mets[b]
                 row: dict[str, Any] = {"sample": i, "scheme": scn.scheme, "outcome": m["outcome"]}
                 row.update({f"param.{p}": _cell(v) for p, v in draws.items()})
-                div = r.divergences[b]
-                row["divergence_time"] = div.time if div is not None else math.nan
+                div = m.get("divergence")
+                row["divergence_time"] = div["time"] if div is not None else math.nan
                 for axis in _AXES:
                     for key, val in ((m["axes"] or {}).get(axis) or {}).items():
                         row[f"{axis}.{key}"] = math.nan if val is None else val

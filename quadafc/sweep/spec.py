@@ -176,7 +176,9 @@ class SweepSpec:
 
     def draws(self, i: int) -> dict[str, Any]:
         """The drawn parameters of sample ``i``."""
-        rng = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(self.samples)[i])
+        # The i-th child of SeedSequence(seed), built directly: spawn(samples)[i] has this
+        # entropy and spawn key, but spawning all of them for every sample is quadratic.
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i,)))
         grid = self.grid_shape
         idx = list(np.unravel_index(i % int(np.prod(grid)), grid)) if grid else []
         out, g = {}, 0
