@@ -182,3 +182,32 @@ duration = 2.0
 def test_example_spec_is_valid():
     spec = load_spec(ROOT / "examples" / "robustness_sweep.toml")
     assert len(spec.schemes) == 6 and spec.samples >= 20
+
+
+def test_a_worker_killed_mid_sweep_is_retried(tmp_path):
+    """A real LocalCluster; one worker process gets SIGKILL while chunks are running; the
+    nanny restarts it, Dask retries its chunk, and the table equals the in-process one."""
+    import threading
+
+    from dask.distributed import Client, LocalCluster
+
+    spec = _spec(samples=8, chunk_size=1, schemes=["st-fpid"],
+                 base={**BASE, "duration": 6.0})  # fmt: skip
+    out = tmp_path / "k"
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
+        result = {}
+        worker = threading.Thread(
+            target=lambda: result.setdefault(
+                "df", run_sweep(spec, out, scheduler=cluster.scheduler_address)
+            )
+        )
+        worker.start()
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not list((out / "parts").glob("*.parquet")):
+            time.sleep(0.02)
+        pids = list(client.run(os.getpid).values())
+        os.kill(pids[0], signal.SIGKILL)
+        worker.join(timeout=300)
+    assert not worker.is_alive()
+    pd.testing.assert_frame_equal(result["df"], run_sweep(spec), check_exact=True)

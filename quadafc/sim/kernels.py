@@ -151,8 +151,11 @@ def _run_one(
             wr = _relative_rotor_speed(w2)
         _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, k1)
         if do_metrics:
-            _reference_at(segb, nsb, t, tmp)
-            accumulate(o_met[b], ycfg[b], gcfg[b], k, s, tmp, k1[6:], dt)
+            if k % n_sub == 0:  # the controller's reference is this sample's
+                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, ref, k1[6:], dt)
+            else:
+                _reference_at(segb, nsb, t, tmp)
+                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, tmp, k1[6:], dt)
         if record and k % save_every == 0:
             _reference_at(segb, nsb, t, tmp)
             for i in range(4):
