@@ -54,12 +54,12 @@ def _skfuzzy_seconds(system, x1, x2) -> float:
         return float("nan")
     lo, hi = system.output_range
     u = np.linspace(lo, hi, 10_001)
-    out_mf = [fuzz.trimf(u, list(m)) for m in system.output]
+    out_mf = [fuzz.trapmf(u, list(m)) for m in system.output]  # sets are stored as trapezoids
 
     def run():
         for a, b in zip(x1, x2, strict=True):
-            mu1 = [fuzz.trimf(np.array([a]), list(m))[0] for m in system.input1]
-            mu2 = [fuzz.trimf(np.array([b]), list(m))[0] for m in system.input2]
+            mu1 = [fuzz.trapmf(np.array([a]), list(m))[0] for m in system.input1]
+            mu2 = [fuzz.trapmf(np.array([b]), list(m))[0] for m in system.input2]
             agg = np.zeros_like(u)
             for i, row in enumerate(system.rules):
                 for j, k in enumerate(row):
