@@ -10,7 +10,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from quadafc.sweep import SweepSpec, run_sweep
+from quadafc.sweeps import SweepSpec, run_sweep
 
 
 def spec(scheme: str, samples: int, chunk: int) -> SweepSpec:

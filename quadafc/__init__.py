@@ -24,6 +24,7 @@ from quadafc.model import VehicleParams
 from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
 from quadafc.signals import MinimumJerk, Pulse, Sine, Step, StepReference, Waypoints
 from quadafc.sim import COLUMNS, Outcome, SimulationResult, simulate
+from quadafc.sweeps import SweepSpec, load_spec, read_sweep, sweep
 
 __version__ = "0.1.0"
 
@@ -52,8 +53,12 @@ __all__ = [
     "Sine",
     "Step",
     "StepReference",
+    "SweepSpec",
     "VehicleParams",
     "Waypoints",
+    "load_spec",
     "paper_disturbance",
+    "read_sweep",
     "simulate",
+    "sweep",
 ]

@@ -315,7 +315,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
-    from quadafc.sweep import load_spec, run_sweep
+    from quadafc.sweeps import load_spec, run_sweep
 
     spec = load_spec(args.spec)
     if args.resume is not None and args.out is not None and args.out != args.resume:
@@ -330,8 +330,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:
-    from quadafc.sweep import read_sweep
-    from quadafc.sweep.report import write_sweep_report
+    from quadafc.sweeps import read_sweep
+    from quadafc.sweeps.report import write_sweep_report
 
     write_sweep_report(read_sweep(args.dir), args.dir)
     print(f"wrote {args.dir / 'summary.csv'}, {args.dir / 'summary.md'}, {args.dir / 'figures'}")

@@ -16,7 +16,7 @@ import pytest
 
 from quadafc import ConfigError
 from quadafc.cli import main
-from quadafc.sweep import SweepSpec, load_spec, read_sweep, run_sweep
+from quadafc.sweeps import SweepSpec, load_spec, read_sweep, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -211,3 +211,12 @@ def test_a_worker_killed_mid_sweep_is_retried(tmp_path):
         worker.join(timeout=300)
     assert not worker.is_alive()
     pd.testing.assert_frame_equal(result["df"], run_sweep(spec), check_exact=True)
+
+
+def test_python_api_runs_and_reads_back(tmp_path):
+    import quadafc
+
+    spec = _spec(samples=2, chunk_size=1, schemes=["pid"])
+    df = quadafc.sweep(spec, tmp_path / "api")
+    pd.testing.assert_frame_equal(df, quadafc.read_sweep(tmp_path / "api"), check_exact=True)
+    assert list(df.columns[:3]) == ["sample", "scheme", "outcome"] and len(df) == 2

@@ -17,7 +17,7 @@ from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write, write_json
 from quadafc.sim.engine import simulate, simulate_metrics
-from quadafc.sweep.spec import SweepSpec
+from quadafc.sweeps.spec import SweepSpec
 
 __all__ = ["read_sweep", "run_chunk", "run_sweep"]
 

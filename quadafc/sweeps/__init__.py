@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from quadafc.sweep.runner import read_sweep, run_chunk, run_sweep
-from quadafc.sweep.spec import Parameter, SweepSpec, load_spec
+from quadafc.sweeps.runner import read_sweep, run_chunk, run_sweep
+from quadafc.sweeps.spec import Parameter, SweepSpec, load_spec
 
 __all__ = ["Parameter", "SweepSpec", "load_spec", "read_sweep", "run_chunk", "run_sweep", "sweep"]
 
