@@ -297,6 +297,9 @@ def _run_python(
     from quadafc.control.cascade import SchemeController
 
     track_inertia = isinstance(controller, SchemeController)
+    # While every lane runs, whole-array slices stand in for the boolean mask (much faster).
+    ALL = slice(None)
+    sel = ALL
     for k in range(n_steps + 1):
         t = k * dt
         kernels.signals_batch(packed.dist, packed.nd, packed.segs, packed.nseg, t, d, ref)
@@ -307,20 +310,19 @@ def _run_python(
             u_new = np.asarray(u_new, dtype=np.float64)
             if u_new.shape != (b, 4):
                 raise TypeError(f"{name}.step returned u of shape {u_new.shape}; expected ({b}, 4)")
-            u = np.where(active[:, None], u_new, u)
+            u = u_new if sel is ALL else np.where(active[:, None], u_new, u)
         last = k == n_steps
         save = k % save_every == 0
         if save:  # the state at t, before the step advances it in place
-            out["state"][active, k // save_every] = s[active]
+            out["state"][sel, k // save_every] = s[sel]
         kernels.plant_step_batch(
             s, u, packed.vp, packed.dist, packed.nd, t, (k + 1) * dt, 0.0 if last else dt, active,
             acc, d, w, clip_now,
         )  # fmt: skip
         if k % n_sub == 0:
-            clipped += np.where(active, clip_now, 0)
+            clipped += clip_now if sel is ALL else np.where(active, clip_now, 0)
         if save:
             j = k // save_every
-            sel = active
             out["reference"][sel, j] = ref[sel]
             out["u"][sel, j] = u[sel]
             out["rotor_speed"][sel, j] = w[sel]
@@ -339,6 +341,7 @@ def _run_python(
             bad[new_fail] = s[new_fail]
             active &= ~new_fail
             s[new_fail] = 0.0
+            sel = active  # from now on only the lanes still running are written
         if not active.any():
             break
     return _finish(packed, scenarios, t_grid, out, n_valid, status, t_fail, bad, clipped, "python")
