@@ -38,7 +38,8 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) results build *.egg-info
 
-# Numba's on-disk cache is keyed by each function's own file: after editing a module that
-# kernels take constants from (quadafc/_layout.py), clear it.
+# Compiled kernels live in a folder named after a hash of the source (quadafc/_cache.py),
+# so edits never reuse stale code; this removes every such folder and stray __pycache__ ones.
 clean-cache:
+	rm -rf "$${QUADAFC_CACHE_DIR:-$${XDG_CACHE_HOME:-$$HOME/.cache}/quadafc}"
 	find quadafc -name '*.nbi' -delete -o -name '*.nbc' -delete

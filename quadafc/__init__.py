@@ -5,6 +5,10 @@ Active Force Control of a Quadrotor With Improved Body Jerk Performance", IEEE A
 (2020) 150037-150050.
 """
 
+from quadafc import _cache
+
+_previous_cache_dir = _cache.enter()  # before any kernel is defined (see quadafc/_cache.py)
+
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.control import (
     AFCConfig,
@@ -25,6 +29,8 @@ from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
 from quadafc.signals import MinimumJerk, Pulse, Sine, Step, StepReference, Waypoints
 from quadafc.sim import COLUMNS, Outcome, SimulationResult, simulate
 from quadafc.sweeps import SweepSpec, load_spec, read_sweep, sweep
+
+_cache.leave(_previous_cache_dir)
 
 __version__ = "0.1.0"
 

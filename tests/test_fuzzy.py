@@ -98,3 +98,29 @@ def test_fuzzy_system_validation():
         MamdaniSystem(SML, SML, SML, ((0, 1), (1, 2)), (0.0, 1.0))
     with pytest.raises(ConfigError, match=r"fuzzy\.input1"):
         MamdaniSystem(((0.5, 0.0, 1.0),), SML, SML, ((0, 0, 0),), (0.0, 1.0))
+
+
+@pytest.mark.parametrize("name", ["flafc", "zhao-alpha"])
+def test_closed_form_for_ordered_sets_equals_the_kink_sweep(name):
+    """The paper's systems take the closed-form path; it must equal the general sweep."""
+    from quadafc.control import fuzzy as F
+
+    system = SYSTEMS[name]
+    p = np.ravel(system.output)
+    n = len(system.output)
+    assert F._ordered_pairs(p, 0, n)
+    lo, hi = system.output_range
+    rng = np.random.default_rng(4)
+    w = np.zeros(8 + F._MAX_CAND)
+    for _ in range(5000):
+        w[:n] = rng.uniform(0, 1, n) * (rng.uniform(0, 1, n) < 0.7)
+        fast = F._centroid_ordered(p, 0, n, w, 0, lo, hi)
+        general = F._centroid_general(p, 0, n, w, 0, lo, hi, 8)
+        assert fast == pytest.approx(general, abs=1e-12)
+
+
+def test_unordered_sets_take_the_general_path():
+    from quadafc.control import fuzzy as F
+
+    system = SYSTEMS["asymmetric"]
+    assert not F._ordered_pairs(np.ravel(system.output), 0, len(system.output))

@@ -64,13 +64,117 @@ def _edge(p, o, rising):
 
 
 @nb.njit(**KERNEL)
+def _clipped(x, p, o, c):
+    return min(c, trap(x, p[o], p[o + 1], p[o + 2], p[o + 3]))
+
+
+@nb.njit(**KERNEL)
+def _integrate(p, o, c, u, v, lo, hi):
+    """Area and first moment of min(c, mf) (the set at p[o:o+4]) over [u, v] n [lo, hi]."""
+    u = max(u, lo)
+    v = min(v, hi)
+    area = 0.0
+    moment = 0.0
+    if c <= 0.0 or v <= u:
+        return area, moment
+    a, b, cc, d = p[o], p[o + 1], p[o + 2], p[o + 3]
+    # Breakpoints of the clipped set: it rises to c, stays, falls; linear in between.
+    x1 = a + c * (b - a)
+    x2 = d - c * (d - cc)
+    pts = (a, x1, x2, d)
+    for i in range(3):
+        s0 = max(pts[i], u)
+        s1 = min(pts[i + 1], v)
+        if s1 > s0:
+            y0 = _clipped(s0, p, o, c)
+            y1 = _clipped(s1, p, o, c)
+            if i == 1:  # the plateau: exactly c (the ends may sit on a vertical edge)
+                y0 = c
+                y1 = c
+            h = s1 - s0
+            area += 0.5 * h * (y0 + y1)
+            moment += h * (s0 * (2.0 * y0 + y1) + s1 * (y0 + 2.0 * y1)) / 6.0
+    return area, moment
+
+
+@nb.njit(**KERNEL)
+def _ordered_pairs(p, o_out, n):
+    """True when consecutive sets overlap only edge to edge (set k falling, set k+1 rising)
+    and no point lies in three sets: then the aggregate integrates in closed form."""
+    for k in range(n - 1):
+        o = o_out + 4 * k
+        q = o + 4
+        if p[q] < p[o + 2] or p[o + 3] > p[q + 1] or p[q] < p[o]:
+            return False
+        if k + 2 < n and p[o + 3] > p[q + 4]:
+            return False
+    return True
+
+
+@nb.njit(**KERNEL)
+def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
+    """Exact centroid for ordered, pairwise-overlapping sets: the sum of each clipped set's
+    integral minus, on each overlap, the integral of the smaller of the two (inclusion-
+    exclusion; the falling and the rising edge cross once)."""
+    area = 0.0
+    moment = 0.0
+    for k in range(n):
+        ak, mk = _integrate(p, o_out + 4 * k, w[o_clip + k], -np.inf, np.inf, lo, hi)
+        area += ak
+        moment += mk
+    for k in range(n - 1):
+        o = o_out + 4 * k
+        q = o + 4
+        ck = w[o_clip + k]
+        cq = w[o_clip + k + 1]
+        if ck <= 0.0 or cq <= 0.0:
+            continue
+        start = p[q]  # where set k+1 starts rising
+        end = p[o + 3]  # where set k stops falling
+        if end <= start:
+            continue
+        # Crossing of f_k = min(ck, falling edge) and f_q = min(cq, rising edge).
+        fall_w = p[o + 3] - p[o + 2]
+        rise_w = p[q + 1] - p[q]
+        if fall_w <= 0.0:
+            x0 = end
+        elif rise_w <= 0.0:
+            x0 = start
+        else:
+            x0 = (end / fall_w + start / rise_w) / (1.0 / fall_w + 1.0 / rise_w)
+        v0 = 1.0 if rise_w <= 0.0 else (x0 - start) / rise_w
+        if fall_w <= 0.0:
+            v0 = min(v0, 1.0)
+        if v0 > min(ck, cq):
+            x0 = start + ck * rise_w if ck <= cq else end - cq * fall_w
+        a1, m1 = _integrate(p, q, cq, start, x0, lo, hi)  # f_q is the smaller left of x0
+        a2, m2 = _integrate(p, o, ck, x0, end, lo, hi)  # f_k right of it
+        area -= a1 + a2
+        moment -= m1 + m2
+    if area <= 1e-300:
+        return 0.5 * (lo + hi)
+    return moment / area
+
+
+@nb.njit(**KERNEL)
 def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
     """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k), (lo + hi) / 2 if empty.
 
     Flat layout, so the compiled loop creates no array views: the n output trapezoids are
     ``p[o_out : o_out + 4n]``, the clip levels ``w[o_clip : o_clip + n]``, and
-    ``w[o_cand:]`` is scratch for the candidate kinks.
+    ``w[o_cand:]`` is scratch for the candidate kinks. Ordered partitions (the paper's
+    systems) take the closed form of :func:`_centroid_ordered`; any other system the
+    general kink sweep below.
     """
+    if _ordered_pairs(p, o_out, n):
+        return _centroid_ordered(p, o_out, n, w, o_clip, lo, hi)
+    return _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand)
+
+
+@nb.njit(**KERNEL)
+def _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand):
+    """The kink sweep: every vertex, edge-meets-clip and edge-meets-edge point, sorted; the
+    aggregate is linear between consecutive ones."""
     m = o_cand
     w[m] = lo
     w[m + 1] = hi
