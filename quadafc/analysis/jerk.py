@@ -15,7 +15,6 @@ applies after differentiation. docs/paper-notes.md shows how each choice moves R
 from __future__ import annotations
 
 import numpy as np
-from scipy import signal
 
 from quadafc.errors import ConfigError, require_choice
 
@@ -50,6 +49,8 @@ def jerk(
     array, same shape as ``accel`` [m/s^3 or rad/s^3].
     """
     require_choice("metrics.jerk_method", method, JERK_METHODS)
+    from scipy import signal  # imported here: it costs ~1 s at start-up otherwise
+
     a = np.asarray(accel, dtype=np.float64)
     n = a.shape[0]
     if n < 2:

@@ -8,7 +8,6 @@ from collections.abc import Sequence
 from typing import Literal
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from quadafc._layout import CS_IN, DIVERGED, N_CPARAM, N_DIST_FIELDS, N_STATE
 from quadafc.control.base import Controller, Observation
@@ -348,6 +347,8 @@ def _run_python(
 
 
 def _run_ivp(packed: _Packed, scenarios: list[Scenario], save_every: int) -> SimulationResult:
+    from scipy.integrate import solve_ivp
+
     t_grid = _time_grid(packed, save_every)
     b = len(scenarios)
     out = _outputs(b, t_grid.size)
