@@ -64,11 +64,6 @@ def _edge(p, o, rising):
 
 
 @nb.njit(**KERNEL)
-def _clipped(x, p, o, c):
-    return min(c, trap(x, p[o], p[o + 1], p[o + 2], p[o + 3]))
-
-
-@nb.njit(**KERNEL)
 def _integrate(p, o, c, u, v, lo, hi):
     """Area and first moment of min(c, mf) (the set at p[o:o+4]) over [u, v] n [lo, hi]."""
     u = max(u, lo)
@@ -78,22 +73,31 @@ def _integrate(p, o, c, u, v, lo, hi):
     if c <= 0.0 or v <= u:
         return area, moment
     a, b, cc, d = p[o], p[o + 1], p[o + 2], p[o + 3]
-    # Breakpoints of the clipped set: it rises to c, stays, falls; linear in between.
+    # Breakpoints of the clipped set: it rises from 0 at a to c at x1, stays at c to x2,
+    # falls to 0 at d; the three pieces are linear, so their ends give the integrals.
     x1 = a + c * (b - a)
     x2 = d - c * (d - cc)
-    pts = (a, x1, x2, d)
-    for i in range(3):
-        s0 = max(pts[i], u)
-        s1 = min(pts[i + 1], v)
-        if s1 > s0:
-            y0 = _clipped(s0, p, o, c)
-            y1 = _clipped(s1, p, o, c)
-            if i == 1:  # the plateau: exactly c (the ends may sit on a vertical edge)
-                y0 = c
-                y1 = c
-            h = s1 - s0
-            area += 0.5 * h * (y0 + y1)
-            moment += h * (s0 * (2.0 * y0 + y1) + s1 * (y0 + 2.0 * y1)) / 6.0
+    s0 = max(a, u)
+    s1 = min(x1, v)
+    if s1 > s0:  # rising (x1 > a here)
+        y0 = c * (s0 - a) / (x1 - a)
+        y1 = c * (s1 - a) / (x1 - a)
+        h = s1 - s0
+        area += 0.5 * h * (y0 + y1)
+        moment += h * (s0 * (2.0 * y0 + y1) + s1 * (y0 + 2.0 * y1)) / 6.0
+    s0 = max(x1, u)
+    s1 = min(x2, v)
+    if s1 > s0:  # plateau
+        area += (s1 - s0) * c
+        moment += 0.5 * (s1 * s1 - s0 * s0) * c
+    s0 = max(x2, u)
+    s1 = min(d, v)
+    if s1 > s0:  # falling (d > x2 here)
+        y0 = c * (d - s0) / (d - x2)
+        y1 = c * (d - s1) / (d - x2)
+        h = s1 - s0
+        area += 0.5 * h * (y0 + y1)
+        moment += h * (s0 * (2.0 * y0 + y1) + s1 * (y0 + 2.0 * y1)) / 6.0
     return area, moment
 
 
