@@ -191,8 +191,8 @@ def test_a_worker_killed_mid_sweep_is_retried(tmp_path):
 
     from dask.distributed import Client, LocalCluster
 
-    spec = _spec(samples=8, chunk_size=1, schemes=["st-fpid"],
-                 base={**BASE, "duration": 6.0})  # fmt: skip
+    spec = _spec(samples=12, chunk_size=1, schemes=["st-fpid"],
+                 base={**BASE, "duration": 10.0})  # fmt: skip
     out = tmp_path / "k"
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:  # fmt: skip
@@ -208,7 +208,9 @@ def test_a_worker_killed_mid_sweep_is_retried(tmp_path):
             time.sleep(0.02)
         pids = list(client.run(os.getpid).values())
         os.kill(pids[0], signal.SIGKILL)
+        n_at_kill = len(list((out / "parts").glob("*.parquet")))
         worker.join(timeout=300)
+    assert n_at_kill < 12, "the kill must land mid-sweep"
     assert not worker.is_alive()
     pd.testing.assert_frame_equal(result["df"], run_sweep(spec), check_exact=True)
 
