@@ -196,7 +196,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _scenario(args: argparse.Namespace):
     from quadafc.scenario import Scenario, paper_disturbance
-    from quadafc.signals.disturbances import Sine
 
     scn = Scenario.from_toml(args.scenario) if args.scenario else Scenario(name="default")
     changes = {}
@@ -208,14 +207,7 @@ def _scenario(args: argparse.Namespace):
         changes["control_dt"] = args.control_dt
     if args.disturbance is not None:
         axes = args.axes or ("z", "phi", "theta")
-        dist = paper_disturbance(args.disturbance, axes)
-        if args.frequency_unit == "rad/s":
-            dist = tuple(
-                Sine(d.amplitude, d.frequency, "rad/s", d.phase, d.bias, d.channels)
-                if isinstance(d, Sine) else d
-                for d in dist
-            )  # fmt: skip
-        changes["disturbances"] = dist
+        changes["disturbances"] = paper_disturbance(args.disturbance, axes, args.frequency_unit)
         if not args.scenario:
             changes["name"] = f"default-{args.disturbance}"
     elif args.axes is not None:

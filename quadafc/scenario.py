@@ -49,17 +49,19 @@ class DivergenceCriteria:
             object.__setattr__(self, f.name, v)
 
 
-def paper_disturbance(kind: str, channels: tuple[str, ...] = ("z", "phi", "theta")) -> tuple:
+def paper_disturbance(
+    kind: str, channels: tuple[str, ...] = ("z", "phi", "theta"), unit: str = "Hz"
+) -> tuple:
     """The paper's two disturbances (section IV.A) on ``channels``.
 
-    ``"sine"``: amplitude 1 at 1 Hz; ``"pulse"``: amplitude 1, period 2 s, width 30 %, delay
-    1 s; ``"none"``: no disturbance.
+    ``"sine"``: amplitude 1 at 1 ``unit`` ("Hz", as printed, or "rad/s", Simulink's field);
+    ``"pulse"``: amplitude 1, period 2 s, width 30 %, delay 1 s; ``"none"``: no disturbance.
     """
     require_choice("disturbance", kind, ("none", "sine", "pulse"))
     if kind == "none":
         return ()
     if kind == "sine":
-        return (Sine(amplitude=1.0, frequency=1.0, unit="Hz", channels=channels),)
+        return (Sine(amplitude=1.0, frequency=1.0, unit=unit, channels=channels),)
     return (Pulse(amplitude=1.0, period=2.0, width=30.0, delay=1.0, channels=channels),)
 
 

@@ -3,7 +3,7 @@ differentiator. Run: .venv/bin/python docs/scripts/jerk_table.py"""
 
 from __future__ import annotations
 
-from quadafc import MinimumJerk, Scenario, Sine, StepReference, paper_disturbance, simulate
+from quadafc import MinimumJerk, Scenario, StepReference, paper_disturbance, simulate
 from quadafc.analysis import jerk, rms
 
 METHODS = [
@@ -16,7 +16,7 @@ REFERENCES = [("step", StepReference()), ("min-jerk 5 s", MinimumJerk(duration=5
 DISTURBANCES = [
     ("none", ()),
     ("sine 1 Hz", paper_disturbance("sine", ("z",))),
-    ("sine 1 rad/s", (Sine(1.0, 1.0, "rad/s", channels=("z",)),)),
+    ("sine 1 rad/s", paper_disturbance("sine", ("z",), "rad/s")),
     ("pulse", paper_disturbance("pulse", ("z",))),
 ]
 

@@ -49,9 +49,9 @@ def accumulate(acc, ycfg, g, k, s, ref, accel, dt):
     """Fold sample ``k`` (state ``s``, reference ``ref`` (4,), accelerations ``accel`` (6,))
     into the accumulators ``acc`` (4, N_ACC) of one run; ``ycfg`` (4, 2) holds y0, y_final."""
     for a in range(4):
-        y = s[0 if a == 0 else (1 if a == 1 else (2 if a == 2 else 5))]
+        y = s[AXIS_STATE[a]]
         r = ref[a]
-        av = accel[0 if a == 0 else (1 if a == 1 else (2 if a == 2 else 5))]
+        av = accel[AXIS_ACCEL[a]]
         y0 = ycfg[a, 0]
         yf = ycfg[a, 1]
         change = yf - y0

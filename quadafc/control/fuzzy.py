@@ -19,7 +19,7 @@ import numpy as np
 from quadafc._jit import JIT, KERNEL
 from quadafc.errors import ConfigError
 
-__all__ = ["MamdaniSystem", "mamdani"]
+__all__ = ["MamdaniSystem"]
 
 MAX_OUT_SETS = 5
 _MAX_CAND = 4 * MAX_OUT_SETS + 2 * MAX_OUT_SETS * MAX_OUT_SETS + 4 * 10 + 2
@@ -64,6 +64,13 @@ def _edge(p, o, rising):
 
 
 @nb.njit(**KERNEL)
+def _segment(x0, x1, y0, y1):
+    """Area and first moment of the line from (x0, y0) to (x1, y1), x1 >= x0."""
+    h = x1 - x0
+    return 0.5 * h * (y0 + y1), h * (x0 * (2.0 * y0 + y1) + x1 * (y0 + 2.0 * y1)) / 6.0
+
+
+@nb.njit(**KERNEL)
 def _integrate(p, o, c, u, v, lo, hi):
     """Area and first moment of min(c, mf) (the set at p[o:o+4]) over [u, v] n [lo, hi]."""
     u = max(u, lo)
@@ -80,11 +87,9 @@ def _integrate(p, o, c, u, v, lo, hi):
     s0 = max(a, u)
     s1 = min(x1, v)
     if s1 > s0:  # rising (x1 > a here)
-        y0 = c * (s0 - a) / (x1 - a)
-        y1 = c * (s1 - a) / (x1 - a)
-        h = s1 - s0
-        area += 0.5 * h * (y0 + y1)
-        moment += h * (s0 * (2.0 * y0 + y1) + s1 * (y0 + 2.0 * y1)) / 6.0
+        da, dm = _segment(s0, s1, c * (s0 - a) / (x1 - a), c * (s1 - a) / (x1 - a))
+        area += da
+        moment += dm
     s0 = max(x1, u)
     s1 = min(x2, v)
     if s1 > s0:  # plateau
@@ -93,11 +98,9 @@ def _integrate(p, o, c, u, v, lo, hi):
     s0 = max(x2, u)
     s1 = min(d, v)
     if s1 > s0:  # falling (d > x2 here)
-        y0 = c * (d - s0) / (d - x2)
-        y1 = c * (d - s1) / (d - x2)
-        h = s1 - s0
-        area += 0.5 * h * (y0 + y1)
-        moment += h * (s0 * (2.0 * y0 + y1) + s1 * (y0 + 2.0 * y1)) / 6.0
+        da, dm = _segment(s0, s1, c * (d - s0) / (d - x2), c * (d - s1) / (d - x2))
+        area += da
+        moment += dm
     return area, moment
 
 
@@ -228,9 +231,9 @@ def _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand):
         x1 = w[i]
         if x1 > x0:
             y1 = _agg(x1, p, o_out, n, w, o_clip)
-            h = x1 - x0
-            area += 0.5 * h * (y0 + y1)
-            moment += h * (x0 * (2.0 * y0 + y1) + x1 * (y0 + 2.0 * y1)) / 6.0
+            da, dm = _segment(x0, x1, y0, y1)
+            area += da
+            moment += dm
             x0, y0 = x1, y1
     if area <= 0.0:
         return 0.5 * (lo + hi)
@@ -391,8 +394,3 @@ class MamdaniSystem:
         n1, n2, n_out = len(self.input1), len(self.input2), len(self.output)
         _infer_many(a.ravel(), b.ravel(), self.flat(), n1, n2, n_out, *self.output_range, out)
         return out.reshape(a.shape)
-
-
-def mamdani(system: MamdaniSystem, x1: np.ndarray, x2: np.ndarray) -> np.ndarray:
-    """Functional form of ``system(x1, x2)``."""
-    return system(x1, x2)

@@ -17,7 +17,6 @@ from quadafc.analysis.jerk import jerk, rms
 from quadafc.control.registry import SCHEMES
 from quadafc.errors import ConfigError, require_choice
 from quadafc.scenario import Scenario, paper_disturbance
-from quadafc.signals.disturbances import Sine
 from quadafc.signals.references import MinimumJerk
 from quadafc.sim.engine import simulate
 from quadafc.sim.result import SimulationResult
@@ -81,10 +80,7 @@ class StudyConfig:
         return scn
 
     def disturbance(self, kind: str, channels: tuple[str, ...]) -> tuple:
-        d = paper_disturbance(kind, channels)
-        if kind == "sine" and self.frequency_unit == "rad/s":
-            d = (Sine(1.0, 1.0, "rad/s", channels=channels),)
-        return d
+        return paper_disturbance(kind, channels, self.frequency_unit)
 
 
 @dataclass
