@@ -3,42 +3,63 @@
 Reproduces and extends Abdelmaksoud, Mailah & Abdallah, "Robust Intelligent Self-Tuning
 Active Force Control of a Quadrotor With Improved Body Jerk Performance", IEEE Access 8
 (2020) 150037-150050.
+
+Importing quadafc loads neither Numba nor pandas: kernels compile (or load from the disk
+cache) on the first simulation, and the sweep tools load on first use.
 """
 
-from quadafc import _cache
-
-_previous_cache_dir = _cache.enter()  # before any kernel is defined (see quadafc/_cache.py)
+from importlib import metadata as _metadata
+from typing import Any
 
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.control import (
     AFCConfig,
     CascadePID,
     CascadePIDConfig,
+    CascadeScheme,
+    CompiledController,
     Controller,
     FuzzyInertiaConfig,
     LearningConfig,
     MamdaniSystem,
+    NumbaController,
     Observation,
     PIDGains,
     SchemeController,
     SelfTuningConfig,
+    records,
+    register_scheme,
+    scheme_names,
 )
 from quadafc.errors import ConfigError, SimulationDiverged
 from quadafc.model import VehicleParams
 from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
 from quadafc.signals import MinimumJerk, Pulse, Sine, Step, StepReference, Waypoints
-from quadafc.sim import COLUMNS, Outcome, SimulationResult, simulate
-from quadafc.sweeps import SweepSpec, load_spec, read_sweep, sweep
+from quadafc.sim import COLUMNS, Outcome, Simulation, SimulationResult, simulate
 
-_cache.leave(_previous_cache_dir)
+try:
+    __version__ = _metadata.version("quadafc")
+except _metadata.PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"
 
-__version__ = "0.1.0"
+_LAZY = {"SweepSpec", "load_spec", "read_sweep", "sweep"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:  # the sweep tools pull in pandas, pyarrow and Dask: load on first use
+        from quadafc import sweeps
+
+        return getattr(sweeps, name)
+    raise AttributeError(f"module 'quadafc' has no attribute {name!r}")
+
 
 __all__ = [
     "COLUMNS",
     "AFCConfig",
     "CascadePID",
     "CascadePIDConfig",
+    "CascadeScheme",
+    "CompiledController",
     "ConfigError",
     "Controller",
     "DivergenceCriteria",
@@ -47,6 +68,7 @@ __all__ = [
     "MamdaniSystem",
     "MetricsConfig",
     "MinimumJerk",
+    "NumbaController",
     "Observation",
     "Outcome",
     "PIDGains",
@@ -54,6 +76,7 @@ __all__ = [
     "Scenario",
     "SchemeController",
     "SelfTuningConfig",
+    "Simulation",
     "SimulationDiverged",
     "SimulationResult",
     "Sine",
@@ -65,6 +88,9 @@ __all__ = [
     "load_spec",
     "paper_disturbance",
     "read_sweep",
+    "records",
+    "register_scheme",
+    "scheme_names",
     "simulate",
     "sweep",
 ]

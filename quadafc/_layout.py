@@ -37,51 +37,8 @@ R_P0 = 2
 R_P1 = 6
 N_REF_FIELDS = 10
 
-# Controller parameter vector. Cascaded PID: six loops (x, y, z, phi, theta, psi) of
-# P_PER_LOOP slots each, then the cascade's own constants, then the AFC family's blocks.
+# Loops of the cascade and channels of AFC, in this order everywhere.
 LOOPS = ("x", "y", "z", "phi", "theta", "psi")
-P_KP, P_KI, P_KD, P_N, P_DMEAS, P_UMIN, P_UMAX, P_AW = range(8)
-P_PER_LOOP = 8
-C_MASS = 6 * P_PER_LOOP  # controller's model of the mass, kg
-C_GRAV = C_MASS + 1  # controller's model of g, m/s^2
-C_ATT = C_MASS + 2  # attitude set-point limit, rad
-C_ARM = C_MASS + 3  # controller's model of the arm length l, m
-C_USE_AFC = C_MASS + 4  # 1: active force control on the channels with A_ON
-C_IN_MODE = C_MASS + 5  # estimated inertia: IN_FIXED, IN_LEARNED or IN_FUZZY
-C_USE_ST = C_MASS + 6  # 1: fuzzy self-tuning of the loops with S_ON
-IN_FIXED, IN_LEARNED, IN_FUZZY = 0, 1, 2
-# AFC and learning, per channel (same order as LOOPS).
-A_BASE = C_MASS + 7
-A_ON, A_IN0, A_WF, A_INMIN, A_INMAX, A_PHI, A_PSI, A_BAND = range(8)
-A_PER = 8
-# Fuzzy estimated inertia (FLAFC), per channel: input scales and output range.
-F_BASE = A_BASE + 6 * A_PER
-F_ESCALE, F_YSCALE, F_INLO, F_INHI = range(4)
-F_PER = 4
-# FLAFC Mamdani system on normalised [0, 1] universes: 3 sets (4 numbers each, triangles
-# as trapezoids) for e, y and IN, 3 x 3 rules.
-FZ_BASE = F_BASE + 6 * F_PER
-FZ_E, FZ_Y, FZ_OUT, FZ_RULES = FZ_BASE, FZ_BASE + 12, FZ_BASE + 24, FZ_BASE + 36
-# Self-tuning fuzzy PID (Zhao et al. 1993), per loop.
-S_BASE = FZ_BASE + 45
-S_ON, S_KPMIN, S_KPMAX, S_KDMIN, S_KDMAX, S_ESCALE, S_DESCALE, S_KIMODE = range(8)
-S_PER = 8
-# ST tables: 5 input sets on [-1, 1] (shared by e and de/dt), 5 x 5 rules for Kp', Kd'
-# (output sets S, B on [0, 1]) and alpha (sets 2, 3, 4, 5 on [2, 5]).
-ST_BASE = S_BASE + 6 * S_PER
-ST_IN = ST_BASE
-ST_KP_RULES = ST_IN + 20
-ST_KD_RULES = ST_KP_RULES + 25
-ST_AL_RULES = ST_KD_RULES + 25
-ST_GAIN_OUT = ST_AL_RULES + 25  # 2 sets x 4
-ST_AL_OUT = ST_GAIN_OUT + 8  # 4 sets x 4
-N_CPARAM = ST_AL_OUT + 16
-# Controller state: integrator and filter per loop, previous error per loop, estimated
-# inertia per channel, an initialised flag.
-CS_EPREV = 12
-CS_IN = 18
-CS_INIT = 24
-N_CSTATE = 25
 
 # Divergence criteria vector.
 B_TILT, B_POS, B_RATE = range(3)

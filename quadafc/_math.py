@@ -9,8 +9,9 @@ selects the quadrant without branches. tests/test_math.py checks it against NumP
 
 from __future__ import annotations
 
-import numba as nb
 import numpy as np
+
+from quadafc._jit import kernel
 
 # Own flags, no reassociation: "reassoc" could fold the three-part reduction x - n*c1 - n*c2
 # into x - n*(c1 + c2) and lose the bits it exists to keep. Inlined callers keep these flags.
@@ -26,7 +27,7 @@ _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
 
 
-@nb.njit(cache=True, nogil=True, error_model="numpy", fastmath=_FLAGS, _nrt=False)
+@kernel(fastmath=_FLAGS)
 def sincos(x):
     """Return ``(sin(x), cos(x))``; within a few ulp for |x| < 1e6, NaN for non-finite x."""
     n = np.rint(x * _INV_PIO2)  # float: Python round() would give an int64 and wrap on inf

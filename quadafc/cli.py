@@ -53,7 +53,6 @@ def _axes(text: str) -> tuple[str, ...]:
 
 def build_parser() -> argparse.ArgumentParser:
     from quadafc import __version__
-    from quadafc.control.registry import SCHEMES
 
     p = _Parser(
         prog="quadafc",
@@ -77,7 +76,11 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SCENARIO.toml",
         help="scenario file (default: the paper's scenario, steps to x = y = z = 1 m)",
     )
-    r.add_argument("--scheme", choices=tuple(SCHEMES), help="control scheme (default: pid)")
+    r.add_argument(
+        "--scheme",
+        metavar="NAME",
+        help="control scheme: a name from 'quadafc schemes' or module:Class (default: pid)",
+    )
     r.add_argument(
         "--disturbance",
         choices=("none", "sine", "pulse"),

@@ -20,7 +20,7 @@ from quadafc.control.afc import AFCConfig
 from quadafc.control.cascade import CascadePIDConfig
 from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
 from quadafc.control.learning import LearningConfig
-from quadafc.control.registry import SCHEMES
+from quadafc.control.registry import get_scheme
 from quadafc.control.selftuning import SelfTuningConfig
 from quadafc.errors import ConfigError, require_choice, require_number
 from quadafc.model.params import VehicleParams
@@ -72,7 +72,13 @@ class Scenario:
     Parameters
     ----------
     scheme : str
-        Control scheme name (``quadafc schemes`` lists them).
+        Control scheme: a registered name (``quadafc schemes`` lists them), an installed
+        entry point of the group ``quadafc.schemes``, or an import path
+        ``"package.module:Class"``.
+    controller : dict
+        Options passed to the scheme's factory (the TOML ``[controller]`` table), e.g.
+        ``{"kp": 4.0}`` for a user scheme ``MyPD(kp=4.0)``. The built-in schemes take none:
+        their settings are the ``pid``, ``afc``, ... tables.
     vehicle : VehicleParams
     pid : CascadePIDConfig
     afc : AFCConfig
@@ -114,9 +120,12 @@ class Scenario:
     divergence: DivergenceCriteria = field(default_factory=DivergenceCriteria)
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
     name: str = "scenario"
+    controller: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        require_choice("scheme", self.scheme, tuple(SCHEMES))
+        get_scheme(self.scheme)
+        if not isinstance(self.controller, dict):
+            raise ConfigError("controller", self.controller, "a table of scheme options")
         dt = require_number("dt", self.dt, positive=True)
         dur = require_number("duration", self.duration, positive=True)
         if dt > dur:
@@ -143,7 +152,7 @@ class Scenario:
         object.__setattr__(self, "initial_state", x0)
         object.__setattr__(self, "disturbances", tuple(self.disturbances))
         # The derivative filter must be stable at the control rate; fail here, not in the engine.
-        self.pid.pack(self.vehicle, self.control_sample_time)
+        self.pid.pack_loops(self.control_sample_time)
 
     @property
     def n_steps(self) -> int:
@@ -183,7 +192,7 @@ class Scenario:
         allowed = {
             "scheme", "name", "duration", "dt", "control_dt", "initial_state", "vehicle", "pid",
             "reference", "disturbance", "divergence", "metrics", "afc", "learning",
-            "fuzzy_inertia", "self_tuning",
+            "fuzzy_inertia", "self_tuning", "controller",
         }  # fmt: skip
         for key in data:
             if key not in allowed:
@@ -219,6 +228,8 @@ class Scenario:
             kw["divergence"] = from_table(DivergenceCriteria, data["divergence"], "divergence")
         if "metrics" in data:
             kw["metrics"] = MetricsConfig.from_dict(data["metrics"])
+        if "controller" in data:
+            kw["controller"] = data["controller"]
         return cls(**kw)
 
 

@@ -155,7 +155,7 @@ def test_trial_to_trial_learning_reports_each_trial():
     """The classical mode: IN(t) learned across repeated trials, error norm per trial.
     (The paper's law has no convergence guarantee for a parameter; docs/paper-notes.md
     shows it drifting or diverging on the paper's scenario, so no convergence is asserted.)"""
-    from quadafc.control.learning import learn_over_trials
+    from quadafc.experiments import learn_over_trials
 
     scn = Scenario(disturbances=paper_disturbance("sine"), duration=5.0,
                    afc=AFCConfig(inertia_factor=1.5))  # fmt: skip
@@ -174,7 +174,7 @@ def test_trial_to_trial_learning_reports_each_trial():
 
 
 def test_trial_learning_stops_at_a_diverged_trial():
-    from quadafc.control.learning import learn_over_trials
+    from quadafc.experiments import learn_over_trials
 
     scn = Scenario(disturbances=paper_disturbance("sine"), duration=5.0,
                    afc=AFCConfig(inertia_factor=1.5))  # fmt: skip

@@ -62,7 +62,7 @@ def test_scenario_file_and_overrides(tmp_path):
 @pytest.mark.parametrize(
     "argv,needle",
     [
-        (["run", "--scheme", "lqr"], "--scheme: invalid choice: 'lqr'"),
+        (["run", "--scheme", "lqr"], "scheme: got 'lqr'; allowed: one of pid"),
         (["run", "--duration", "abc"], "--duration: got 'abc'; allowed: a number > 0"),
         (["run", "--duration", "-3"], "--duration: got '-3'; allowed: a finite number > 0"),
         (["run", "--dt", "5", "--duration", "1"], "dt: got 5.0; allowed: a step no larger"),

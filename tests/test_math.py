@@ -5,7 +5,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from quadafc._math import sincos
+from quadafc.blocks import sincos
 
 
 @nb.njit

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
-from quadafc._jit import KERNEL
+from quadafc._jit import kernel
 
 __all__ = ["N_ACC", "finalize", "init_accumulators", "supports"]
 
@@ -44,7 +43,7 @@ def init_accumulators(batch: int) -> np.ndarray:
     return acc
 
 
-@nb.njit(**KERNEL)
+@kernel
 def accumulate(acc, ycfg, g, k, s, ref, accel, dt):
     """Fold sample ``k`` (state ``s``, reference ``ref`` (4,), accelerations ``accel`` (6,))
     into the accumulators ``acc`` (4, N_ACC) of one run; ``ycfg`` (4, 2) holds y0, y_final."""

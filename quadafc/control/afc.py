@@ -6,7 +6,7 @@ measured force or torque (net of gravity, which the altitude law already cancels
 the measured acceleration, both from the previous control sample's command, and IN the
 estimated mass or inertia. With IN equal to the true value Q* cancels every force the
 command model does not contain: the disturbance, drag, friction and coupling terms.
-The kernel is ``quadafc.control.cascade._afc_term``.
+The kernels are :func:`measured_forces` and :func:`afc_term` below.
 """
 
 from __future__ import annotations
@@ -14,6 +14,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
+from quadafc._jit import kernel
+from quadafc._layout import LOOPS
 from quadafc.control._config import channel_tuple, from_table, per_channel
 from quadafc.errors import require_number
 from quadafc.model.params import VehicleParams
@@ -71,3 +75,54 @@ class AFCConfig:
         """IN per channel at t = 0."""
         nominal = nominal_inertia(vehicle)
         return {c: self.inertia.get(c, self.inertia_factor * nominal[c]) for c in nominal}
+
+
+# Parameter slots per channel (x, y, z, phi, theta, psi): AFC on, IN at t = 0, WF.
+A_ON, A_IN0, A_WF = range(3)
+A_PER = 3
+N_PARAM = 6 * A_PER
+N_STATE = 6  # the estimated inertia IN per channel
+
+
+def pack(scn: Any, channels_on: bool = True) -> np.ndarray:
+    """Parameter slots of the AFC block for scenario ``scn``, shape (N_PARAM,)."""
+    out = np.zeros(N_PARAM)
+    in0 = scn.afc.initial_inertia(scn.vehicle)
+    for c, name in enumerate(LOOPS):
+        out[c * A_PER + A_ON] = 1.0 if name in scn.afc.channels else 0.0
+        out[c * A_PER + A_IN0] = in0[name]
+        out[c * A_PER + A_WF] = scn.afc.weight[name]
+    return out
+
+
+@kernel
+def measured_forces(up, ou, m, g, arm, cphi, sphi, cth, sth, cpsi, spsi, w, o):
+    """AFC's measured forces and torques T' from the previous command ``up[ou:ou+4]``, net
+    of gravity (which the altitude law already cancels), into ``w[o:o+6]``, and the scale
+    turning Q* into each channel's command unit (m for x, y, z; l for phi, theta; 1 for
+    psi) into ``w[o+6:o+12]``."""
+    w[o] = up[ou] * (cphi * sth * cpsi + sphi * spsi)
+    w[o + 1] = up[ou] * (cphi * sth * spsi - sphi * cpsi)
+    w[o + 2] = up[ou] * cphi * cth - m * g
+    w[o + 3] = arm * up[ou + 1]
+    w[o + 4] = arm * up[ou + 2]
+    w[o + 5] = up[ou + 3]
+    w[o + 6] = m
+    w[o + 7] = m
+    w[o + 8] = m
+    w[o + 9] = arm
+    w[o + 10] = arm
+    w[o + 11] = 1.0
+
+
+@kernel
+def afc_term(p, o, c, inertia, t_meas, acc, scale):
+    """Active force control (Hewit & Burdess 1981; paper eqs. 28-30) on channel ``c``:
+    Q* = WF (T' - IN alpha') in the units of the channel's command (divided by ``scale``).
+    ``t_meas`` is the measured force or torque net of what the command model accounts for,
+    so only the disturbance and unmodelled dynamics are estimated; ``inertia`` is IN,
+    fixed, learned or fuzzy. ``p[o:]`` holds the block's slots."""
+    ab = o + c * A_PER
+    if p[ab + A_ON] == 0.0:
+        return 0.0
+    return p[ab + A_WF] * (t_meas - inertia * acc) / scale

@@ -36,6 +36,9 @@ class Observation(NamedTuple):
         zero at t = 0, when ``accel`` is therefore the unpowered acceleration.
     dt : float
         Control sample time, s.
+    reference_rates : array (B, 8) or None
+        First and second time derivatives of the reference (x, y, z, psi velocities, then
+        accelerations), for feed-forward tracking; None means zero.
     """
 
     t: float
@@ -44,6 +47,7 @@ class Observation(NamedTuple):
     accel: np.ndarray
     u_prev: np.ndarray
     dt: float
+    reference_rates: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -13,10 +13,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT, KERNEL
+from quadafc._jit import kernel
 from quadafc.errors import ConfigError
 
 __all__ = ["MamdaniSystem"]
@@ -25,7 +24,7 @@ MAX_OUT_SETS = 5
 _MAX_CAND = 4 * MAX_OUT_SETS + 2 * MAX_OUT_SETS * MAX_OUT_SETS + 4 * 10 + 2
 
 
-@nb.njit(**KERNEL)
+@kernel
 def trap(x, a, b, c, d):
     """Trapezoidal membership (a <= b <= c <= d); a triangle is (a, b, b, c). An edge of
     zero width (a == b or c == d) is a vertical side."""
@@ -38,7 +37,7 @@ def trap(x, a, b, c, d):
     return (d - x) / (d - c)
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _agg(x, p, o_out, n, w, o_clip):
     m = 0.0
     for k in range(n):
@@ -49,7 +48,7 @@ def _agg(x, p, o_out, n, w, o_clip):
     return m
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _edge(p, o, rising):
     """Slope and intercept of an edge of the trapezoid at p[o:o+4]; slope 0 if vertical."""
     if rising:
@@ -63,14 +62,14 @@ def _edge(p, o, rising):
     return 0.0, 0.0
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _segment(x0, x1, y0, y1):
     """Area and first moment of the line from (x0, y0) to (x1, y1), x1 >= x0."""
     h = x1 - x0
     return 0.5 * h * (y0 + y1), h * (x0 * (2.0 * y0 + y1) + x1 * (y0 + 2.0 * y1)) / 6.0
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _integrate(p, o, c, u, v, lo, hi):
     """Area and first moment of min(c, mf) (the set at p[o:o+4]) over [u, v] n [lo, hi]."""
     u = max(u, lo)
@@ -104,7 +103,7 @@ def _integrate(p, o, c, u, v, lo, hi):
     return area, moment
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _ordered_pairs(p, o_out, n):
     """True when consecutive sets overlap only edge to edge (set k falling, set k+1 rising)
     and no point lies in three sets: then the aggregate integrates in closed form."""
@@ -118,7 +117,7 @@ def _ordered_pairs(p, o_out, n):
     return True
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
     """Exact centroid for ordered, pairwise-overlapping sets: the sum of each clipped set's
     integral minus, on each overlap, the integral of the smaller of the two (inclusion-
@@ -163,7 +162,7 @@ def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
     return moment / area
 
 
-@nb.njit(**KERNEL)
+@kernel
 def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
     """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k), (lo + hi) / 2 if empty.
 
@@ -178,7 +177,7 @@ def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
     return _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand)
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand):
     """The kink sweep: every vertex, edge-meets-clip and edge-meets-edge point, sorted; the
     aggregate is linear between consecutive ones."""
@@ -240,7 +239,7 @@ def _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand):
     return moment / area
 
 
-@nb.njit(**KERNEL)
+@kernel
 def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
     """Rule strengths into ``w[o_clip:o_clip+n_out]``: max over rules (i, j) -> k of
     min(mu1_i(x1), mu2_j(x2)); the rule table ``p[o_rules:]`` is n1 x n2, row-major."""
@@ -261,7 +260,7 @@ def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
                 w[o_clip + r] = v
 
 
-@nb.njit(**KERNEL)
+@kernel
 def memberships(x, p, o_mf, n, w, o_mu):
     """mu_i(x) of the n trapezoids ``p[o_mf:]`` into ``w[o_mu:o_mu+n]``."""
     for i in range(n):
@@ -269,7 +268,7 @@ def memberships(x, p, o_mf, n, w, o_mu):
         w[o_mu + i] = trap(x, p[o], p[o + 1], p[o + 2], p[o + 3])
 
 
-@nb.njit(**KERNEL)
+@kernel
 def fire_memberships(w, o_mu1, n1, o_mu2, n2, p, o_rules, o_clip, n_out):
     """Rule strengths from precomputed memberships (several rule tables, one fuzzification)."""
     for k in range(n_out):
@@ -287,7 +286,7 @@ def fire_memberships(w, o_mu1, n1, o_mu2, n2, p, o_rules, o_clip, n_out):
                 w[o_clip + r] = v
 
 
-@nb.njit(**KERNEL)
+@kernel
 def infer(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, o_out, n_out, lo, hi, w, o_clip, o_cand):
     """Crisp output of a two-input Mamdani system stored flat in ``p`` (see :func:`fire`,
     :func:`centroid`); ``w`` is scratch."""
@@ -295,7 +294,7 @@ def infer(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, o_out, n_out, lo, hi, w, o_c
     return centroid(p, o_out, n_out, w, o_clip, lo, hi, o_cand)
 
 
-@nb.njit(**JIT)
+@kernel(nrt=True)
 def _infer_many(x1, x2, p, n1, n2, n_out, lo, hi, out):
     o_mf2 = 4 * n1
     o_rules = o_mf2 + 4 * n2

@@ -13,8 +13,13 @@ import functools
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
+from quadafc._jit import kernel
+from quadafc._layout import LOOPS
 from quadafc.control._config import factor_pair, from_table, per_channel
-from quadafc.control.fuzzy import MamdaniSystem
+from quadafc.control.afc import A_ON, A_PER
+from quadafc.control.fuzzy import MamdaniSystem, infer
 from quadafc.errors import ConfigError
 
 __all__ = ["TABLE1", "FuzzyInertiaConfig"]
@@ -74,3 +79,50 @@ class FuzzyInertiaConfig:
             rules = data.pop("rules")
             data["system"] = MamdaniSystem(SML, SML, SML, rules, (0.0, 1.0))
         return from_table(cls, data, "fuzzy_inertia")
+
+
+# Parameter slots per channel (input scales, output range), then the Mamdani system on
+# normalised universes: 3 sets (4 numbers each) for e, y and IN, and the 3 x 3 rules.
+F_ESCALE, F_YSCALE, F_INLO, F_INHI = range(4)
+F_PER = 4
+FZ_E = 6 * F_PER
+FZ_Y = FZ_E + 12
+FZ_OUT = FZ_Y + 12
+FZ_RULES = FZ_OUT + 12
+N_PARAM = FZ_RULES + 9
+
+
+def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
+    """Parameter slots of the fuzzy-inertia block, shape (N_PARAM,)."""
+    fz = scn.fuzzy_inertia
+    out = np.zeros(N_PARAM)
+    for c, name in enumerate(LOOPS):
+        o = c * F_PER
+        out[o + F_ESCALE] = fz.error_scale[name]
+        out[o + F_YSCALE] = fz.output_scale[name]
+        out[o + F_INLO] = fz.inertia_range[0] * nominal[name]
+        out[o + F_INHI] = fz.inertia_range[1] * nominal[name]
+    mf1, mf2, rules, mf_out = fz.system.arrays()
+    out[FZ_E : FZ_E + 12] = mf1.ravel()
+    out[FZ_Y : FZ_Y + 12] = mf2.ravel()
+    out[FZ_OUT : FZ_OUT + 12] = mf_out.ravel()
+    out[FZ_RULES : FZ_RULES + 9] = rules.ravel()
+    return out
+
+
+@kernel
+def fuzzy_inertia(p, o, p_afc, meas, o_state, x, o_in, o_eprev, first, w, o_clip, o_cand):
+    """FLAFC (paper III.D.1, Table 1): IN per channel from |e| and |y| through the Mamdani
+    system, into ``x[o_in:o_in+6]``. The error is the previous sample's (the current
+    attitude errors need this sample's set-points, which need the AFC terms): the same
+    one-sample delay as the AFC measurements. ``y`` is ``meas[o_state + c]``."""
+    for c in range(6):
+        fb = o + c * F_PER
+        if p[p_afc + c * A_PER + A_ON] == 0.0:
+            continue
+        e = 0.0 if first else x[o_eprev + c]
+        en = min(abs(e) / p[fb + F_ESCALE], 1.0)
+        yn = min(abs(meas[o_state + c]) / p[fb + F_YSCALE], 1.0)
+        n = infer(en, yn, p, o + FZ_E, 3, o + FZ_Y, 3, o + FZ_RULES, o + FZ_OUT, 3, 0.0, 1.0,
+                  w, o_clip, o_cand)  # fmt: skip
+        x[o_in + c] = p[fb + F_INLO] + (p[fb + F_INHI] - p[fb + F_INLO]) * n

@@ -6,7 +6,7 @@ inside ``band`` (the paper's stopping criterion: learning halts when the error i
 and resumes when it leaves the band), clipped to ``bounds`` x IN_nom. The rates are relative
 to the nominal inertia so one set of numbers means the same on every channel; ``e`` is the
 channel's own tracking error (m for x, y, z; rad for phi, theta, psi).
-The kernel is ``quadafc.control.cascade._learn``.
+The kernel is :func:`learn` below.
 """
 
 from __future__ import annotations
@@ -14,7 +14,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from quadafc._jit import kernel
+from quadafc._layout import LOOPS
 from quadafc.control._config import factor_pair, from_table, per_channel
+from quadafc.control.afc import A_ON, A_PER
 
 __all__ = ["LearningConfig"]
 
@@ -61,99 +66,41 @@ class LearningConfig:
         return from_table(cls, data, "learning")
 
 
-@dataclass(frozen=True)
-class TrialLearningResult:
-    """Outcome of trial-to-trial learning.
-
-    Attributes
-    ----------
-    error_rms : array (trials, 6)
-        RMS of each channel's tracking error in each trial (x, y, z [m]; phi, theta, psi
-        [rad], the inner loops against their set-points).
-    inertia : array (trials, n, 6)
-        The estimated-inertia schedule IN(t) each trial ran with.
-    outcomes : list of str
-        "completed" or "diverged" per trial; learning stops after a diverged trial.
-    last : SimulationResult
-        The last trial's simulation.
-    """
-
-    error_rms: Any
-    inertia: Any
-    outcomes: list
-    last: Any
+# Parameter slots per channel: IN bounds, rates (absolute: relative rate x IN_nom), band.
+L_INMIN, L_INMAX, L_PHI, L_PSI, L_BAND = range(5)
+L_PER = 5
+N_PARAM = 6 * L_PER
 
 
-def learn_over_trials(
-    scenario, trials: int = 10, phi: Any = None, psi: Any = None
-) -> TrialLearningResult:
-    """Classical iterative learning of IN(t) from trial to trial (Arimoto et al. 1984).
+def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
+    """Parameter slots of the learning block, shape (N_PARAM,); ``nominal`` is the
+    controller's belief of each channel's inertia, which the rates and bounds scale."""
+    lc = scn.learning
+    out = np.zeros(N_PARAM)
+    for c, name in enumerate(LOOPS):
+        o = c * L_PER
+        out[o + L_INMIN] = lc.bounds[0] * nominal[name]
+        out[o + L_INMAX] = lc.bounds[1] * nominal[name]
+        out[o + L_PHI] = lc.phi[name] * nominal[name]
+        out[o + L_PSI] = lc.psi[name] * nominal[name]
+        out[o + L_BAND] = lc.band[name]
+    return out
 
-    The same ``scenario`` (its AFC, vehicle, disturbances) is repeated ``trials`` times with
-    PID-AFC whose estimated inertia follows a schedule IN_j(t_k); after trial j,
-    IN_{j+1}(t_k) = IN_j(t_k) + IN_nom (phi e_j(t_k) + psi de_j/dt(t_k)), clipped to
-    ``bounds``. ``phi`` and ``psi`` (float or per-channel dict, relative to IN_nom as in
-    :class:`LearningConfig`) default to those of ``scenario.learning``; trial-to-trial
-    learning updates each time point once per trial, so it wants larger rates than the
-    on-line law. No freezing band across trials. Trial 0 runs with the crude-approximation
-    inertia. Runs in the Python engine (one scenario, B = 1).
-    """
-    import numpy as np
 
-    from quadafc._layout import A_BASE, A_IN0, A_PER, CS_EPREV, CS_IN, LOOPS
-    from quadafc.control.afc import nominal_inertia
-    from quadafc.control.cascade import SchemeController
-    from quadafc.errors import ConfigError
-    from quadafc.sim.engine import simulate
+@kernel
+def learn(p, o, p_afc, x, o_in, o_eprev, w, o_err, ts, first):
+    """PD-type iterative learning of the estimated inertia, paper eq. (32) after Arimoto et
+    al. (1984): IN <- IN + phi e + psi de/dt, applied on line every sample; frozen while
+    |e| is inside the band (the stopping criterion), clipped to [IN_min, IN_max].
 
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ConfigError("trials", trials, "an integer >= 1")
-    scn = scenario.replace(scheme="pid-afc")
-    lc = scenario.learning
-    rates = LearningConfig(
-        phi=lc.phi if phi is None else phi, psi=lc.psi if psi is None else psi, bounds=lc.bounds
-    )
-    nom = nominal_inertia(scn.vehicle)
-    nom_v = np.array([nom[c] for c in LOOPS])
-    phi_v = np.array([rates.phi[c] for c in LOOPS]) * nom_v
-    psi_v = np.array([rates.psi[c] for c in LOOPS]) * nom_v
-    lo, hi = lc.bounds[0] * nom_v, lc.bounds[1] * nom_v
-    on = np.array([c in scn.afc.channels for c in LOOPS])
-    n_ctrl = scn.n_steps // scn.control_every + 1
-    ts = scn.control_sample_time
-    in0 = scn.afc.initial_inertia(scn.vehicle)
-    schedule = np.tile([in0[c] for c in LOOPS], (n_ctrl, 1))
-
-    class _Scheduled(SchemeController):
-        def __init__(self, sched):
-            super().__init__(scn)
-            self.sched = sched
-            self.errors = np.zeros((n_ctrl, 6))
-            for c in range(6):
-                self._cp[A_BASE + c * A_PER + A_IN0] = sched[0, c]
-
-        def step(self, state, obs):
-            k = min(round(obs.t / ts), n_ctrl - 1)
-            state = np.array(state, copy=True)
-            if k > 0:
-                state[:, CS_IN : CS_IN + 6] = self.sched[k]
-            u, new = super().step(state, obs)
-            self.errors[k] = new[0, CS_EPREV : CS_EPREV + 6]
-            return u, new
-
-    norms, schedules, outcomes, last = [], [], [], None
-    for _ in range(trials):
-        ctrl = _Scheduled(schedule)
-        last = simulate(scn, controller=ctrl)
-        schedules.append(schedule.copy())
-        outcomes.append(last.outcomes[0].value)
-        e = ctrl.errors[: max(1, int(last.n_valid[0] - 1) // scn.control_every + 1)]
-        norms.append(np.sqrt(np.mean(e**2, axis=0)))
-        if outcomes[-1] != "completed":
-            break
-        e = ctrl.errors
-        de = np.zeros_like(e)
-        de[1:] = np.diff(e, axis=0) / ts
-        update = schedule + phi_v * e + psi_v * de
-        schedule = np.where(on, np.clip(update, lo, hi), schedule)
-    return TrialLearningResult(np.array(norms), np.array(schedules), outcomes, last)
+    ``p[o:]`` holds this block's slots, ``p_afc`` the AFC block's offset (which channels
+    are on); IN lives in ``x[o_in:o_in+6]``, the previous errors in ``x[o_eprev:]`` and
+    this sample's errors in ``w[o_err:]``."""
+    for c in range(6):
+        lb = o + c * L_PER
+        e = w[o_err + c]
+        if p[p_afc + c * A_PER + A_ON] == 0.0 or abs(e) < p[lb + L_BAND]:
+            continue
+        de = 0.0 if first else (e - x[o_eprev + c]) / ts
+        v = x[o_in + c] + p[lb + L_PHI] * e + p[lb + L_PSI] * de
+        x[o_in + c] = min(max(v, p[lb + L_INMIN]), p[lb + L_INMAX])

@@ -11,13 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numba as nb
-
-from quadafc._jit import KERNEL
-from quadafc._layout import P_AW, P_DMEAS, P_KD, P_KI, P_KP, P_N, P_PER_LOOP, P_UMAX, P_UMIN
+from quadafc._jit import kernel
 from quadafc.errors import ConfigError, require_choice, require_number
 
-__all__ = ["PIDGains"]
+__all__ = ["PIDGains", "pid_eval"]
+
+# Parameter slots of one loop.
+P_KP, P_KI, P_KD, P_N, P_DMEAS, P_UMIN, P_UMAX, P_AW = range(8)
+P_PER_LOOP = 8
+N_STATE_LOOP = 2  # integrator output I, derivative filter state f
 
 
 @dataclass(frozen=True)
@@ -78,26 +80,27 @@ def check_derivative(value: str) -> str:
     return require_choice("pid.derivative", value, ("error", "measurement"))
 
 
-@nb.njit(**KERNEL)
-def _pid_eval(cp, base, cs, i, e, y, kp, ki, kd, rates):
-    """Output of loop ``i`` with gains ``kp, ki, kd`` and the rates of its two states.
+@kernel
+def pid_eval(p, base, x, xo, e, y, kp, ki, kd, r, ro):
+    """Output of one PID loop with gains ``kp, ki, kd`` and the rates of its two states.
 
-    ``cp[base:base+P_PER_LOOP]`` holds the loop's filter, derivative mode and limits;
-    ``cs[2i]`` is the integrator output I, ``cs[2i+1]`` the derivative filter state f with
-    D = N (Kd s - f), f' = D, where s is the error or minus the measurement. The caller
-    advances the states: forward Euler ``cs += Ts * rates`` (discrete) or an ODE solver.
-    Gains come in as arguments so a scheduler (ST-FPID) can change them every sample.
+    ``p[base:base+P_PER_LOOP]`` holds the loop's filter, derivative mode and limits;
+    ``x[xo]`` is the integrator output I, ``x[xo+1]`` the derivative filter state f with
+    D = N (Kd s - f), f' = D, where s is the error ``e`` or minus the measurement ``y``.
+    The rates go to ``r[ro]`` and ``r[ro+1]``; the caller advances the states: forward
+    Euler ``x += Ts * rates`` (discrete) or an ODE solver. Gains come in as arguments so a
+    scheduler (ST-FPID) can change them every sample.
     """
     sig = e
-    if cp[base + P_DMEAS] != 0.0:
+    if p[base + P_DMEAS] != 0.0:
         sig = -y
-    d = cp[base + P_N] * (kd * sig - cs[2 * i + 1])
-    u = kp * e + cs[2 * i] + d
-    usat = min(max(u, cp[base + P_UMIN]), cp[base + P_UMAX])
+    d = p[base + P_N] * (kd * sig - x[xo + 1])
+    u = kp * e + x[xo] + d
+    usat = min(max(u, p[base + P_UMIN]), p[base + P_UMAX])
     ri = ki * e
     # Clamping (Simulink): stop integrating while saturated and the error pushes further out.
-    if cp[base + P_AW] != 0.0 and usat != u and ri * (u - usat) > 0.0:
+    if p[base + P_AW] != 0.0 and usat != u and ri * (u - usat) > 0.0:
         ri = 0.0
-    rates[2 * i] = ri
-    rates[2 * i + 1] = d
+    r[ro] = ri
+    r[ro + 1] = d
     return usat

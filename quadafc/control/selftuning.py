@@ -17,8 +17,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
+from quadafc._jit import kernel
+from quadafc._layout import LOOPS
 from quadafc.control._config import channel_tuple, factor_pair, from_table, per_channel
-from quadafc.errors import ConfigError
+from quadafc.control.fuzzy import _MAX_CAND, as_trapezoid, centroid, fire_memberships, memberships
+from quadafc.errors import ConfigError, require_choice
 
 __all__ = ["ALPHA_RULES", "KD_RULES", "KP_RULES", "SelfTuningConfig"]
 
@@ -96,8 +101,6 @@ class SelfTuningConfig:
     alpha_rules: tuple = ALPHA_RULES
 
     def __post_init__(self) -> None:
-        from quadafc.errors import require_choice
-
         object.__setattr__(self, "loops", channel_tuple("self_tuning.loops", self.loops))
         object.__setattr__(self, "kp_range", factor_pair("self_tuning.kp_range", self.kp_range))
         object.__setattr__(self, "kd_range", factor_pair("self_tuning.kd_range", self.kd_range))
@@ -117,25 +120,87 @@ class SelfTuningConfig:
         return from_table(cls, data, "self_tuning")
 
 
-def scheduled_gains(scenario, loop: str, error: float, rate: float) -> tuple[float, float, float]:
-    """(Kp, Ki, Kd) the schedule gives loop ``loop`` of ``scenario`` (scheme st-fpid or
-    st-fpid-afc) at error ``error`` and error rate ``rate``, from the compiled kernel."""
-    import numpy as np
+# Parameter slots per loop, then the tables: 5 input sets on [-1, 1] (shared by e and
+# de/dt), 5 x 5 rules for Kp', Kd' (output sets S, B on [0, 1]) and alpha (sets 2..5).
+S_ON, S_KPMIN, S_KPMAX, S_KDMIN, S_KDMAX, S_ESCALE, S_DESCALE, S_KIMODE = range(8)
+S_PER = 8
+ST_IN = 6 * S_PER
+ST_KP_RULES = ST_IN + 20
+ST_KD_RULES = ST_KP_RULES + 25
+ST_AL_RULES = ST_KD_RULES + 25
+ST_GAIN_OUT = ST_AL_RULES + 25  # 2 sets x 4
+ST_AL_OUT = ST_GAIN_OUT + 8  # 4 sets x 4
+N_PARAM = ST_AL_OUT + 16
 
-    from quadafc._layout import CS_EPREV, CS_INIT, LOOPS, N_CSTATE
-    from quadafc.control.cascade import N_WORK, _loop_gains
-    from quadafc.control.registry import SCHEMES, pack_controller
 
-    if not SCHEMES[scenario.scheme].self_tuning:
-        raise ConfigError("scheme", scenario.scheme, "'st-fpid' or 'st-fpid-afc'")
+def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
+    """Parameter slots of the gain schedule, shape (N_PARAM,); ``ki`` is each loop's
+    configured integral gain (the schedule computes Ki only where it is non-zero)."""
+    st = scn.self_tuning
+    out = np.zeros(N_PARAM)
+    for i, name in enumerate(LOOPS):
+        sb = i * S_PER
+        g = scn.pid.gains[name]
+        out[sb + S_ON] = 1.0 if name in st.loops else 0.0
+        out[sb + S_KPMIN], out[sb + S_KPMAX] = st.kp_range[0] * g.kp, st.kp_range[1] * g.kp
+        out[sb + S_KDMIN], out[sb + S_KDMAX] = st.kd_range[0] * g.kd, st.kd_range[1] * g.kd
+        out[sb + S_ESCALE] = st.error_scale[name]
+        out[sb + S_DESCALE] = st.rate_scale[name]
+        out[sb + S_KIMODE] = 1.0 if st.integral == "zhao" and ki[name] > 0 else 0.0
+    out[ST_IN : ST_IN + 20] = np.ravel([as_trapezoid(m) for m in INPUT_SETS])
+    out[ST_KP_RULES : ST_KP_RULES + 25] = np.ravel(st.kp_rules)
+    out[ST_KD_RULES : ST_KD_RULES + 25] = np.ravel(st.kd_rules)
+    out[ST_AL_RULES : ST_AL_RULES + 25] = np.ravel(st.alpha_rules) - 2
+    out[ST_GAIN_OUT : ST_GAIN_OUT + 8] = np.ravel([as_trapezoid(m) for m in GAIN_SETS])
+    out[ST_AL_OUT : ST_AL_OUT + 16] = np.ravel([as_trapezoid(m) for m in ALPHA_SETS])
+    return out
+
+
+@kernel
+def scheduled(p, o, i):
+    """Whether loop ``i`` is scheduled."""
+    return p[o + i * S_PER + S_ON] != 0.0
+
+
+@kernel
+def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
+    """Fuzzy self-tuning gains (kp, ki, kd) of loop ``i``, after Zhao, Tomizuka & Isaka
+    (1993), from the normalised error and its rate (paper III.D.2): Kp = Kp_min +
+    (Kp_max - Kp_min) Kp', Kd likewise, Ki = Kp^2 / (alpha Kd) (eq. 35). ``p[o:]`` holds
+    the block's slots; ``w`` is scratch (memberships at ``o_mu``, rule strengths at
+    ``o_clip``, centroid candidates at ``o_cand``)."""
+    sb = o + i * S_PER
+    de = 0.0 if first else (e - e_prev) / ts
+    en = min(max(e / p[sb + S_ESCALE], -1.0), 1.0)
+    dn = min(max(de / p[sb + S_DESCALE], -1.0), 1.0)
+    # One fuzzification of (e, de/dt), three rule tables, three exact centroids.
+    memberships(en, p, o + ST_IN, 5, w, o_mu)
+    memberships(dn, p, o + ST_IN, 5, w, o_mu + 5)
+    fire_memberships(w, o_mu, 5, o_mu + 5, 5, p, o + ST_KP_RULES, o_clip, 2)
+    kpn = centroid(p, o + ST_GAIN_OUT, 2, w, o_clip, 0.0, 1.0, o_cand)
+    fire_memberships(w, o_mu, 5, o_mu + 5, 5, p, o + ST_KD_RULES, o_clip, 2)
+    kdn = centroid(p, o + ST_GAIN_OUT, 2, w, o_clip, 0.0, 1.0, o_cand)
+    fire_memberships(w, o_mu, 5, o_mu + 5, 5, p, o + ST_AL_RULES, o_clip, 4)
+    alpha = centroid(p, o + ST_AL_OUT, 4, w, o_clip, 2.0, 5.0, o_cand)
+    kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
+    kd = p[sb + S_KDMIN] + (p[sb + S_KDMAX] - p[sb + S_KDMIN]) * kdn
+    ki = 0.0
+    if p[sb + S_KIMODE] != 0.0 and kd > 0.0:
+        ki = kp * kp / (alpha * kd)
+    return kp, ki, kd
+
+
+def scheduled_gains(scenario: Any, loop: str, error: float, rate: float) -> tuple[float, ...]:
+    """(Kp, Ki, Kd) the schedule gives loop ``loop`` of ``scenario`` at error ``error`` and
+    error rate ``rate``, from the compiled kernel (Table 4's gains on unscheduled loops)."""
     if loop not in LOOPS:
         raise ConfigError("loop", loop, "one of " + ", ".join(LOOPS))
     i = LOOPS.index(loop)
-    cp = pack_controller(scenario)
+    p = pack(scenario, {n: scenario.pid.gains[n].ki for n in LOOPS})
+    if p[i * S_PER + S_ON] == 0.0:
+        g = scenario.pid.gains[loop]
+        return (g.kp, g.ki, g.kd)
     ts = scenario.control_sample_time
-    cs = np.zeros(N_CSTATE)
-    cs[CS_INIT] = 1.0
-    cs[CS_EPREV + i] = error - rate * ts  # so that (e - e_prev) / ts = rate
-    return tuple(
-        float(g) for g in _loop_gains(cp, cs, i, float(error), ts, False, np.empty(N_WORK))
-    )
+    w = np.zeros(15 + _MAX_CAND)
+    e = float(error)
+    return tuple(float(v) for v in st_gains(p, 0, i, e, e - rate * ts, ts, False, w, 0, 10, 15))

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import math
 
-import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT, KERNEL
+from quadafc._jit import kernel
 from quadafc._layout import (
     N_STATE,
     PHI,
@@ -50,7 +49,7 @@ from quadafc.model.params import VehicleParams
 __all__ = ["rotor_speeds", "state_derivative"]
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
     """Invert eq. (21): squared rotor speeds from U1..U4. Negative squares are clipped to 0.
 
@@ -73,13 +72,13 @@ def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
     return clipped
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _relative_rotor_speed(w2):
     """omega_r = omega_1 + omega_2 - omega_3 - omega_4 (eq. 16), rad/s."""
     return math.sqrt(w2[0]) + math.sqrt(w2[1]) - math.sqrt(w2[2]) - math.sqrt(w2[3])
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _derivative(s, u1, u2, u3, u4, omega_r, vp, d, out):
     """State derivative of eqs. (10)-(12) and (18)-(20), written into ``out`` (shape (12,)).
 
@@ -113,7 +112,7 @@ def _derivative(s, u1, u2, u3, u4, omega_r, vp, d, out):
     out[11] = d[5] + u4 * vp[V_INV_IZZ] + p * q * vp[V_RZ] - vp[V_K6] * r
 
 
-@nb.njit(**JIT)
+@kernel(nrt=True)
 def _derivative_batch(states, u, vp, d, out, clipped):
     w2 = np.empty(4)
     for b in range(states.shape[0]):

@@ -13,10 +13,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT, KERNEL
+from quadafc._jit import kernel
 from quadafc._layout import (
     CHANNELS,
     D_AMP,
@@ -188,7 +187,7 @@ def pack(components: Sequence[Disturbance]) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, N_DIST_FIELDS)
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _disturbance_at(table, n, t, out):
     """Sum of the ``n`` first components of ``table`` at time ``t`` [s] into ``out`` (6,)."""
     for i in range(6):
@@ -215,7 +214,7 @@ def _disturbance_at(table, n, t, out):
                 out[c] += v
 
 
-@nb.njit(**JIT)
+@kernel(nrt=True)
 def _evaluate_many(table, n, t, out):
     for k in range(t.shape[0]):
         _disturbance_at(table, n, t[k], out[k])

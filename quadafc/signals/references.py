@@ -12,10 +12,9 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-import numba as nb
 import numpy as np
 
-from quadafc._jit import JIT, KERNEL
+from quadafc._jit import kernel
 from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0
 from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
 
@@ -25,6 +24,7 @@ __all__ = [
     "StepReference",
     "Waypoints",
     "evaluate",
+    "evaluate_with_derivatives",
     "reference_from_dict",
 ]
 
@@ -154,7 +154,7 @@ def reference_from_dict(data: dict[str, Any]) -> Reference:
     return cls(**data)
 
 
-@nb.njit(**KERNEL)
+@kernel
 def _reference_at(segs, n, t, out):
     """Reference (x, y, z, psi) at time ``t`` [s] into ``out`` (4,)."""
     j = -1
@@ -175,10 +175,45 @@ def _reference_at(segs, n, t, out):
         out[a] = p0 + (segs[j, R_P1 + a] - p0) * s
 
 
-@nb.njit(**JIT)
+@kernel
+def _reference_full(segs, n, t, out):
+    """Reference at ``t`` with its derivatives into ``out`` (12,): x, y, z [m], psi [rad],
+    then their first and second time derivatives (the layout of
+    :mod:`quadafc.control.records`). Positions equal :func:`_reference_at` to the bit."""
+    _reference_at(segs, n, t, out)
+    for a in range(4, 12):
+        out[a] = 0.0
+    j = -1
+    for i in range(n):
+        if segs[i, R_T0] <= t + 1e-12:
+            j = i
+    if j < 0:
+        return
+    dur = segs[j, R_DUR]
+    if dur <= 0.0:
+        return
+    tau = (t - segs[j, R_T0]) / dur
+    if tau <= 0.0 or tau >= 1.0:
+        return
+    # s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5; d/dt = s'(tau) / dur, d2/dt2 = s''(tau) / dur^2
+    ds = tau * tau * (30.0 + tau * (-60.0 + 30.0 * tau)) / dur
+    dds = tau * (60.0 + tau * (-180.0 + 120.0 * tau)) / (dur * dur)
+    for a in range(4):
+        delta = segs[j, R_P1 + a] - segs[j, R_P0 + a]
+        out[4 + a] = delta * ds
+        out[8 + a] = delta * dds
+
+
+@kernel(nrt=True)
 def _evaluate_many(segs, n, t, out):
     for k in range(t.shape[0]):
         _reference_at(segs, n, t[k], out[k])
+
+
+@kernel(nrt=True)
+def _evaluate_full_many(segs, n, t, out):
+    for k in range(t.shape[0]):
+        _reference_full(segs, n, t[k], out[k])
 
 
 def evaluate(ref: Reference, t: np.ndarray, start: Sequence[float] = (0, 0, 0, 0)) -> np.ndarray:
@@ -187,4 +222,16 @@ def evaluate(ref: Reference, t: np.ndarray, start: Sequence[float] = (0, 0, 0, 0
     segs = np.ascontiguousarray(ref.segments(start), dtype=np.float64)
     out = np.empty((t.shape[0], 4))
     _evaluate_many(segs, segs.shape[0], t, out)
+    return out
+
+
+def evaluate_with_derivatives(
+    ref: Reference, t: np.ndarray, start: Sequence[float] = (0, 0, 0, 0)
+) -> np.ndarray:
+    """Reference and its first two derivatives at times ``t``, shape (len(t), 12):
+    positions (x, y, z [m], psi [rad]), velocities, accelerations."""
+    t = np.ascontiguousarray(np.atleast_1d(t), dtype=np.float64)
+    segs = np.ascontiguousarray(ref.segments(start), dtype=np.float64)
+    out = np.empty((t.shape[0], 12))
+    _evaluate_full_many(segs, segs.shape[0], t, out)
     return out

@@ -12,7 +12,6 @@ import numpy as np
 from quadafc._layout import CHANNELS, STATE_NAMES
 from quadafc.analysis.jerk import jerk as _jerk
 from quadafc.analysis.metrics import axis_metrics
-from quadafc.control.registry import SCHEMES
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -74,6 +73,8 @@ class SimulationResult:
     inertia : (B, n, 6) AFC estimated inertia IN per channel x, y, z [kg], phi, theta, psi
         [kg m^2] (meaningful for AFC schemes only)
     clipped_rotors : (B,) count of rotor-samples whose omega^2 was negative and clipped
+    probes : (B, n, k) controller state slots the controller asked to record; their names per
+        run in ``probe_names[b]`` (built-in AFC schemes: IN_x ... IN_psi)
     """
 
     def __init__(
@@ -86,6 +87,7 @@ class SimulationResult:
         scenarios: list[Scenario],
         engine: str,
         clipped_rotors: np.ndarray,
+        probe_names: list[tuple[str, ...]] | None = None,
     ) -> None:
         self.t = t
         self.state = arrays["state"]
@@ -101,6 +103,9 @@ class SimulationResult:
         self.scenarios = scenarios
         self.engine = engine
         self.clipped_rotors = clipped_rotors
+        #: Per run, the names of the controller's recorded state slots (``probes``).
+        self.probe_names = probe_names or [()] * len(scenarios)
+        self.probes = arrays.get("probes", np.zeros((*self.state.shape[:2], 0)))
 
     def __len__(self) -> int:
         return self.state.shape[0]
@@ -155,9 +160,10 @@ class SimulationResult:
             ]
         )  # fmt: skip
         df = pd.DataFrame(cols, columns=list(COLUMNS))
-        if SCHEMES[self.scenarios[b].scheme].afc:
-            for i, c in enumerate(CHANNELS):
-                df[f"IN_{c}"] = s["inertia"][:, i]
+        names = self.probe_names[b]
+        n = int(self.n_valid[b])
+        for i, name in enumerate(names):  # the controller's probes (AFC: IN_x ... IN_psi)
+            df[name] = self.probes[b, :n, i]
         return df
 
     def metrics(self, b: int = 0) -> dict[str, Any]:

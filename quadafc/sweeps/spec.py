@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc.control.registry import SCHEMES
+from quadafc.control.registry import get_scheme
 from quadafc.errors import ConfigError, require_number
 from quadafc.scenario import Scenario
 
@@ -144,8 +144,7 @@ class SweepSpec:
         if not self.schemes:
             raise ConfigError("schemes", list(self.schemes), "a non-empty list of schemes")
         for s in self.schemes:
-            if s not in SCHEMES:
-                raise ConfigError("schemes", s, "scheme names from: " + ", ".join(SCHEMES))
+            get_scheme(s, "schemes")
         grid = self.grid_shape
         if grid and self.samples % int(np.prod(grid)) != 0:
             raise ConfigError(

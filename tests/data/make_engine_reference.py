@@ -28,7 +28,7 @@ Contents, besides ``engine_commit``, ``metric_keys`` (the metric columns) and
   where a run diverged.
 * ``sweep_*``: 50 perturbed scenarios (:func:`draw_sweep_parameters`, seed
   :data:`SWEEP_SEED`, columns :data:`SWEEP_PARAMETERS`) under every scheme of
-  ``quadafc.control.registry.SCHEMES`` (scheme-major: run ``s * 50 + i`` is scheme ``s``,
+  the paper's six schemes (scheme-major: run ``s * 50 + i`` is scheme ``s``,
   draw ``i``), 10 s, one batch of 300 through ``simulate(scns, save_every=500)``: the state
   every 500th sample (21 samples; recorded at that rate rather than sliced from a
   ``save_every=1`` run, which would need 1 GB), the final state, U and estimated inertia
@@ -47,9 +47,11 @@ from typing import Any
 import numpy as np
 
 from quadafc import Scenario, Sine, StepReference, simulate
-from quadafc.control.registry import SCHEMES
 from quadafc.sim.engine import simulate_metrics
 from quadafc.study.paper import StudyConfig, _scenarios
+
+#: The paper's six schemes, in the registry's order at fc62dc9.
+SCHEMES = ("pid", "pid-afc", "pid-ilafc", "pid-flafc", "st-fpid", "st-fpid-afc")
 
 HERE = Path(__file__).resolve().parent
 REFERENCE_FILE = HERE / "engine_v1_reference.npz"

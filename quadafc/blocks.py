@@ -1,0 +1,49 @@
+"""Built-in compiled kernels, for use inside your own ``@numba.njit`` controller.
+
+Importing this module compiles nothing, but hands out Numba dispatchers (it runs
+:func:`quadafc._jit.materialize`), so your ``step`` can call them. Signatures and units are
+in each kernel's docstring; offsets (``o``, ``base``...) index the flat arrays you pass.
+
+========================= ==================================================================
+kernel                    what it computes
+========================= ==================================================================
+``sincos(x)``             branch-free ``(sin x, cos x)`` that LLVM can vectorise
+``pid_eval``              one Simulink-style PID loop: output and its two state rates
+``thrust_and_attitude``   U1 and the attitude set-points of eqs. (26)-(27), clipped
+``measured_forces``       AFC's T' from the previous command, and each channel's scale
+``afc_term``              Q* = WF (T' - IN alpha') (Hewit & Burdess 1981)
+``learn``                 the on-line learning law of the estimated inertia, eq. (32)
+``fuzzy_inertia``         FLAFC's estimated inertia from the Table 1 Mamdani system
+``st_gains``              fuzzy self-tuning gains after Zhao, Tomizuka & Isaka (1993)
+``infer``                 two-input Mamdani inference with an exact centroid
+``derivative``            the plant's state derivative, eqs. (10)-(12), (18)-(20)
+========================= ==================================================================
+"""
+
+from quadafc._jit import materialize
+
+materialize()
+
+# Imported after materialize: every name below is a Numba dispatcher.
+from quadafc._math import sincos  # noqa: E402
+from quadafc.control.afc import afc_term, measured_forces  # noqa: E402
+from quadafc.control.cascade import thrust_and_attitude  # noqa: E402
+from quadafc.control.fuzzy import infer  # noqa: E402
+from quadafc.control.fuzzy_inertia import fuzzy_inertia  # noqa: E402
+from quadafc.control.learning import learn  # noqa: E402
+from quadafc.control.pid import pid_eval  # noqa: E402
+from quadafc.control.selftuning import st_gains  # noqa: E402
+from quadafc.model.dynamics import _derivative as derivative  # noqa: E402
+
+__all__ = [
+    "afc_term",
+    "derivative",
+    "fuzzy_inertia",
+    "infer",
+    "learn",
+    "measured_forces",
+    "pid_eval",
+    "sincos",
+    "st_gains",
+    "thrust_and_attitude",
+]

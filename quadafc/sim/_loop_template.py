@@ -1,0 +1,227 @@
+"""The compiled time loop (template): reference -> sensors -> controller -> actuators ->
+plant (RK4) -> record / online metrics.
+
+:mod:`quadafc.sim.loop` writes a copy of this file per controller with the block between
+the ``stages`` markers replaced: the controller's ``step`` (a scheme's generated step or a
+user's own function), and the sensor and actuator stages. Each generated copy is cached
+on disk. The loop advances a batch from step ``k0`` to ``k1`` and keeps everything it needs
+to continue in ``carry`` and the controller state ``X``, so a run in segments equals the
+run in one go to the bit.
+
+Stage signatures (all arrays float64, one lane):
+
+- ``sensor_step(sp, ss, t, ts, s, u, wr, vp, d, meas, scratch)``: fills the measurement
+  record ``meas`` (:mod:`quadafc.control.records`) from the true state ``s`` (12,), the
+  input ``u`` (4,) applied over the last sample, the rotor-speed sum ``wr``, the vehicle
+  ``vp`` and the disturbance ``d`` (6,) at ``t``; ``sp``/``ss`` are its parameters and state.
+- ``ctl_step(p, x, meas, ref, u)``: the controller (:mod:`quadafc.control.protocol`).
+- ``actuator_step(ap, as_, u_cmd, ts, u, w2, vp)``: turns the command into the input
+  applied to the plant ``u`` (4,) and the squared rotor speeds ``w2`` (4,); returns how many
+  rotors were clipped.
+"""
+
+# ruff: noqa: I001
+import math
+
+import numba
+import numpy as np
+
+from quadafc._layout import B_POS, B_RATE, B_TILT, N_STATE, PHI, THETA
+from quadafc.analysis.online import accumulate
+from quadafc.control.records import M_STATE, M_TS, N_MEAS, N_REF
+from quadafc.model.dynamics import _derivative, _relative_rotor_speed
+from quadafc.signals.disturbances import _disturbance_at
+from quadafc.signals.references import _reference_at, _reference_full
+
+# <stages>
+from quadafc.control._cascade_step import step as ctl_step
+from quadafc.sim.stages import ideal_actuators as actuator_step
+from quadafc.sim.stages import ideal_sensors as sensor_step
+
+_CACHE = False
+NEEDS_ACCEL = False
+ctl_evaluate = None
+# </stages>
+
+# Carry: what a lane keeps between steps and between segments.
+CA_S = 0  # plant state (12)
+CA_U = 12  # input applied to the plant (4)
+CA_W2 = 16  # squared rotor speeds (4)
+CA_WR = 20  # relative rotor speed omega_r
+CA_D = 21  # disturbance at the current step (6), reused from the last RK4 stage
+CA_CLIP = 27  # clipped rotor-samples so far
+CA_STATUS = 28  # 0 running, 1 diverged
+CA_TFAIL = 29  # time of divergence, s
+CA_BAD = 30  # state at divergence (12)
+N_CARRY = 42
+# Per-lane scratch (nothing persists): k1..k4, tmp, meas, ref, the command.
+_SCRATCH = 5 * N_STATE + N_STATE + N_MEAS + N_REF + 4
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _diverged(s, bounds):
+    for i in range(N_STATE):
+        if not math.isfinite(s[i]):
+            return True
+    if abs(s[PHI]) > bounds[B_TILT] or abs(s[THETA]) > bounds[B_TILT]:
+        return True
+    for i in range(3):
+        if abs(s[i]) > bounds[B_POS] or abs(s[9 + i]) > bounds[B_RATE]:
+            return True
+    return False
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _rk4_step(s, u, wr, vp, dist, nd, t, t_next, dt, d, k1, k2, k3, k4, tmp):
+    """One classical RK4 step of the plant with U held; ``k1`` must hold f(t, s) on entry.
+    On return ``d`` holds the disturbance at ``t_next`` (the next step's d(t))."""
+    h2 = 0.5 * dt
+    for i in range(N_STATE):
+        tmp[i] = s[i] + h2 * k1[i]
+    _disturbance_at(dist, nd, t + h2, d)
+    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k2)
+    for i in range(N_STATE):
+        tmp[i] = s[i] + h2 * k2[i]
+    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k3)
+    for i in range(N_STATE):
+        tmp[i] = s[i] + dt * k3[i]
+    _disturbance_at(dist, nd, t_next, d)
+    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k4)
+    h6 = dt / 6.0
+    for i in range(N_STATE):
+        s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _run_lane(
+    b, P, X, SP, SS, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+    k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid,
+    do_metrics, ycfg, gcfg, o_met, buf,
+):  # fmt: skip
+    c = carry[b]
+    if c[CA_STATUS] != 0.0:
+        n_valid[b] = 0
+        return
+    o = 0
+    f1 = buf[o : o + N_STATE]
+    o += N_STATE
+    f2 = buf[o : o + N_STATE]
+    o += N_STATE
+    f3 = buf[o : o + N_STATE]
+    o += N_STATE
+    f4 = buf[o : o + N_STATE]
+    o += N_STATE
+    tmp = buf[o : o + N_STATE]
+    o += 2 * N_STATE
+    meas = buf[o : o + N_MEAS]
+    o += N_MEAS
+    ref = buf[o : o + N_REF]
+    o += N_REF
+    ucmd = buf[o : o + 4]
+    s = c[CA_S : CA_S + N_STATE]
+    u = c[CA_U : CA_U + 4]
+    w2 = c[CA_W2 : CA_W2 + 4]
+    d = c[CA_D : CA_D + 6]
+    p = P[b]
+    x = X[b]
+    sp = SP[b]
+    ss = SS[b]
+    ap = AP[b]
+    as_ = AS[b]
+    vpb = vp[b]
+    distb = dist[b]
+    segb = segs[b]
+    ndb = nd[b]
+    nsb = nseg[b]
+    ts = dt * n_sub
+    wr = c[CA_WR]
+    clipped = 0
+    j0 = (k0 + save_every - 1) // save_every if save_every > 0 else 0
+    j = 0
+    for k in range(k0, min(k1, n_steps + 1)):
+        t = k * dt
+        if k == 0:
+            _disturbance_at(distb, ndb, t, d)  # later steps reuse d(t) from the RK4 stage
+        if k % n_sub == 0:
+            sensor_step(sp, ss, t, ts, s, u, wr, vpb, d, meas, tmp)
+            _reference_full(segb, nsb, t, ref)
+            ctl_step(p, x, meas, ref, ucmd)
+            clipped += actuator_step(ap, as_, ucmd, ts, u, w2, vpb)
+            wr = _relative_rotor_speed(w2)
+        _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, f1)
+        if do_metrics:
+            if k % n_sub == 0:  # the controller's reference is this sample's
+                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, ref, f1[6:], dt)
+            else:
+                _reference_at(segb, nsb, t, tmp)
+                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, tmp, f1[6:], dt)
+        if save_every > 0 and k % save_every == 0:
+            jj = k // save_every - j0
+            _reference_at(segb, nsb, t, tmp)
+            for i in range(4):
+                o_ref[b, jj, i] = tmp[i]
+            for i in range(N_STATE):
+                o_x[b, jj, i] = s[i]
+            for i in range(4):
+                o_u[b, jj, i] = u[i]
+                o_w[b, jj, i] = math.sqrt(w2[i])
+            for i in range(6):
+                o_acc[b, jj, i] = f1[6 + i]
+                o_d[b, jj, i] = d[i]
+            for i in range(probe_idx.shape[0]):
+                o_probe[b, jj, i] = x[probe_idx[i]]
+            j = jj + 1
+        if k == n_steps:
+            break
+        _rk4_step(s, u, wr, vpb, distb, ndb, t, (k + 1) * dt, dt, d, f1, f2, f3, f4, tmp)
+        if _diverged(s, bounds[b]):
+            c[CA_STATUS] = 1.0
+            c[CA_TFAIL] = (k + 1) * dt
+            for i in range(N_STATE):
+                c[CA_BAD + i] = s[i]
+            break
+    c[CA_WR] = wr
+    c[CA_CLIP] += clipped
+    n_valid[b] = j
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, parallel=True)  # fmt: skip
+def run_batch(
+    P, X, SP, SS, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+    k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid,
+    do_metrics, ycfg, gcfg, o_met,
+):  # fmt: skip
+    """Advance every lane from step ``k0`` to ``k1`` (exclusive); outputs are preallocated
+    for the samples this call records."""
+    for b in numba.prange(P.shape[0]):
+        buf = np.empty(_SCRATCH)
+        _run_lane(
+            b, P, X, SP, SS, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub,
+            save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx,
+            n_valid, do_metrics, ycfg, gcfg, o_met, buf,
+        )  # fmt: skip
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"})  # fmt: skip
+def ivp_rhs(t, y, vp, p, x, o_rates, dist, nd, segs, nseg, meas, ref, out, u, w2, d, empty):
+    """Continuous-time closed loop for solve_ivp: plant (12) + the cascade's 12 PID
+    integrator and filter states (at the start of ``x``; their rates at ``x[o_rates:]``)
+    -> dy/dt into ``out``. Needs a controller module with ``evaluate(p, x, meas, ref, u,
+    discrete)``; no measured acceleration or previous command (AFC is not continuous)."""
+    for i in range(12):
+        x[i] = y[N_STATE + i]
+        meas[M_STATE + i] = y[i]
+    meas[M_TS] = 1.0
+    _reference_full(segs, nseg, t, ref)
+    ctl_evaluate(p, x, meas, ref, u, False)
+    actuator_step(empty, empty, u, 1.0, u, w2, vp)
+    wr = _relative_rotor_speed(w2)
+    _disturbance_at(dist, nd, t, d)
+    _derivative(y, u[0], u[1], u[2], u[3], wr, vp, d, out)
+    for i in range(12):
+        out[N_STATE + i] = x[o_rates + i]

@@ -1,0 +1,300 @@
+"""The compiled loop of one controller: generated from :mod:`quadafc.sim._loop_template`,
+cached on disk, advanced in segments.
+
+:class:`Simulation` holds a batch's full state (plant, controller, stage states, online
+metric accumulators, outcome) and advances it by any number of steps; ``advance(n1)``
+then ``advance(n2)`` equals ``advance(n1 + n2)`` to the bit. It is what ``simulate`` runs in
+one segment, and what a Gymnasium environment or trial-to-trial learning steps through.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadafc._codegen import is_compiled, load_module
+from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
+from quadafc.analysis.online import init_accumulators
+from quadafc.control.protocol import bind_source, controller_name, step_function
+from quadafc.control.schemes import CascadeScheme
+from quadafc.errors import ConfigError
+from quadafc.signals.disturbances import pack as pack_disturbances
+from quadafc.sim.result import Divergence, Outcome, SimulationResult
+
+__all__ = ["Simulation", "loop_module"]
+
+_TEMPLATE = Path(__file__).with_name("_loop_template.py")
+_ANNOUNCED: set[str] = set()
+_LOCK = threading.Lock()
+
+
+def loop_source(controller: Any) -> tuple[str, list[Any], dict[str, Any]]:
+    """The generated loop's text for ``controller``, its root modules and injected globals."""
+    fn = step_function(controller)
+    bind, roots, injected = bind_source(fn, "ctl_step")
+    needs_accel = bool(getattr(controller, "needs_accel", True))
+    sensor = "ideal_sensors" if needs_accel else "ideal_sensors_no_accel"
+    header = [
+        bind.rstrip("\n"),
+        "from quadafc.sim.stages import ideal_actuators as actuator_step",
+        f"from quadafc.sim.stages import {sensor} as sensor_step",
+        '_CACHE = globals().get("_CACHE", True)',
+        f"NEEDS_ACCEL = {needs_accel}",
+    ]
+    if isinstance(controller, CascadeScheme):
+        header.append(f"from {controller.module().__name__} import evaluate as ctl_evaluate")
+    else:
+        header.append("ctl_evaluate = None")
+    text = _TEMPLATE.read_text()
+    a = text.index("# <stages>")
+    b = text.index("# </stages>")
+    text = (
+        text[:a] + "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n" + text[b:]
+    )
+    text = f'"""Generated loop for {controller_name(controller)}; do not edit."""\n' + text
+    return text, roots, injected
+
+
+def loop_module(controller: Any) -> Any:
+    """The generated, cached loop module for ``controller``."""
+    if isinstance(controller, CascadeScheme):
+        controller.module()  # generate the scheme's step first, so the loop can import it
+    text, roots, injected = loop_source(controller)
+    stem = "loop_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
+    return load_module(stem, text, roots, injected=injected)
+
+
+def _announce(mod: Any, name: str) -> None:
+    key = mod.__name__
+    with _LOCK:
+        if key in _ANNOUNCED:
+            return
+        _ANNOUNCED.add(key)
+    if not is_compiled(mod, "run_batch"):
+        print(f"quadafc: compiling kernels for {name} (first run only)", file=sys.stderr)
+
+
+def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:
+    n = max([a.shape[0] for a in arrays] + [0]) if width is None else width
+    out = np.zeros((len(arrays), n))
+    for i, a in enumerate(arrays):
+        out[i, : a.shape[0]] = a
+    return out
+
+
+class Plant:
+    """The plant-side arrays of a batch: initial state, vehicle, disturbances, reference,
+    divergence bounds (leading batch axis), and the shared timing."""
+
+    def __init__(self, scenarios: list[Any]) -> None:
+        first = scenarios[0]
+        for i, s in enumerate(scenarios[1:], 1):
+            for attr in ("dt", "n_steps", "control_every"):
+                if getattr(s, attr) != getattr(first, attr):
+                    raise ConfigError(
+                        f"scenarios[{i}].{attr}", getattr(s, attr),
+                        f"the same value as scenarios[0] ({getattr(first, attr)!r}) within a batch",
+                    )  # fmt: skip
+        b = len(scenarios)
+        self.dt = first.dt
+        self.n_steps = first.n_steps
+        self.n_sub = first.control_every
+        self.x0 = np.array([s.initial_state for s in scenarios], dtype=np.float64)
+        self.vp = np.array([s.vehicle.as_array() for s in scenarios])
+        tables = [pack_disturbances(s.disturbances) for s in scenarios]
+        nmax = max(1, max(t.shape[0] for t in tables))
+        self.dist = np.zeros((b, nmax, N_DIST_FIELDS))
+        self.nd = np.zeros(b, dtype=np.int64)
+        for i, t in enumerate(tables):
+            self.dist[i, : t.shape[0]] = t
+            self.nd[i] = t.shape[0]
+        segs = [s.reference.segments([s.initial_state[k] for k in (0, 1, 2, 5)]) for s in scenarios]
+        smax = max(x.shape[0] for x in segs)
+        self.segs = np.zeros((b, smax, segs[0].shape[1]))
+        self.nseg = np.zeros(b, dtype=np.int64)
+        for i, x in enumerate(segs):
+            self.segs[i, : x.shape[0]] = x
+            self.nseg[i] = x.shape[0]
+        self.bounds = np.array(
+            [[math.radians(s.divergence.max_tilt_deg), s.divergence.max_position,
+              s.divergence.max_rate] for s in scenarios]
+        )  # fmt: skip
+
+    def take(self, idx: np.ndarray) -> Plant:
+        """The sub-batch of lanes ``idx``."""
+        out = object.__new__(Plant)
+        for k, v in vars(self).items():
+            setattr(out, k, v[idx] if isinstance(v, np.ndarray) else v)
+        return out
+
+
+class Simulation:
+    """A batch of scenarios sharing one compiled controller, advanced in segments.
+
+    Parameters
+    ----------
+    scenarios : list of Scenario
+        Same ``dt``, ``duration`` and ``control_dt``.
+    controller : compiled controller
+        Its ``params(scenario)`` must have one length for the whole batch.
+    metrics : bool
+        Accumulate the online step metrics (:mod:`quadafc.analysis.online`) as it runs.
+    """
+
+    def __init__(
+        self,
+        scenarios: list[Any],
+        controller: Any,
+        metrics: bool = False,
+        plant: Plant | None = None,
+    ) -> None:
+        self.scenarios = list(scenarios)
+        self.controller = controller
+        self.plant = plant or Plant(self.scenarios)
+        b = len(self.scenarios)
+        params = [
+            np.asarray(controller.params(s), dtype=np.float64).ravel() for s in self.scenarios
+        ]
+        states = [np.asarray(controller.init_state(s), dtype=np.float64).ravel()
+                  for s in self.scenarios]  # fmt: skip
+        name = controller_name(controller)
+        for i in range(1, b):
+            if params[i].shape != params[0].shape or states[i].shape != states[0].shape:
+                raise ConfigError(
+                    f"scenarios[{i}]", self.scenarios[i].name,
+                    f"the parameter and state sizes of scenarios[0] for controller {name}",
+                )  # fmt: skip
+        self.P = np.ascontiguousarray(np.array(params).reshape(b, -1))
+        self.X = np.ascontiguousarray(np.array(states).reshape(b, -1))
+        empty = np.zeros((b, 0))
+        self.SP, self.SS, self.AP, self.AS = empty, empty.copy(), empty.copy(), empty.copy()
+        probes = dict(getattr(controller, "probes", {}) or {})
+        self.probe_names = tuple(probes)
+        self.probe_idx = np.array([int(v) for v in probes.values()], dtype=np.int64)
+        if self.probe_idx.size and (self.probe_idx.min() < 0 or
+                                    self.probe_idx.max() >= self.X.shape[1]):  # fmt: skip
+            raise ConfigError("controller.probes", probes, f"state indices < {self.X.shape[1]}")
+        self.module = loop_module(controller)
+        self.name = name
+        self.k = 0
+        self._mod = self.module
+        n_carry = self.module.N_CARRY
+        self.carry = np.zeros((b, n_carry))
+        self.carry[:, :N_STATE] = self.plant.x0
+        self.do_metrics = metrics
+        self.acc = init_accumulators(b)
+        self.ycfg = np.zeros((b, 4, 2))
+        self.gcfg = np.zeros((b, 4))
+
+    @property
+    def n_steps(self) -> int:
+        return self.plant.n_steps
+
+    @property
+    def done(self) -> bool:
+        """True once every step of the run has been taken."""
+        return self.k > self.plant.n_steps
+
+    def advance(self, n: int | None = None, save_every: int = 1) -> dict[str, Any]:
+        """Take ``n`` more loop iterations (all remaining ones when None); record every
+        ``save_every``-th global step (0: record nothing). Returns the recorded arrays of
+        this segment with their global step indices."""
+        p = self.plant
+        total = p.n_steps + 1
+        k0 = self.k
+        k1 = total if n is None else min(total, k0 + int(n))
+        b = self.P.shape[0]
+        if save_every > 0:
+            j0 = -(-k0 // save_every)
+            j1 = -(-k1 // save_every)
+            nrec = max(0, j1 - j0)
+        else:
+            j0, nrec = 0, 0
+        alloc = max(nrec, 1)
+        out = {
+            "state": np.zeros((b, alloc, N_STATE)),
+            "reference": np.zeros((b, alloc, 4)),
+            "u": np.zeros((b, alloc, 4)),
+            "rotor_speed": np.zeros((b, alloc, 4)),
+            "accel": np.zeros((b, alloc, 6)),
+            "disturbance": np.zeros((b, alloc, 6)),
+            "probes": np.zeros((b, alloc, self.probe_idx.size)),
+        }
+        n_valid = np.zeros(b, dtype=np.int64)
+        _announce(self.module, self.name)
+        self.module.run_batch(
+            self.P, self.X, self.SP, self.SS, self.AP, self.AS, p.vp, p.dist, p.nd, p.segs,
+            p.nseg, p.bounds, p.dt, p.n_steps, p.n_sub, save_every, k0, k1, self.carry,
+            out["state"], out["reference"], out["u"], out["rotor_speed"], out["accel"],
+            out["disturbance"], out["probes"], self.probe_idx, n_valid, self.do_metrics,
+            self.ycfg, self.gcfg, self.acc,
+        )  # fmt: skip
+        self.k = k1
+        if nrec == 0:
+            out = {k: v[:, :0] for k, v in out.items()}
+        out["n_valid"] = n_valid
+        out["steps"] = (np.arange(nrec) + j0) * save_every if save_every > 0 else np.zeros(0, int)
+        return out
+
+    def result(self, segments: list[dict[str, Any]], save_every: int = 1) -> SimulationResult:
+        """A :class:`SimulationResult` from the segments :meth:`advance` returned (in order,
+        from step 0, with the same ``save_every``)."""
+        keys = ("state", "reference", "u", "rotor_speed", "accel", "disturbance", "probes")
+        arrays = {k: np.concatenate([s[k] for s in segments], axis=1) for k in keys}
+        n = arrays["state"].shape[1]
+        arrays["inertia"] = np.zeros((*arrays["state"].shape[:2], 6))
+        if self.probe_names[:6] == tuple(f"IN_{c}" for c in LOOPS):
+            arrays["inertia"] = arrays["probes"][:, :, :6].copy()
+        n_valid = np.sum([s["n_valid"] for s in segments], axis=0).astype(np.int64)
+        t = np.arange(n, dtype=np.float64) * (save_every * self.plant.dt)
+        outcomes, divs = [], []
+        for i in range(len(self.scenarios)):
+            if self.status[i]:
+                outcomes.append(Outcome.DIVERGED)
+                divs.append(Divergence(float(self.failure_time[i]),
+                                       tuple(float(v) for v in self.failure_state[i])))  # fmt: skip
+            else:
+                outcomes.append(Outcome.COMPLETED)
+                divs.append(None)
+        return SimulationResult(t, arrays, n_valid, outcomes, divs, self.scenarios, "compiled",
+                                self.clipped, [self.probe_names] * len(self.scenarios))  # fmt: skip
+
+    # -- state ---------------------------------------------------------------------------
+    def snapshot(self) -> dict[str, np.ndarray | int]:
+        """A copy of everything the loop needs to continue from here."""
+        return {"k": self.k, "carry": self.carry.copy(), "X": self.X.copy(),
+                "SS": self.SS.copy(), "AS": self.AS.copy(), "acc": self.acc.copy()}  # fmt: skip
+
+    def restore(self, snap: dict[str, Any]) -> None:
+        """Continue from a :meth:`snapshot` (of this simulation)."""
+        self.k = int(snap["k"])
+        for key in ("carry", "X", "SS", "AS", "acc"):
+            getattr(self, key)[...] = snap[key]
+
+    @property
+    def state(self) -> np.ndarray:
+        """Plant state of every lane now, (B, 12)."""
+        m = self.module
+        return self.carry[:, m.CA_S : m.CA_S + N_STATE].copy()
+
+    @property
+    def status(self) -> np.ndarray:
+        return self.carry[:, self.module.CA_STATUS].astype(np.int64)
+
+    @property
+    def failure_time(self) -> np.ndarray:
+        return self.carry[:, self.module.CA_TFAIL].copy()
+
+    @property
+    def failure_state(self) -> np.ndarray:
+        m = self.module
+        return self.carry[:, m.CA_BAD : m.CA_BAD + N_STATE].copy()
+
+    @property
+    def clipped(self) -> np.ndarray:
+        return self.carry[:, self.module.CA_CLIP].astype(np.int64)
