@@ -8,9 +8,13 @@ Each case is timed after a warm-up sweep of one chunk, so compilation is exclude
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
+from pathlib import Path
 
-from quadafc.sweeps import SweepSpec, run_sweep
+from quadafc.sweeps import SweepSpec, load_spec, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def spec(scheme: str, samples: int, chunk: int) -> SweepSpec:
@@ -44,6 +48,13 @@ def main() -> None:
             print(f"{scheme + ', ' + label:<34} {t:>8.2f} {20 * n / t:>13,.0f} {t_in / t:>13.2f}")
     ten_k = 10_000 * 20 / (20 * n / t_in)
     print(f"10,000-sample PID-ILAFC sweep in process, extrapolated: {ten_k:.0f} s (target < 40 s)")
+    # Every sample's scenarios are built before a sweep runs (SweepSpec.check).
+    example = load_spec(ROOT / "examples" / "robustness_sweep.toml")
+    big = dataclasses.replace(example, samples=10_000)
+    t0 = time.perf_counter()
+    big.check()
+    t = time.perf_counter() - t0
+    print(f"validating 10,000 samples x {len(big.schemes)} schemes up front: {t:.1f} s")
 
 
 if __name__ == "__main__":

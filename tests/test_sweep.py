@@ -58,6 +58,12 @@ def _toml(path: Path, spec_text: str) -> Path:
         ({"colour": 1}, "colour"),
         ({"parameters": {"disturbance[3].amplitude": {"dist": "list", "values": [1]}}},
          "parameters.disturbance[3].amplitude"),
+        ({"name": "/../../../x"}, "name"),
+        ({"name": ".."}, "name"),
+        ({"name": "a\\b"}, "name"),
+        ({"on_invalid": "ignore"}, "on_invalid"),
+        ({"dask": {"security": {"tls_ca_file": "ca.pem"}}}, "dask.security.tls_client_cert"),
+        ({"dask": {"workers": 2}}, "dask.workers"),
     ],
 )  # fmt: skip
 def test_invalid_specs_name_the_field(change, field):
@@ -121,8 +127,8 @@ duration = 10.0
     assert main(["sweep", str(spec_file), "--resume", str(out)]) == 0
     full = run_sweep(load_spec(spec_file))
     pd.testing.assert_frame_equal(read_sweep(out), full, check_exact=True)
-    man = json.loads((out / "manifest.json").read_text())
-    assert man["done"] == list(range(24))
+    journal = [json.loads(line) for line in (out / "journal.jsonl").read_text().splitlines()]
+    assert sorted({e["chunk"] for e in journal}) == list(range(24))
 
 
 def test_corrupt_part_is_recomputed_and_other_spec_refused(tmp_path):
@@ -222,3 +228,359 @@ def test_python_api_runs_and_reads_back(tmp_path):
     df = quadafc.sweep(spec, tmp_path / "api")
     pd.testing.assert_frame_equal(df, quadafc.read_sweep(tmp_path / "api"), check_exact=True)
     assert list(df.columns[:3]) == ["sample", "scheme", "outcome"] and len(df) == 2
+
+
+# -- trustworthy results (issue 11): seeding, validation, ownership, integrity, flags --------
+
+SMALL = {"duration": 1.0}
+
+
+def _small(**kw) -> SweepSpec:
+    mass = {"dist": "uniform", "low": 0.5, "high": 0.8}
+    data = {"samples": 3, "seed": 5, "chunk_size": 1, "schemes": ["pid"], "base": SMALL,
+            "parameters": {"vehicle.mass": mass}}  # fmt: skip
+    data.update(kw)
+    return SweepSpec.from_dict(data)
+
+
+def test_draws_follow_the_documented_seeding_formula():
+    """docs/sweeps.md: sample i draws, in the spec's parameter order, from
+    default_rng(SeedSequence(seed).spawn(samples)[i]). Recomputed here with NumPy alone."""
+    import numpy as np
+
+    spec = _spec(schemes=["pid"], base={**BASE, "duration": 1.0})
+    df = run_sweep(spec)
+    children = np.random.SeedSequence(7).spawn(6)
+    values = [["z"], ["z", "phi", "theta"]]
+    for i in (0, 2, 5):
+        rng = np.random.default_rng(children[i])
+        mass, phase = rng.uniform(0.5, 0.8), rng.normal(0.0, 1.0)
+        channels = values[rng.integers(2)]
+        row = df[df["sample"] == i].iloc[0]
+        assert row["param.vehicle.mass"] == mass
+        assert row["param.disturbance[0].phase"] == phase
+        assert json.loads(row["param.disturbance[0].channels"]) == channels
+
+
+NEGATIVE_13 = {  # seed 889: sample 13's normal draw is the only one below zero of 20
+    "samples": 20, "seed": 889, "chunk_size": 10,
+    "parameters": {"vehicle.mass": {"dist": "normal", "mean": 0.65, "std": 0.3}},
+}  # fmt: skip
+
+
+def test_an_invalid_draw_is_refused_up_front_naming_the_sample(tmp_path):
+    spec = _small(**NEGATIVE_13)  # loading checks only sample 0
+    out = tmp_path / "never"
+    with pytest.raises(ConfigError) as e:
+        run_sweep(spec, out)
+    assert e.value.field == "vehicle.mass" and e.value.value < 0
+    assert "sample 13" in str(e.value)
+    assert not out.exists()  # refused before the folder was touched
+
+
+def test_on_invalid_skip_records_the_sample_and_its_reason():
+    df = run_sweep(_small(**NEGATIVE_13, on_invalid="skip"))
+    assert len(df) == 20
+    bad = df[df.outcome == "invalid"]
+    assert list(bad["sample"]) == [13] and "vehicle.mass" in bad.invalid_reason.iloc[0]
+    assert bad["z.rms_error"].isna().all() and df.invalid_reason.drop(index=13).isna().all()
+    from quadafc.sweeps.report import summarize
+
+    ran = df[df.outcome != "invalid"]  # a skipped sample is not a run that did not diverge
+    assert summarize(df).divergence_rate.iloc[0] == (ran.outcome == "diverged").mean()
+    with pytest.raises(ConfigError, match="on_invalid"):  # every draw invalid: a mistake
+        run_sweep(_small(samples=2, on_invalid="skip", parameters={
+            "vehicle.mass": {"dist": "uniform", "low": -2.0, "high": -1.0}}))  # fmt: skip
+
+
+def test_on_invalid_resample_redraws_from_the_documented_child_seed():
+    import numpy as np
+
+    df = run_sweep(_small(**NEGATIVE_13, on_invalid="resample"))
+    plain = _small(**NEGATIVE_13, on_invalid="skip")
+    assert list(df.redraws) == [1 if i == 13 else 0 for i in range(20)]
+    redrawn = np.random.SeedSequence(889).spawn(20)[13].spawn(1)[0]
+    assert df["param.vehicle.mass"][13] == np.random.default_rng(redrawn).normal(0.65, 0.3) > 0
+    others = [i for i in range(20) if i != 13]
+    assert [df["param.vehicle.mass"][i] for i in others] == [
+        plain.draws(i)["vehicle.mass"] for i in others
+    ]
+
+
+def test_two_sweeps_on_one_folder_exactly_one_wins(tmp_path, monkeypatch):
+    """Two threads start sweeps of different specs on one folder at a barrier; the first to
+    take the folder holds it (its first chunk waits) until the other has been refused."""
+    import threading
+
+    from quadafc.sweeps import runner
+
+    out = tmp_path / "race"
+    specs = [_small(seed=1), _small(seed=2)]
+    barrier, refused = threading.Barrier(2), threading.Event()
+    real = runner.run_chunk
+
+    def held(spec, chunk):
+        assert refused.wait(timeout=300), "the second sweep was never refused"
+        return real(spec, chunk)
+
+    monkeypatch.setattr(runner, "run_chunk", held)
+    results: list = [None, None]
+
+    def go(k: int) -> None:
+        barrier.wait()
+        try:
+            results[k] = run_sweep(specs[k], out)
+        except ConfigError as e:
+            results[k] = e
+            refused.set()
+
+    threads = [threading.Thread(target=go, args=(k,)) for k in (0, 1)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    errors = [r for r in results if isinstance(r, ConfigError)]
+    winners = [k for k, r in enumerate(results) if isinstance(r, pd.DataFrame)]
+    assert len(errors) == 1 and len(winners) == 1, results
+    assert errors[0].field == "--out" and errors[0].value == str(out)
+    monkeypatch.setattr(runner, "run_chunk", real)
+    expected = run_sweep(specs[winners[0]])
+    pd.testing.assert_frame_equal(read_sweep(out), expected, check_exact=True)
+    pd.testing.assert_frame_equal(results[winners[0]], expected, check_exact=True)
+
+
+def test_the_manifest_is_created_exclusively(tmp_path):
+    """Without the lock (a file system without flock), the header's exclusive creation
+    still lets only one sweep own the folder."""
+    from quadafc.sweeps.runner import _Folder
+
+    spec = _small()
+    folder = _Folder(tmp_path)
+    folder.create_header(_Folder.header_of(spec))
+    with pytest.raises(ConfigError) as e:
+        _Folder(tmp_path).create_header(_Folder.header_of(_small(seed=9)))
+    assert e.value.value == str(tmp_path)
+    assert json.loads((tmp_path / "manifest.json").read_text())["spec_sha256"] == spec.digest()
+    assert [p.name for p in tmp_path.iterdir()] == ["manifest.json"]  # no temporary left
+
+
+@pytest.fixture(scope="module")
+def clean_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("clean") / "s"
+    other = tmp_path_factory.mktemp("other") / "s"
+    table = run_sweep(_small(), out)
+    run_sweep(_small(seed=6), other)
+    return out, other, table
+
+
+def _forge_journal(out: Path, chunk: int) -> None:
+    """Journal part ``chunk`` as it now is (checksum and schema): as if the journal had
+    been edited along with the part, so the schema and sample checks must catch it."""
+    import hashlib
+
+    import pyarrow.parquet as pq
+
+    from quadafc.sweeps.runner import _schema_digest
+
+    part = out / "parts" / f"part-{chunk:05d}.parquet"
+    lines = (out / "journal.jsonl").read_text().splitlines()
+    entry = [json.loads(x) for x in lines if json.loads(x)["chunk"] == chunk][-1]
+    entry["sha256"] = hashlib.sha256(part.read_bytes()).hexdigest()
+    entry["schema_sha256"] = _schema_digest(pq.read_schema(part))
+    with open(out / "journal.jsonl", "a") as f:
+        f.write(json.dumps(entry) + "\n")
+
+
+def _flip_byte(out: Path, other: Path) -> None:
+    part = out / "parts" / "part-00001.parquet"
+    data = bytearray(part.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    part.write_bytes(bytes(data))
+
+
+def _duplicate(out: Path, other: Path) -> None:
+    import shutil
+
+    shutil.copy(out / "parts" / "part-00000.parquet", out / "parts" / "part-00001.parquet")
+    _forge_journal(out, 1)
+
+
+def _stray(out: Path, other: Path) -> None:
+    import shutil
+
+    shutil.copy(out / "parts" / "part-00000.parquet", out / "parts" / "part-00099.parquet")
+    shutil.copy(out / "parts" / "part-00000.parquet", out / "parts" / "part-00000 (1).parquet")
+
+
+def _other_spec(out: Path, other: Path) -> None:
+    import shutil
+
+    shutil.copy(other / "parts" / "part-00001.parquet", out / "parts" / "part-00001.parquet")
+    line = [x for x in (other / "journal.jsonl").read_text().splitlines() if '"chunk": 1,' in x]
+    with open(out / "journal.jsonl", "a") as f:
+        f.write(line[0] + "\n")  # its journal line too: refused for its spec's SHA-256
+
+
+def _other_columns(out: Path, other: Path) -> None:
+    import pyarrow.parquet as pq
+
+    part = out / "parts" / "part-00001.parquet"
+    table = pq.read_table(part)
+    pq.write_table(table.append_column("z.extra", table.column("z.iae")), part)
+    _forge_journal(out, 1)
+
+
+@pytest.mark.parametrize(
+    "corrupt", [_flip_byte, _duplicate, _stray, _other_spec, _other_columns],
+    ids=["flipped-byte", "duplicated-part", "stray-parts", "other-spec", "other-columns"],
+)  # fmt: skip
+def test_resume_never_accepts_a_corrupt_part(corrupt, clean_sweep, tmp_path):
+    import shutil
+
+    src, other, table = clean_sweep
+    out = tmp_path / "s"
+    shutil.copytree(src, out)
+    corrupt(out, other)
+    if corrupt is _stray:  # not in the journal: ignored
+        pd.testing.assert_frame_equal(read_sweep(out), table, check_exact=True)
+    else:
+        with pytest.raises(ConfigError, match="part-00001"):
+            read_sweep(out)
+    resumed = run_sweep(_small(), out, resume=True)
+    pd.testing.assert_frame_equal(resumed, table, check_exact=True)
+    pd.testing.assert_frame_equal(read_sweep(out), table, check_exact=True)
+
+
+def test_an_unfinished_sweep_is_not_read_as_a_finished_one(clean_sweep, tmp_path):
+    import shutil
+
+    src, _, table = clean_sweep
+    out = tmp_path / "s"
+    shutil.copytree(src, out)
+    lines = (out / "journal.jsonl").read_text().splitlines()
+    (out / "journal.jsonl").write_text("\n".join(lines[:2]) + "\n" + lines[2][:20])  # torn
+    with pytest.raises(ConfigError, match="2 of 3 parts"):
+        read_sweep(out)
+    assert len(read_sweep(out, partial=True)) == 2
+    pd.testing.assert_frame_equal(run_sweep(_small(), out, resume=True), table, check_exact=True)
+
+
+def test_the_journal_costs_the_same_per_chunk(tmp_path, monkeypatch):
+    """One header written once and one journal line per part: bytes per chunk do not grow
+    with the chunk index (the old manifest was rewritten whole: quadratic)."""
+    from quadafc.sweeps import runner
+
+    appended: list[int] = []
+    headers: list[dict] = []
+    real_append, real_header = runner._append_line, runner._Folder.create_header
+
+    def append(path, line):
+        appended.append(len(line))
+        real_append(path, line)
+
+    def header(self, h):
+        headers.append(h)
+        real_header(self, h)
+
+    monkeypatch.setattr(runner, "_append_line", append)
+    monkeypatch.setattr(runner._Folder, "create_header", header)
+    spec = _small(samples=12)
+    run_sweep(spec, tmp_path / "s")
+    assert len(headers) == 1 and len(appended) == 12
+    assert max(appended) - min(appended) <= 3  # only the digits of chunk and samples differ
+    assert [json.loads(x)["chunk"] for x in (tmp_path / "s" / "journal.jsonl").open()] == list(
+        range(12)
+    )
+    run_sweep(spec, tmp_path / "s", resume=True)  # nothing left to do: nothing written
+    assert len(headers) == 1 and len(appended) == 12
+
+
+@pytest.mark.parametrize(
+    "flags,field",
+    [
+        ({"workers": 0}, "--workers"),
+        ({"workers": True}, "--workers"),
+        ({"scheduler": "localhost:8786"}, "--scheduler"),
+        ({"scheduler": "tcp://localhost"}, "--scheduler"),
+        ({"scheduler": "tcp://localhost:99999"}, "--scheduler"),
+        ({"scheduler": "http://localhost:8786"}, "--scheduler"),
+        ({"scheduler": "tcp://localhost:8786/x"}, "--scheduler"),
+        ({"scheduler": "tls://localhost:8786"}, "--scheduler"),  # tls:// needs [dask] security
+        ({"scheduler": "tcp://localhost:8786", "workers": 2}, "--workers"),
+    ],
+)
+def test_bad_flags_are_refused_before_anything_is_written(flags, field, tmp_path):
+    out = tmp_path / "never"
+    with pytest.raises(ConfigError) as e:
+        run_sweep(_small(), out, **flags)
+    assert e.value.field == field
+    assert not out.exists()
+
+
+def test_an_unreachable_scheduler_is_refused_at_once(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on: the connection is refused
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    spec_file = _toml(tmp_path / "s.toml", "samples = 1\n[base]\nduration = 1.0\n")
+    out = tmp_path / "never"
+    code = main(["sweep", str(spec_file), "--out", str(out), "--scheduler",
+                 f"tcp://127.0.0.1:{port}"])  # fmt: skip
+    assert code == 2 and "reachable Dask scheduler" in capsys.readouterr().err
+    assert not out.exists()
+    assert main(["sweep", str(spec_file), "--out", str(out), "--workers", "0"]) == 2
+    assert not out.exists()
+
+
+def test_a_config_error_on_a_dask_worker_is_not_retried(tmp_path, monkeypatch, capfd):
+    """A real scheduler and worker (threads of this process, so the patch reaches them):
+    the deterministic ConfigError comes back once, with no worker traceback."""
+    from dask.distributed import LocalCluster
+
+    from quadafc.sweeps import runner
+
+    calls = []
+
+    def fails(spec, chunk):
+        calls.append(chunk)
+        raise ConfigError("vehicle.mass", -1.0, "a finite number > 0")
+
+    monkeypatch.setattr(runner, "run_chunk", fails)
+    with LocalCluster(n_workers=1, processes=False, protocol="tcp://",
+                      dashboard_address=None) as cluster:  # fmt: skip
+        with pytest.raises(ConfigError) as e:
+            run_sweep(_small(samples=1), tmp_path / "s", scheduler=cluster.scheduler_address)
+    assert e.value.field == "vehicle.mass" and calls == [0]
+    assert "Traceback" not in capfd.readouterr().err
+
+
+def test_dask_security_table_is_parsed_relative_to_the_spec(tmp_path):
+    for name in ("ca.pem", "client.pem", "client.key"):
+        (tmp_path / name).write_text("")
+    spec_file = _toml(tmp_path / "s.toml", """
+samples = 1
+[base]
+duration = 1.0
+[dask]
+security = { tls_ca_file = "ca.pem", tls_client_cert = "client.pem", tls_client_key = "client.key" }
+""")  # fmt: skip
+    spec = load_spec(spec_file)
+    sec = spec.dask_security()
+    assert sec.require_encryption
+    assert sec.tls_ca_file == str(tmp_path / "ca.pem")
+    assert sec.tls_client_cert == str(tmp_path / "client.pem")
+    assert sec.tls_client_key == str(tmp_path / "client.key")
+    assert spec.digest() == _toml_spec_digest(tmp_path)  # security does not change results
+    with pytest.raises(ConfigError) as e:
+        run_sweep(spec, tmp_path / "o", scheduler="tcp://127.0.0.1:8786")
+    assert e.value.field == "--scheduler" and "tls://" in str(e.value)
+    (tmp_path / "ca.pem").unlink()
+    with pytest.raises(ConfigError) as e:
+        load_spec(spec_file)
+    assert e.value.field == "dask.security.tls_ca_file"
+    assert load_spec(_toml(tmp_path / "n.toml", "[base]\nduration = 1.0\n")).dask_security() is None
+
+
+def _toml_spec_digest(folder: Path) -> str:
+    return load_spec(_toml(folder / "plain.toml", "samples = 1\n[base]\nduration = 1.0\n")).digest()

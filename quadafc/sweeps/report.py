@@ -14,12 +14,14 @@ __all__ = ["summarize", "write_sweep_report"]
 
 def summarize(df: pd.DataFrame) -> pd.DataFrame:
     """Per scheme and metric: count, mean, median, 5th and 95th percentile, over completed
-    runs; and each scheme's divergence rate."""
+    runs; and each scheme's divergence rate, over the runs that ran (samples skipped as
+    invalid under ``on_invalid = "skip"`` are not runs)."""
     metrics = [c for c in df.columns if c.split(".", 1)[0] in ("x", "y", "z", "psi")]
     rows = []
     for scheme, g in df.groupby("scheme", sort=False):
         ok = g[g.outcome == "completed"]
-        rate = float((g.outcome == "diverged").mean())
+        ran = g[g.outcome != "invalid"]
+        rate = float((ran.outcome == "diverged").mean()) if len(ran) else None
         for m in metrics:
             v = ok[m].dropna().to_numpy(dtype=float)
             rows.append(

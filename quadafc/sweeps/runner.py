@@ -1,13 +1,32 @@
 """Running a sweep: chunks of samples through the batched engine, in process or on Dask,
-streamed to Parquet parts with a manifest so an interrupted sweep resumes."""
+streamed to Parquet parts with a manifest so an interrupted sweep resumes.
+
+A sweep folder holds (docs/sweeps.md, "Integrity"):
+
+- ``.lock``: held with ``flock`` by the one sweep writing the folder (released when that
+  process ends, even by SIGKILL);
+- ``manifest.json``: the header, written once and created exclusively (``link``, which fails
+  if the file exists): spec SHA-256, sizes, schemes, the table's columns;
+- ``journal.jsonl``: one fsynced JSON line appended per finished part (its SHA-256, row
+  count, sample range, spec SHA-256, schema SHA-256), so the cost per chunk is constant;
+- ``parts/part-NNNNN.parquet``: one per chunk, each written atomically.
+
+Only parts the journal lists, whose bytes, schema and samples match, are ever read.
+"""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
+import os
+import re
+import socket
 import sys
+import tempfile
 import time
 from collections.abc import Iterable
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -15,14 +34,25 @@ import pandas as pd
 
 from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
-from quadafc.io import atomic_write, write_json
+from quadafc.io import atomic_write
 from quadafc.sim.engine import simulate, simulate_metrics
 from quadafc.sweeps.spec import SweepSpec
 
-__all__ = ["read_sweep", "run_chunk", "run_sweep"]
+try:
+    import fcntl
+except ImportError:  # not POSIX: the exclusive manifest creation alone guards the folder
+    fcntl = None
+
+__all__ = ["read_sweep", "run_chunk", "run_sweep", "table_columns"]
 
 _SUB_BATCH = 32  # runs simulated together; bounds memory at full-rate recording (~7 MB each)
 _AXES = ("x", "y", "z", "psi")
+_METRICS = ("settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
+            "rms_error", "iae", "ise", "rms_jerk")  # fmt: skip
+_FORMAT = 2  # of the sweep folder; 1 had manifest.json's "done" list and no checksums
+_MANIFEST, _JOURNAL, _LOCK = "manifest.json", "journal.jsonl", ".lock"
+_CONNECT_TIMEOUT = 3.0  # s, to reach a --scheduler before anything is written
+_SCHEDULER = re.compile(r"(tcp|tls)://(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})")
 
 
 def _cell(v: Any) -> Any:
@@ -32,95 +62,315 @@ def _cell(v: Any) -> Any:
     return json.dumps(v)
 
 
+def table_columns(spec: SweepSpec) -> list[str]:
+    """The columns of ``spec``'s table, in order (docs/sweeps.md, "The table")."""
+    cols = ["sample", "scheme", "outcome"]
+    cols += {"skip": ["invalid_reason"], "resample": ["redraws"]}.get(spec.on_invalid, [])
+    cols += [f"param.{p.path}" for p in spec.parameters]
+    cols += ["divergence_time"] + [f"{a}.{k}" for a in _AXES for k in _METRICS]
+    return cols
+
+
+def _fixed_types() -> dict[str, str]:
+    """Arrow type of every column whose type does not depend on the drawn values."""
+    t = {"sample": "int64", "scheme": "string", "outcome": "string"}
+    t.update({"invalid_reason": "string", "redraws": "int64", "divergence_time": "double"})
+    t.update({f"{a}.{k}": "double" for a in _AXES for k in _METRICS})
+    return t
+
+
 def run_chunk(spec: SweepSpec, chunk: int) -> pd.DataFrame:
     """Every (sample, scheme) run of chunk ``chunk``: drawn parameters, outcome, metrics."""
     lo = chunk * spec.chunk_size
     hi = min(spec.samples, lo + spec.chunk_size)
-    jobs = []
+    rows: list[dict] = []
+    jobs = []  # (row index, scenario)
     for i in range(lo, hi):
-        draws = spec.draws(i)
-        for scn in spec.scenarios(i):
-            jobs.append((i, draws, scn))
+        s = spec.sample(i)
+        for k, scheme in enumerate(spec.schemes):
+            row: dict[str, Any] = {"sample": i, "scheme": scheme, "outcome": "invalid"}
+            if spec.on_invalid == "skip":
+                row["invalid_reason"] = s.invalid
+            elif spec.on_invalid == "resample":
+                row["redraws"] = s.redraws
+            row.update({f"param.{p}": _cell(v) for p, v in s.draws.items()})
+            row["divergence_time"] = math.nan
+            if s.invalid is None:
+                jobs.append((len(rows), s.scenarios[k]))
+            rows.append(row)
     # Group runs that can share a batch (same dt, duration, control sample time).
     groups: dict[tuple, list[int]] = {}
-    for k, (_, _, scn) in enumerate(jobs):
+    for k, (_, scn) in enumerate(jobs):
         groups.setdefault((scn.dt, scn.n_steps, scn.control_every), []).append(k)
-    rows: list[dict | None] = [None] * len(jobs)
     for idx in groups.values():
         # Metrics accumulated in the compiled loop when the settings allow (no time series
         # recorded); otherwise record at 1 kHz in sub-batches and compute them afterwards.
-        online = all(supports(jobs[k][2]) for k in idx)
+        online = all(supports(jobs[k][1]) for k in idx)
         step = len(idx) if online else _SUB_BATCH
         for s in range(0, len(idx), step):
             part = idx[s : s + step]
-            scns = [jobs[k][2] for k in part]
+            scns = [jobs[k][1] for k in part]
             if online:
                 mets = simulate_metrics(scns)
             else:
                 r = simulate(scns)
                 mets = [r.metrics(b) for b in range(len(part))]
             for b, k in enumerate(part):
-                i, draws, scn = jobs[k]
-                m = mets[b]
-                row: dict[str, Any] = {"sample": i, "scheme": scn.scheme, "outcome": m["outcome"]}
-                row.update({f"param.{p}": _cell(v) for p, v in draws.items()})
+                row, m = rows[jobs[k][0]], mets[b]
+                row["outcome"] = m["outcome"]
                 div = m.get("divergence")
                 row["divergence_time"] = div["time"] if div is not None else math.nan
                 for axis in _AXES:
                     for key, val in ((m["axes"] or {}).get(axis) or {}).items():
+                        if key not in _METRICS:  # a new metric must be added to the table
+                            raise RuntimeError(f"metric {key!r} is not in sweeps' _METRICS")
                         row[f"{axis}.{key}"] = math.nan if val is None else val
-                rows[k] = row
-    df = pd.DataFrame(rows)
-    metric_cols = [
-        f"{a}.{k}"
-        for a in _AXES
-        for k in (
-            "settling_time",
-            "peak_time",
-            "overshoot",
-            "rise_time",
-            "steady_state_error",
-            "rms_error",
-            "iae",
-            "ise",
-            "rms_jerk",
-        )
-    ]
-    for c in metric_cols:
-        if c not in df:
-            df[c] = math.nan
-    return df
+    return pd.DataFrame(rows).reindex(columns=table_columns(spec))
 
 
-def _run_chunk_task(spec: SweepSpec, chunk: int) -> tuple[int, pd.DataFrame]:
-    return chunk, run_chunk(spec, chunk)
-
-
-def _part_path(out: Path, chunk: int) -> Path:
-    return out / "parts" / f"part-{chunk:05d}.parquet"
-
-
-def _expected_rows(spec: SweepSpec, chunk: int) -> int:
-    lo = chunk * spec.chunk_size
-    return (min(spec.samples, lo + spec.chunk_size) - lo) * len(spec.schemes)
-
-
-def _valid_part(spec: SweepSpec, out: Path, chunk: int) -> bool:
-    import pyarrow.parquet as pq
-
-    p = _part_path(out, chunk)
+def _run_chunk_task(spec: SweepSpec, chunk: int) -> tuple[int, pd.DataFrame | None, Any]:
+    """A Dask task: a ConfigError comes back as a value (field, value, allowed), so Dask
+    neither retries it (it is deterministic) nor logs a worker traceback."""
     try:
-        return pq.read_metadata(p).num_rows == _expected_rows(spec, chunk)
-    except Exception:  # a missing, partial or corrupt file: recompute it
-        return False
+        return chunk, run_chunk(spec, chunk), None
+    except ConfigError as e:
+        return chunk, None, (e.field, e.value, e.allowed)
 
 
-def _write_part(out: Path, chunk: int, df: pd.DataFrame) -> None:
+def _part_name(chunk: int) -> str:
+    return f"parts/part-{chunk:05d}.parquet"
+
+
+def _sample_range(samples: int, chunk_size: int, chunk: int) -> tuple[int, int]:
+    lo = chunk * chunk_size
+    return lo, min(samples, lo + chunk_size)
+
+
+def _schema_digest(schema) -> str:
+    fields = [[f.name, str(f.type)] for f in schema]
+    return hashlib.sha256(json.dumps(fields).encode()).hexdigest()
+
+
+def _to_table(df: pd.DataFrame):
+    """The chunk as an Arrow table, fixed-type columns cast to their type (an all-missing
+    column would otherwise be typed null in one part and string in another)."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     table = pa.Table.from_pandas(df, preserve_index=False)
-    atomic_write(_part_path(out, chunk), lambda p: pq.write_table(table, p))
+    fixed = _fixed_types()
+    for k, f in enumerate(table.schema):
+        if f.name in fixed and str(f.type) != fixed[f.name]:
+            table = table.set_column(k, f.name, table.column(k).cast(fixed[f.name]))
+    return table
+
+
+def _append_line(path: Path, line: bytes) -> None:
+    """Append one line with a single O_APPEND write, then fsync: a crash leaves at most a
+    torn last line, which readers skip and the next writer cuts off."""
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)
+    try:
+        view = memoryview(line)
+        while view:
+            view = view[os.write(fd, view) :]
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class _Folder:
+    """A sweep folder: its header, journal and parts, and the checks on them."""
+
+    def __init__(self, out: Path) -> None:
+        self.out = out
+
+    # -- header --------------------------------------------------------------------------
+    @staticmethod
+    def header_of(spec: SweepSpec) -> dict:
+        return {
+            "format": _FORMAT,
+            "spec_sha256": spec.digest(),
+            "name": spec.name,
+            "samples": spec.samples,
+            "chunk_size": spec.chunk_size,
+            "n_chunks": spec.n_chunks,
+            "schemes": list(spec.schemes),
+            "columns": table_columns(spec),
+        }
+
+    def header(self, field: str) -> dict | None:
+        p = self.out / _MANIFEST
+        try:
+            man = json.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            return None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+            raise ConfigError(
+                field, str(self.out), "a sweep folder with a readable manifest.json"
+            ) from None
+        if not isinstance(man, dict) or man.get("format") != _FORMAT:
+            raise ConfigError(
+                field,
+                str(self.out),
+                f"a sweep folder of format {_FORMAT} (this one was written by an older quadafc "
+                "without part checksums: run the sweep into a new folder)",
+            )
+        return man
+
+    def create_header(self, header: dict) -> None:
+        """Create manifest.json exclusively, complete: a second sweep that got this far on
+        the same folder (no flock, e.g. on some network file systems) fails here."""
+        data = (json.dumps(header, indent=2) + "\n").encode()
+        dest = self.out / _MANIFEST
+        fd, tmp = tempfile.mkstemp(prefix=".manifest.", dir=self.out)
+        try:
+            os.write(fd, data)
+            os.fsync(fd)
+            os.close(fd)
+            try:
+                os.link(tmp, dest)  # atomic, and fails if dest exists
+            except FileExistsError:
+                raise self.busy() from None
+            except OSError:  # no hard links here: O_EXCL, then the content
+                try:
+                    fd2 = os.open(dest, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+                except FileExistsError:
+                    raise self.busy() from None
+                try:
+                    os.write(fd2, data)
+                    os.fsync(fd2)
+                finally:
+                    os.close(fd2)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+
+    def busy(self) -> ConfigError:
+        return ConfigError(
+            "--out", str(self.out), "a folder no other sweep is writing (another one holds it)"
+        )
+
+    # -- journal -------------------------------------------------------------------------
+    def entries(self) -> dict[int, dict]:
+        """The journal's last entry per chunk; unreadable lines (a torn last line) skipped."""
+        out: dict[int, dict] = {}
+        try:
+            data = (self.out / _JOURNAL).read_bytes()
+        except FileNotFoundError:
+            return out
+        for line in data.split(b"\n"):
+            try:
+                e = json.loads(line)
+                out[int(e["chunk"])] = e
+            except (ValueError, KeyError, TypeError):
+                continue
+        return out
+
+    def cut_torn_line(self) -> None:
+        p = self.out / _JOURNAL
+        if p.exists():
+            data = p.read_bytes()
+            if data and not data.endswith(b"\n"):
+                with open(p, "r+b") as f:
+                    f.truncate(data.rfind(b"\n") + 1)
+
+    def add(self, header: dict, chunk: int, df: pd.DataFrame) -> None:
+        """Write the part atomically (fsynced), then journal it."""
+        import pyarrow.parquet as pq
+
+        table = _to_table(df)
+
+        def write(p: Path) -> None:
+            pq.write_table(table, p)
+            fd = os.open(p, os.O_RDONLY)
+            try:
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+
+        path = atomic_write(self.out / _part_name(chunk), write)
+        entry = {
+            "chunk": chunk,
+            "part": _part_name(chunk),
+            "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+            "rows": table.num_rows,
+            "samples": list(_sample_range(header["samples"], header["chunk_size"], chunk)),
+            "spec_sha256": header["spec_sha256"],
+            "schema_sha256": _schema_digest(table.schema),
+        }
+        _append_line(self.out / _JOURNAL, (json.dumps(entry, sort_keys=True) + "\n").encode())
+
+    # -- parts ---------------------------------------------------------------------------
+    def verify(self, header: dict, chunk: int, entry: dict | None, columns: list[str] | None):
+        """Chunk ``chunk``'s part as an Arrow table if its journal entry, checksum, schema
+        and samples all match ``header``; otherwise a string saying what differs.
+        ``columns``: read only these (None: all)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        if entry is None:
+            return "not finished"
+        lo, hi = _sample_range(header["samples"], header["chunk_size"], chunk)
+        schemes = header["schemes"]
+        rows = (hi - lo) * len(schemes)
+        if entry.get("spec_sha256") != header["spec_sha256"]:
+            return "journaled for another spec"
+        if entry.get("samples") != [lo, hi] or entry.get("rows") != rows:
+            return "journaled with another sample range"
+        if entry.get("part") != _part_name(chunk):
+            return "journaled under another name"
+        try:
+            data = (self.out / _part_name(chunk)).read_bytes()
+        except OSError:
+            return "missing"
+        if hashlib.sha256(data).hexdigest() != entry.get("sha256"):
+            return "its SHA-256 differs from the journal's"
+        try:
+            f = pq.ParquetFile(pa.BufferReader(data))
+            schema = f.schema_arrow
+            table = f.read(columns=columns)
+            ids = f.read(columns=["sample", "scheme"])
+        except Exception:  # any unreadable file is recomputed, never trusted
+            return "unreadable"
+        if schema.names != header["columns"]:
+            return "other columns than the manifest's"
+        fixed = _fixed_types()
+        if any(str(f.type) != fixed[f.name] for f in schema if f.name in fixed):
+            return "other column types"
+        if _schema_digest(schema) != entry.get("schema_sha256"):
+            return "another schema than the journal's"
+        want = [i for i in range(lo, hi) for _ in schemes]
+        if ids.column("sample").to_pylist() != want:
+            return f"other samples than {lo}..{hi - 1}"
+        if ids.column("scheme").to_pylist() != schemes * (hi - lo):
+            return "other schemes than the manifest's"
+        return table
+
+    def done(self, header: dict) -> set[int]:
+        """The chunks whose parts pass every check (the others are recomputed)."""
+        entries = self.entries()
+        return {
+            c
+            for c in range(header["n_chunks"])
+            if not isinstance(self.verify(header, c, entries.get(c), ["sample"]), str)
+        }
+
+
+@contextmanager
+def _owned(out: Path):
+    """Hold ``out`` exclusively (a flock on out/.lock) for the duration of the block."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd = os.open(out / _LOCK, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as e:
+        raise ConfigError("--out", str(out), f"a writable folder ({e.strerror})") from None
+    try:
+        if fcntl is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise _Folder(out).busy() from None
+        yield
+    finally:
+        os.close(fd)  # releases the flock
 
 
 class _Progress:
@@ -154,16 +404,62 @@ class _Progress:
             self.bar.close()
 
 
-def _manifest(out: Path) -> dict | None:
-    p = out / "manifest.json"
-    if not p.exists():
-        return None
-    try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError:
+def _check_flags(spec: SweepSpec, workers: Any, scheduler: Any) -> None:
+    """Refuse bad --workers / --scheduler values, and an unreachable scheduler, before any
+    file is written."""
+    bad = isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    if workers is not None and bad:
+        raise ConfigError("--workers", workers, "an integer >= 1")
+    if scheduler is None:
+        return
+    if workers is not None:
+        raise ConfigError("--workers", workers, "nothing together with --scheduler")
+    m = _SCHEDULER.fullmatch(scheduler) if isinstance(scheduler, str) else None
+    if m is None or not 1 <= int(m.group(3)) <= 65535:
+        raise ConfigError("--scheduler", scheduler, "an address tcp://HOST:PORT (or tls://)")
+    if (m.group(1) == "tls") != bool(spec.security):
         raise ConfigError(
-            "--resume", str(out), "a sweep folder with a readable manifest.json"
-        ) from None
+            "--scheduler",
+            scheduler,
+            "tls:// with the spec's [dask] security table, tcp:// without it",
+        )
+    try:  # Dask would retry for 30 s; a refused or silent port is reported at once
+        socket.create_connection(
+            (m.group(2).strip("[]"), int(m.group(3))), _CONNECT_TIMEOUT
+        ).close()
+    except OSError as e:
+        why = e.strerror or f"no answer within {_CONNECT_TIMEOUT:g} s"
+        raise ConfigError("--scheduler", scheduler, f"a reachable Dask scheduler ({why})") from None
+
+
+@contextmanager
+def _dask_client(spec: SweepSpec, workers: int | None, scheduler: str | None):
+    from dask.distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            sec = spec.dask_security()
+            client = Client(scheduler, timeout=f"{_CONNECT_TIMEOUT}s", security=sec)
+        except (OSError, TimeoutError) as e:
+            raise ConfigError(
+                "--scheduler", scheduler, f"a reachable Dask scheduler ({e})"
+            ) from None
+        cluster = None
+    else:
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            env={"NUMBA_NUM_THREADS": "1"},
+        )
+        client = Client(cluster)
+    try:
+        yield client
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def run_sweep(
@@ -176,12 +472,39 @@ def run_sweep(
     progress: bool = False,
 ) -> pd.DataFrame:
     """Run ``spec``; with ``out``, stream parts there (resumable). Returns every row,
-    sorted by sample then scheme, the same whichever way it ran."""
-    n = spec.n_chunks
-    outp = Path(out) if out is not None else None
-    todo = list(range(n))
-    if outp is not None:
-        man = _manifest(outp)
+    sorted by sample then scheme, the same whichever way it ran.
+
+    Before anything is written: the flags are checked, every sample's scenarios are built
+    (:meth:`SweepSpec.check`), and ``out`` is taken exclusively (a second sweep on it fails
+    with a :class:`ConfigError` naming the folder)."""
+    _check_flags(spec, workers, scheduler)
+    spec.check()
+    dask = workers is not None or scheduler is not None
+    if out is None:
+        frames: list[pd.DataFrame] = []
+        bar = _Progress(spec.samples, 0, progress)
+
+        def keep(chunk: int, df: pd.DataFrame) -> None:
+            frames.append(df)
+            bar.update(len(df) // len(spec.schemes))
+
+        try:
+            if dask:
+                with _dask_client(spec, workers, scheduler) as client:
+                    _run_dask(client, spec, range(spec.n_chunks), keep)
+            else:
+                for c in range(spec.n_chunks):
+                    keep(c, run_chunk(spec, c))
+        finally:
+            bar.close()
+        return _combine(frames)
+
+    outp = Path(out)
+    folder = _Folder(outp)
+    field = "--resume" if resume else "--out"
+    header = _Folder.header_of(spec)
+    with _owned(outp):
+        man = folder.header(field)
         if man is not None and not resume:
             raise ConfigError(
                 "--out", str(outp), "an empty folder (it holds a sweep: use --resume)"
@@ -192,69 +515,52 @@ def run_sweep(
             raise ConfigError(
                 "--resume", str(outp), "the spec that started this sweep (its SHA-256 differs)"
             )
-        todo = [c for c in range(n) if not (resume and _valid_part(spec, outp, c))]
-        write_json(
-            outp / "manifest.json",
-            {
-                "spec_sha256": spec.digest(),
-                "name": spec.name,
-                "n_chunks": n,
-                "done": sorted(set(range(n)) - set(todo)),
-            },
+        if man is not None and man != header:
+            raise ConfigError(
+                "--resume", str(outp), "a folder written by this quadafc version (other columns)"
+            )
+        folder.cut_torn_line()
+        done = folder.done(header) if man is not None else set()
+        todo = [c for c in range(spec.n_chunks) if c not in done]
+        done_samples = sum(
+            len(range(*_sample_range(spec.samples, spec.chunk_size, c))) for c in done
         )
-    done_samples = sum(_expected_rows(spec, c) for c in range(n) if c not in todo) // len(
-        spec.schemes
-    )
-    bar = _Progress(spec.samples, done_samples, progress)
-    frames: dict[int, pd.DataFrame] = {}
 
-    def finish(chunk: int, df: pd.DataFrame) -> None:
-        frames[chunk] = df
-        if outp is not None:
-            _write_part(outp, chunk, df)
-            man = _manifest(outp) or {}
-            man["done"] = sorted(set(man.get("done", [])) | {chunk})
-            write_json(outp / "manifest.json", man)
-        bar.update(_expected_rows(spec, chunk) // len(spec.schemes))
+        def finish(chunk: int, df: pd.DataFrame) -> None:
+            folder.add(header, chunk, df)
+            bar.update(len(df) // len(spec.schemes))
 
+        bar = _Progress(spec.samples, done_samples, progress)
+        try:
+            if dask:
+                with _dask_client(spec, workers, scheduler) as client:
+                    if man is None:
+                        folder.create_header(header)
+                    _run_dask(client, spec, todo, finish)
+            else:
+                if man is None:
+                    folder.create_header(header)
+                for c in todo:
+                    finish(c, run_chunk(spec, c))
+        finally:
+            bar.close()
+    return read_sweep(outp)
+
+
+def _run_dask(client, spec: SweepSpec, todo: Iterable[int], finish) -> None:
+    from dask.distributed import as_completed
+
+    # retries: a transient failure (a lost file system, say); a worker's death is rescheduled
+    # by Dask itself, and a ConfigError comes back as a value, not retried.
+    futures = [client.submit(_run_chunk_task, spec, c, pure=False, retries=3) for c in todo]
     try:
-        if workers is None and scheduler is None:
-            for c in todo:
-                finish(c, run_chunk(spec, c))
-        else:
-            _run_dask(spec, todo, workers, scheduler, finish)
-    finally:
-        bar.close()
-    if outp is not None:
-        return read_sweep(outp)
-    return _combine(frames.values())
-
-
-def _run_dask(spec, todo, workers, scheduler, finish) -> None:
-    from dask.distributed import Client, LocalCluster, as_completed
-
-    if scheduler is not None:
-        client, cluster = Client(scheduler), None
-    else:
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ConfigError("--workers", workers, "an integer >= 1")
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            env={"NUMBA_NUM_THREADS": "1"},
-        )
-        client = Client(cluster)
-    try:
-        futures = [client.submit(_run_chunk_task, spec, c, pure=False, retries=3) for c in todo]
         for fut in as_completed(futures):
-            chunk, df = fut.result()
+            chunk, df, err = fut.result()
+            if err is not None:
+                raise ConfigError(*err)
             finish(chunk, df)
     finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        client.cancel(futures)
 
 
 def _combine(frames: Iterable[pd.DataFrame]) -> pd.DataFrame:
@@ -267,12 +573,38 @@ def _combine(frames: Iterable[pd.DataFrame]) -> pd.DataFrame:
     return df.reset_index(drop=True)
 
 
-def read_sweep(out: str | Path) -> pd.DataFrame:
-    """Every row of a sweep folder's parts, sorted by sample then scheme."""
-    import pyarrow.parquet as pq
+def read_sweep(out: str | Path, *, partial: bool = False) -> pd.DataFrame:
+    """Every row of a sweep folder, sorted by sample then scheme.
 
+    Reads only the parts the journal lists, each checked against its SHA-256, the
+    manifest's columns and its sample range. A part that fails a check, or an unfinished
+    sweep, is refused with a :class:`ConfigError` (``partial=True``: return the finished,
+    valid parts only)."""
     outp = Path(out)
-    parts = sorted((outp / "parts").glob("part-*.parquet"))
-    if not parts:
-        raise ConfigError("sweep folder", str(outp), "a folder with parts/part-*.parquet")
-    return _combine(pq.read_table(p).to_pandas() for p in parts)
+    folder = _Folder(outp)
+    man = folder.header("sweep folder")
+    if man is None:
+        raise ConfigError("sweep folder", str(outp), "a folder written by quadafc sweep")
+    entries = folder.entries()
+    tables, missing = [], []
+    for c in range(man["n_chunks"]):
+        t = folder.verify(man, c, entries.get(c), None)
+        if not isinstance(t, str):
+            tables.append(t.to_pandas())
+        elif t == "not finished" or partial:
+            missing.append(c)
+        else:
+            raise ConfigError(
+                "sweep folder",
+                str(outp),
+                f"parts that match its manifest ({_part_name(c)}: {t}; "
+                "quadafc sweep SPEC --resume DIR recomputes it)",
+            )
+    if missing and not partial:
+        raise ConfigError(
+            "sweep folder",
+            str(outp),
+            f"a finished sweep ({man['n_chunks'] - len(missing)} of {man['n_chunks']} parts "
+            "done; quadafc sweep SPEC --resume DIR finishes it)",
+        )
+    return _combine(tables)

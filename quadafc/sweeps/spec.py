@@ -12,7 +12,9 @@ A spec is a TOML file (docs/sweeps.md lists every key)::
     "vehicle.mass" = { dist = "uniform", low = 0.455, high = 0.845 }
 
 Sample i draws from ``numpy.random.default_rng(SeedSequence(seed).spawn(samples)[i])``, so
-its parameters depend only on the seed and i, never on chunking or worker count.
+its parameters depend only on the seed and i, never on chunking or worker count. Every
+sample's scenarios are built (not simulated) before anything runs; a draw that makes an
+invalid scenario is refused, skipped or redrawn as ``on_invalid`` says.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import hashlib
 import json
 import tomllib
 from dataclasses import dataclass
+from dataclasses import field as _field
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +37,9 @@ from quadafc.scenario import Scenario
 __all__ = ["Parameter", "SweepSpec", "load_spec"]
 
 _DISTS = ("uniform", "normal", "list", "grid")
+_ON_INVALID = ("error", "skip", "resample")
+_MAX_REDRAWS = 100  # resample gives up (ConfigError) after this many invalid redraws
+_SECURITY_KEYS = ("tls_ca_file", "tls_client_cert", "tls_client_key")
 
 
 @dataclass(frozen=True)
@@ -123,6 +129,22 @@ def _set_path(d: dict, path: str, value: Any) -> None:
 
 
 @dataclass(frozen=True)
+class Sample:
+    """One resolved sample: its draws and scenarios (one per scheme), or why it is invalid.
+
+    ``redraws`` counts the invalid draws replaced under ``on_invalid = "resample"``;
+    ``invalid`` is the reason (the ConfigError's text) under ``on_invalid = "skip"``, and
+    then ``scenarios`` is empty.
+    """
+
+    index: int
+    draws: dict[str, Any]
+    scenarios: tuple[Scenario, ...] = _field(repr=False)
+    invalid: str | None = None
+    redraws: int = 0
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     """A parsed, validated sweep specification (see the module docstring)."""
 
@@ -133,8 +155,20 @@ class SweepSpec:
     base: dict
     parameters: tuple[Parameter, ...]
     name: str = "sweep"
+    on_invalid: str = "error"
+    security: dict[str, str] | None = None  # Dask TLS files ([dask] security); not in digest
 
     def __post_init__(self) -> None:
+        # The name becomes a folder name (results/sweep-NAME): it must not leave that folder.
+        if (
+            not isinstance(self.name, str)
+            or not self.name
+            or any(c in self.name for c in "/\\\0")
+            or ".." in self.name
+        ):
+            raise ConfigError("name", self.name, "a non-empty name without '/', '\\' or '..'")
+        if self.on_invalid not in _ON_INVALID:
+            raise ConfigError("on_invalid", self.on_invalid, "one of " + ", ".join(_ON_INVALID))
         for key in ("samples", "chunk_size"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -151,8 +185,9 @@ class SweepSpec:
             raise ConfigError(
                 "samples", self.samples, f"a multiple of the grid size {int(np.prod(grid))}"
             )
-        # Fail now, not in a worker: the base and one draw must make valid scenarios.
-        self.scenarios(0)
+        # Fail now, not in a worker: the base and one draw must make valid scenarios
+        # (check() builds every sample's before a sweep runs).
+        self.sample(0)
 
     @property
     def grid_shape(self) -> tuple[int, ...]:
@@ -172,13 +207,17 @@ class SweepSpec:
             "base": self.base,
             "parameters": [[p.path, p.dist, p.args] for p in self.parameters],
         }
+        if self.on_invalid != "error":  # changes the table; the default keeps older digests
+            data["on_invalid"] = self.on_invalid
         return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
 
-    def draws(self, i: int) -> dict[str, Any]:
-        """The drawn parameters of sample ``i``."""
+    def draws(self, i: int, redraw: int = 0) -> dict[str, Any]:
+        """The drawn parameters of sample ``i`` (``redraw`` r > 0: its r-th redraw)."""
         # The i-th child of SeedSequence(seed), built directly: spawn(samples)[i] has this
         # entropy and spawn key, but spawning all of them for every sample is quadratic.
-        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=(i,)))
+        # Redraw r uses that child's (r-1)-th child, spawn(samples)[i].spawn(r)[r - 1].
+        key = (i,) if redraw == 0 else (i, redraw - 1)
+        rng = np.random.default_rng(np.random.SeedSequence(self.seed, spawn_key=key))
         grid = self.grid_shape
         idx = list(np.unravel_index(i % int(np.prod(grid)), grid)) if grid else []
         out, g = {}, 0
@@ -187,16 +226,73 @@ class SweepSpec:
             g += p.dist == "grid"
         return out
 
-    def scenarios(self, i: int) -> list[Scenario]:
-        """Sample ``i``'s scenario under every scheme (same draws for all: paired runs)."""
-        d = copy.deepcopy(self.base)
-        for path, value in self.draws(i).items():
-            _set_path(d, path, value)
+    def _build(self, i: int, d: dict) -> tuple[Scenario, ...]:
         out = []
         for scheme in self.schemes:
             d["scheme"] = scheme
             out.append(Scenario.from_dict(d, name=f"{self.name}-{i}-{scheme}"))
-        return out
+        return tuple(out)
+
+    def sample(self, i: int) -> Sample:
+        """Sample ``i`` resolved under ``on_invalid``: its draws and scenarios, built (not
+        simulated). Raises :class:`ConfigError` naming the field and the sample when a draw
+        is invalid and the policy is ``"error"`` (or ``"resample"`` gives up)."""
+        random = any(p.dist != "grid" for p in self.parameters)
+        redraw = 0
+        while True:
+            draws = self.draws(i, redraw)
+            d = copy.deepcopy(self.base)
+            for path, value in draws.items():
+                _set_path(d, path, value)  # a path the base lacks: refused whatever the policy
+            try:
+                return Sample(i, draws, self._build(i, d), redraws=redraw)
+            except ConfigError as e:
+                why = e
+            if self.on_invalid == "skip":
+                return Sample(i, draws, (), invalid=str(why))
+            if self.on_invalid == "resample" and random and redraw < _MAX_REDRAWS:
+                redraw += 1
+                continue
+            tried = f" after {redraw} redraws" if redraw else ""
+            raise ConfigError(
+                why.field,
+                why.value,
+                f"{why.allowed} (sample {i}'s draw{tried}; on_invalid = "
+                '"skip" or "resample" handles such draws, docs/sweeps.md)',
+            ) from None
+
+    def scenarios(self, i: int) -> list[Scenario]:
+        """Sample ``i``'s scenario under every scheme (same draws for all: paired runs);
+        empty for a sample skipped as invalid."""
+        return list(self.sample(i).scenarios)
+
+    def check(self) -> dict[str, int]:
+        """Build every sample's scenarios before anything runs (about 0.13 ms per scenario).
+
+        Returns the number of samples ``"skipped"`` and ``"redrawn"``; raises
+        :class:`ConfigError` on the first invalid sample under ``on_invalid = "error"``, or
+        when every sample is invalid under ``"skip"`` (a mistake in the base, not a draw).
+        """
+        skipped = redrawn = 0
+        first = None
+        for i in range(self.samples):
+            s = self.sample(i)
+            if s.invalid is not None:
+                skipped += 1
+                first = first or f"sample {i}: {s.invalid}"
+            redrawn += s.redraws > 0
+        if skipped == self.samples:
+            raise ConfigError("on_invalid", self.on_invalid, f"some valid samples ({first})")
+        return {"skipped": skipped, "redrawn": redrawn}
+
+    def dask_security(self):
+        """The ``distributed.security.Security`` of the spec's ``[dask] security`` table
+        (TLS with these files, encryption required), or None."""
+        if not self.security:
+            return None
+        from distributed.security import Security
+
+        return Security(require_encryption=True, **self.security)
 
     @classmethod
     def from_dict(cls, data: dict, base_dir: Path | None = None) -> SweepSpec:
@@ -209,6 +305,8 @@ class SweepSpec:
             "base",
             "base_file",
             "parameters",
+            "on_invalid",
+            "dask",
         }
         for k in data:
             if k not in allowed:
@@ -228,6 +326,8 @@ class SweepSpec:
         if not isinstance(schemes, list):
             raise ConfigError("schemes", schemes, "a list of scheme names")
         return cls(
+            on_invalid=data.get("on_invalid", "error"),
+            security=_security(data.get("dask", {}), base_dir),
             samples=data.get("samples", 1),
             seed=data.get("seed", 0),
             chunk_size=data.get("chunk_size", 25),
@@ -236,6 +336,36 @@ class SweepSpec:
             parameters=tuple(Parameter.parse(k, v) for k, v in params.items()),
             name=data.get("name", "sweep"),
         )
+
+
+def _security(dask: Any, base_dir: Path | None) -> dict[str, str] | None:
+    """The ``[dask]`` table: ``security = {tls_ca_file, tls_client_cert, tls_client_key}``,
+    paths relative to the spec file, each an existing file."""
+    if not isinstance(dask, dict):
+        raise ConfigError("dask", dask, "a table with security = { ... }")
+    for k in dask:
+        if k != "security":
+            raise ConfigError(f"dask.{k}", dask[k], "a [dask] key: security")
+    sec = dask.get("security")
+    if sec is None:
+        return None
+    if not isinstance(sec, dict):
+        raise ConfigError("dask.security", sec, "a table of " + ", ".join(_SECURITY_KEYS))
+    out = {}
+    for k in _SECURITY_KEYS:
+        if k not in sec:
+            raise ConfigError(f"dask.security.{k}", None, "a file path (TLS needs all three)")
+    for k, v in sec.items():
+        if k not in _SECURITY_KEYS:
+            raise ConfigError(f"dask.security.{k}", v, "a key from " + ", ".join(_SECURITY_KEYS))
+        if not isinstance(v, str):
+            raise ConfigError(f"dask.security.{k}", v, "a file path")
+        p = Path(v)
+        p = p if p.is_absolute() or base_dir is None else base_dir / p
+        if not p.is_file():
+            raise ConfigError(f"dask.security.{k}", str(p), "an existing file")
+        out[k] = str(p)
+    return out
 
 
 def load_spec(path: str | Path) -> SweepSpec:
