@@ -14,8 +14,8 @@ __all__ = ["Parameter", "SweepSpec", "load_spec", "read_sweep", "run_chunk", "ru
 
 def sweep(spec: SweepSpec | str | Path, out: str | Path | None = None, **kwargs) -> pd.DataFrame:
     """Run a sweep (a spec object or a spec file) and return its table; with ``out``, stream
-    it there. A folder that already holds a finished sweep is read back with
-    :func:`read_sweep`. Keyword arguments go to :func:`run_sweep`."""
+    it there (a folder that already holds a sweep is refused: read it back with
+    :func:`read_sweep`, or pass ``resume=True``). Keyword arguments go to :func:`run_sweep`."""
     if not isinstance(spec, SweepSpec):
         spec = load_spec(spec)
     return run_sweep(spec, out, **kwargs)

@@ -5,6 +5,7 @@ A spec is a TOML file (docs/sweeps.md lists every key)::
     samples = 200            # draws; every draw runs under every scheme
     seed = 2020              # one SeedSequence makes the whole sweep reproducible
     chunk_size = 25          # samples per chunk (a unit of work and a Parquet part)
+    on_invalid = "error"     # an invalid draw: "error" | "skip" | "resample"
     schemes = ["pid", "pid-afc"]
     [base]                   # any scenario-file keys (or base_file = "scenario.toml")
     duration = 20.0
