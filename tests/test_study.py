@@ -3,6 +3,9 @@ names."""
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -45,7 +48,7 @@ def test_files_and_structure(study):
     assert t5[t5.case == CASES[0]].paper_rms_jerk.tolist() == list(PAPER_TABLE5[CASES[0]])
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(figs)
-    assert len(res.claims) == 5 and set(res.claims.verdict) <= {
+    assert len(res.claims) == 10 and set(res.claims.verdict) <= {
         "reproduced",
         "partly",
         "not reproduced",
@@ -93,21 +96,128 @@ def test_characteristics_recomputed_from_their_time_series(study):
             assert row.rms_error_after_5s == pytest.approx(rms(e), rel=1e-9)
 
 
-def test_claim_verdicts_follow_their_numbers(study):
-    res, _ = study
-    ch = res.characteristics
-    pid = ch[(ch.run == "pid_sine") & (ch.axis == "z")].rms_error_after_5s.iloc[0]
-    afc = ch[(ch.run == "pid-afc_sine") & (ch.axis == "z")].rms_error_after_5s.iloc[0]
-    claim = res.claims.iloc[0]
-    assert f"pid-afc sine: {afc / pid:.3f}" in claim.ours
-    t5 = res.tables["table5"]
-    z_imp = t5[(t5.case == CASES[2]) & (t5.motion == "z")].improvement_pct.iloc[0]
-    jerk_claim = res.claims.iloc[3]
-    assert f"sine: {z_imp:.1f} %" in jerk_claim.ours
-    assert (jerk_claim.verdict == "reproduced") == (
-        z_imp >= 17
-        and res.tables["table6"]
-        .query("case == @CASES[2] and motion == 'z'")
-        .improvement_pct.iloc[0]
-        >= 17
+# The verdict rules as docs/paper-notes.md states them, written out here on their own so that a
+# slip in quadafc/study/paper.py shows as a disagreement.
+Z_CLAIM = "ILAFC improves RMS body jerk in z by at least 17 %"
+XY_CLAIM = "ILAFC improves RMS body jerk in x and y by about 60 %"
+LATE = " (after 5 s: ours, not the paper's measure)"
+
+
+def _grade(values, full, half):
+    if all(v >= full for v in values):
+        return "reproduced"
+    return "partly" if all(v >= half for v in values) else "not reproduced"
+
+
+def _grade_cases(ok):
+    return "reproduced" if all(ok) else ("partly" if 2 * sum(ok) >= len(ok) else "not reproduced")
+
+
+@pytest.fixture(scope="module")
+def csvs(study):
+    _, out = study
+    claims = pd.read_csv(out / "claims.csv").set_index("claim")
+    ch = pd.read_csv(out / "characteristics.csv")
+    return claims, ch, pd.read_csv(out / "table5.csv"), pd.read_csv(out / "table6.csv")
+
+
+def _err(ch, run, axis, col):
+    return ch[(ch.run == run) & (ch.axis == axis)][col].item()
+
+
+def test_afc_and_ranking_verdicts_recomputed_from_the_csvs(csvs):
+    claims, ch, _, _ = csvs
+    late = "rms_error_after_5s"
+    ratios = [
+        _err(ch, f"{s}_{d}", "z", late) / _err(ch, f"pid_{d}", "z", late)
+        for s in ("pid-afc", "pid-ilafc", "pid-flafc", "st-fpid-afc")
+        for d in ("sine", "pulse")
+    ]
+    # ratio <= 0.5 is a reduction of at least 50 %; partly: at least half of that, 25 %
+    expected = _grade([-r for r in ratios], -0.5, -0.75)
+    assert claims.loc["AFC-based schemes reject disturbances that PID cannot"].verdict == expected
+    schemes = sorted(set(ch.scheme))
+    assert len(schemes) == 6
+    ranks = []
+    for d in ("sine", "pulse"):
+        total = {s: sum(_err(ch, f"{s}_{d}", a, late) for a in "xyz") for s in schemes}
+        ranks.append(sorted(total, key=total.get).index("st-fpid-afc") + 1)
+    row = claims.loc["ST-FPID-AFC is among the best schemes"]
+    assert row.ours == f"sine: {ranks[0]}, pulse: {ranks[1]}"
+    assert row.verdict == _grade([-r for r in ranks], -2, -3)
+
+
+def test_ilafc_vs_flafc_judged_per_axis_from_the_csvs(csvs):
+    claims, ch, _, _ = csvs
+    cases = [(d, col) for d in ("sine", "pulse") for col in ("rms_error", "rms_error_after_5s")]
+
+    def wins(axes):
+        return [
+            sum(_err(ch, f"pid-ilafc_{d}", a, col) for a in axes)
+            < sum(_err(ch, f"pid-flafc_{d}", a, col) for a in axes)
+            for d, col in cases
+        ]
+
+    for a in "xyz":
+        row = claims.loc[f"ILAFC performs better than FLAFC: {a}"]
+        assert row.verdict == _grade_cases(wins(a)), a
+    total = claims.loc["ILAFC performs better than FLAFC: x + y + z"]
+    assert total.verdict == _grade_cases(wins("xyz"))
+    deciding = [a for a in "xyz" if wins(a) == wins("xyz")]
+    assert f"decided by {' and '.join(deciding)}" in total.ours
+    # today's numbers: z after the transient goes to FLAFC, so the sum rests on x and y
+    assert deciding == ["x", "y"] and claims.loc["ILAFC performs better than FLAFC: z"].verdict == (
+        "partly"
     )
+
+
+def test_jerk_verdicts_on_the_papers_measure_recomputed_from_the_tables(csvs):
+    claims, _, t5, t6 = csvs
+
+    def improvement(t, axis, col):
+        base = t[(t.case == CASES[1]) & (t.motion == axis)][col].item()
+        ilafc = t[(t.case == CASES[2]) & (t.motion == axis)][col].item()
+        return 100 * (base - ilafc) / base
+
+    for col, suffix, judged in (
+        ("rms_jerk", "", "the paper's (Tables 5, 6)"),
+        ("rms_jerk_after_5s", LATE, "ours, not the paper's"),
+    ):
+        z = [improvement(t, "z", col) for t in (t5, t6)]
+        row = claims.loc[Z_CLAIM + suffix]
+        assert row.judged_on == judged
+        assert row.verdict == _grade(z, 17, 8.5), (col, z)
+        assert row.ours == f"sine: {z[0]:.1f} %, pulse: {z[1]:.1f} %"
+        xy = [improvement(t, a, col) for t in (t5, t6) for a in "xy"]
+        assert claims.loc[XY_CLAIM + suffix].verdict == _grade(xy, 50, 30), (col, xy)
+    # the paper's whole-run measure: ILAFC's 1.5 %, 1.6 % are far from 17 % (and from 8.5 %)
+    assert claims.loc[Z_CLAIM].verdict == "not reproduced"
+
+
+def test_verdict_thresholds_at_their_edges():
+    from quadafc.study.paper import _at_least, _holds
+
+    assert _at_least([17.0, 30.0], 17.0) == "reproduced"
+    assert _at_least([8.5, 30.0], 17.0) == "partly"
+    assert _at_least([8.49, 30.0], 17.0) == "not reproduced"
+    assert _at_least([30.0, float("nan")], 17.0) == "not reproduced"
+    assert _at_least([49.9, 60.0], 50.0, 60.0) == "partly"
+    assert _at_least([29.9, 60.0], 50.0, 60.0) == "not reproduced"
+    assert _holds([True] * 4) == "reproduced"
+    assert _holds([True, True, False, False]) == "partly"
+    assert _holds([True, False, False, False]) == "not reproduced"
+
+
+def test_readme_headline_quotes_the_studys_verdicts(study):
+    res, _ = study
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme.split("## The headline", 1)[1].split("\n\n![", 1)[0]
+    quoted = {}
+    for line in section.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 2 and cells[0] not in ("claim", "---"):
+            quoted[cells[0]] = cells[1]
+    verdicts = dict(zip(res.claims.claim, res.claims.verdict, strict=True))
+    assert set(quoted) == set(verdicts)
+    for claim, text in quoted.items():
+        assert re.match(rf"{verdicts[claim]}\b", text), (claim, text, verdicts[claim])

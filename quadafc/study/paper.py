@@ -211,101 +211,203 @@ def _tables(r: SimulationResult, names: list[str], cfg: StudyConfig) -> dict[str
     return out
 
 
-def _verdict(ok: list[bool], some: list[bool]) -> str:
+#: A verdict is "partly" when every case reaches at least this fraction of the paper's effect
+#: (for comparisons the paper states without a number: when it holds in this fraction of the
+#: cases). Stated in the report and docs/paper-notes.md.
+PARTLY = 0.5
+WINDOWS = (("whole run", "rms_error"), ("after 5 s", "rms_error_after_5s"))
+OUR_MEASURE = "ours, not the paper's"
+NO_MEASURE = "ours (the paper gives no number)"
+PAPERS = "the paper's (Tables 5, 6)"
+
+
+def _at_least(values: list[float], full: float, effect: float | None = None) -> str:
+    """Verdict of an effect claim: every case at least ``full`` is reproduced, every case at
+    least ``PARTLY * effect`` (the paper's effect, default ``full``) is partly, anything less
+    is not reproduced (NaN counts as less)."""
+    if all(v >= full for v in values):
+        return "reproduced"
+    half = PARTLY * (full if effect is None else effect)
+    return "partly" if all(v >= half for v in values) else "not reproduced"
+
+
+def _holds(ok: list[bool]) -> str:
+    """Verdict of a comparison: holds in every case, in at least ``PARTLY`` of them, or less."""
     if all(ok):
         return "reproduced"
-    return "partly" if any(some) else "not reproduced"
+    return "partly" if sum(ok) >= PARTLY * len(ok) else "not reproduced"
+
+
+def _pct(v: float) -> str:
+    return f"{v:.1f} %"
 
 
 def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> pd.DataFrame:
-    def z_late(scheme, dist):
-        return float(
-            ch[(ch.run == f"{scheme}_{dist}") & (ch.axis == "z")].rms_error_after_5s.iloc[0]
-        )
-
-    def xyz(scheme, dist, col):
-        sel = ch[(ch.run == f"{scheme}_{dist}") & ch.axis.isin(["x", "y", "z"])]
-        return float(sel[col].sum())
+    def value(scheme, dist, axis, col):
+        sel = ch[(ch.run == f"{scheme}_{dist}") & (ch.axis == axis)]
+        return float(sel[col].iloc[0])
 
     rows = []
     afc = [s for s, v in SCHEMES.items() if v.afc]
-    ratios = {(s, d): z_late(s, d) / z_late("pid", d) for s in afc for d in DISTURBANCES}
+    ratios = {
+        (s, d): value(s, d, "z", "rms_error_after_5s") / value("pid", d, "z", "rms_error_after_5s")
+        for s in afc
+        for d in DISTURBANCES
+    }
     rows.append(
         {
             "claim": "AFC-based schemes reject disturbances that PID cannot",
+            "judged_on": NO_MEASURE,
             "measure": "z RMS error after 5 s, AFC scheme / PID, both disturbances",
+            "paper": "rejects (no number)",
             "ours": ", ".join(f"{s} {d}: {v:.3f}" for (s, d), v in ratios.items()),
-            "verdict": _verdict(
-                [v < 0.5 for v in ratios.values()], [v < 0.5 for v in ratios.values()]
-            ),
+            "verdict": _at_least([100 * (1 - v) for v in ratios.values()], 50.0),
+            "rule": f"reproduced: ratio ≤ 0.5 (error halved) in every case; partly: "
+            f"ratio ≤ {1 - PARTLY * 0.5:g}",
         }
     )
-    whole = {
-        d: (xyz("pid-ilafc", d, "rms_error"), xyz("pid-flafc", d, "rms_error"))
-        for d in DISTURBANCES
+
+    # ILAFC vs FLAFC, per axis and summed; lower RMS error wins, case = (disturbance, window)
+    cases = [(d, w, col) for d in DISTURBANCES for w, col in WINDOWS]
+    err = {
+        (scheme, a, d, w): value(scheme, d, a, col)
+        for scheme in ("pid-ilafc", "pid-flafc")
+        for a in ("x", "y", "z")
+        for d, w, col in cases
     }
-    late = {
-        d: (xyz("pid-ilafc", d, "rms_error_after_5s"), xyz("pid-flafc", d, "rms_error_after_5s"))
-        for d in DISTURBANCES
+    wins = {
+        a: {(d, w): err["pid-ilafc", a, d, w] < err["pid-flafc", a, d, w] for d, w, _ in cases}
+        for a in ("x", "y", "z")
     }
-    ok = [whole[d][0] < whole[d][1] for d in DISTURBANCES] + [
-        late[d][0] < late[d][1] for d in DISTURBANCES
-    ]
+    rule = (
+        f"reproduced: ILAFC lower in all {len(cases)} cases (sine and pulse, whole run and "
+        f"after 5 s); partly: in at least {PARTLY * len(cases):g}"
+    )
+    measure = "RMS error [m], ILAFC vs FLAFC, whole run and after 5 s"
+    for a in ("x", "y", "z"):
+        rows.append(
+            {
+                "claim": f"ILAFC performs better than FLAFC: {a}",
+                "judged_on": NO_MEASURE,
+                "measure": f"{a} {measure}",
+                "paper": "better (no number)",
+                "ours": "; ".join(
+                    f"{d} {w}: {err['pid-ilafc', a, d, w]:.4f} vs {err['pid-flafc', a, d, w]:.4f}"
+                    for d, w, _ in cases
+                ),
+                "verdict": _holds(list(wins[a].values())),
+                "rule": rule,
+            }
+        )
+    total = {
+        (scheme, d, w): sum(err[scheme, a, d, w] for a in ("x", "y", "z"))
+        for scheme in ("pid-ilafc", "pid-flafc")
+        for d, w, _ in cases
+    }
+    sum_wins = {(d, w): total["pid-ilafc", d, w] < total["pid-flafc", d, w] for d, w, _ in cases}
+    # the axes that decide the sum: those whose own comparison goes the sum's way in every case
+    deciding = [a for a in ("x", "y", "z") if wins[a] == sum_wins]
+    others = []
+    for a in ("x", "y", "z"):
+        if a not in deciding:
+            against = [f"{d} {w}" for (d, w), ok in wins[a].items() if ok != sum_wins[d, w]]
+            others.append(f"{a} goes the other way in {', '.join(against)}")
     rows.append(
         {
-            "claim": "ILAFC performs better than FLAFC",
-            "measure": "sum of x, y, z RMS error (whole run; after 5 s), ILAFC vs FLAFC",
+            "claim": "ILAFC performs better than FLAFC: x + y + z",
+            "judged_on": NO_MEASURE,
+            "measure": f"sum of x, y, z {measure}",
+            "paper": "better (no number)",
             "ours": "; ".join(
-                f"{d}: {whole[d][0]:.4f} vs {whole[d][1]:.4f}; {late[d][0]:.4f} vs {late[d][1]:.4f}"
-                for d in DISTURBANCES
-            ),
-            "verdict": _verdict(ok, ok),
+                f"{d} {w}: {total['pid-ilafc', d, w]:.4f} vs {total['pid-flafc', d, w]:.4f}"
+                for d, w, _ in cases
+            )
+            + "; decided by "
+            + (" and ".join(deciding) if deciding else "no single axis")
+            + ("; " + "; ".join(others) if others else ""),
+            "verdict": _holds(list(sum_wins.values())),
+            "rule": rule,
         }
     )
+
     ranks = {}
     for d in DISTURBANCES:
-        order = sorted(SCHEMES, key=lambda s, d=d: xyz(s, d, "rms_error_after_5s"))
+        order = sorted(
+            SCHEMES,
+            key=lambda s, d=d: sum(value(s, d, a, "rms_error_after_5s") for a in ("x", "y", "z")),
+        )
         ranks[d] = order.index("st-fpid-afc") + 1
+    top = {d: ranks[d] <= 2 for d in DISTURBANCES}
+    half = {d: ranks[d] <= PARTLY * len(SCHEMES) for d in DISTURBANCES}
     rows.append(
         {
             "claim": "ST-FPID-AFC is among the best schemes",
-            "measure": "rank of 6 by the sum of x, y, z RMS error after 5 s",
+            "judged_on": NO_MEASURE,
+            "measure": f"rank of {len(SCHEMES)} by the sum of x, y, z RMS error after 5 s",
+            "paper": "among the best (no number)",
             "ours": ", ".join(f"{d}: {ranks[d]}" for d in DISTURBANCES),
-            "verdict": _verdict(
-                [ranks[d] <= 2 for d in DISTURBANCES], [ranks[d] <= 3 for d in DISTURBANCES]
-            ),
+            "verdict": "reproduced"
+            if all(top.values())
+            else ("partly" if all(half.values()) else "not reproduced"),
+            "rule": f"reproduced: rank 1 or 2 under both; partly: rank ≤ "
+            f"{PARTLY * len(SCHEMES):g} (the top half) under both",
         }
     )
+
     imps, lates = {}, {}
     for key, dist in (("table5", "sine"), ("table6", "pulse")):
         t = tables[key][tables[key].case == CASES[2]].set_index("motion")
         imps[dist] = t.improvement_pct
         lates[dist] = t.improvement_after_5s_pct
-    zi = [imps[d]["z"] for d in DISTURBANCES]
-    rows.append(
+    t6 = tables["table6"]
+    t6z = t6[(t6.case == CASES[2]) & (t6.motion == "z")].paper_improvement_pct
+    z_rule = f"reproduced: ≥ 17 % under both; partly: ≥ {PARTLY * 17:g} % under both"
+    xy_rule = f"reproduced: ≥ 50 % in all four; partly: ≥ {PARTLY * 60:g} % in all four"
+    z_claim = "ILAFC improves RMS body jerk in z by at least 17 %"
+    xy_claim = "ILAFC improves RMS body jerk in x and y by about 60 %"
+    late_label = " (after 5 s: ours, not the paper's measure)"
+    xy = [(d, a) for d in DISTURBANCES for a in ("x", "y")]
+    sine_xy, pulse_xy = PAPER_IMPROVEMENT["sine"][:2], PAPER_IMPROVEMENT["pulse"][:2]
+    xy_paper = f"sine {sine_xy[0]:g}, {sine_xy[1]:g} %; pulse {pulse_xy[0]:g}, {pulse_xy[1]:g} %"
+    rows += [
         {
-            "claim": "ILAFC improves RMS body jerk in z by at least 17 %",
-            "measure": "z jerk improvement over PID with disturbance (paper: 17 %, 23 %)",
-            "ours": ", ".join(
-                f"{d}: {imps[d]['z']:.1f} % (after 5 s: {lates[d]['z']:.1f} %)"
-                for d in DISTURBANCES
-            ),
-            "verdict": _verdict([v >= 17 for v in zi], [v > 0 for v in zi]),
-        }
-    )
-    xy = [imps[d][a] for d in DISTURBANCES for a in ("x", "y")]
-    rows.append(
+            "claim": z_claim,
+            "judged_on": PAPERS,
+            "measure": "z whole-run RMS jerk, improvement over PID with disturbance",
+            "paper": f"sine {PAPER_IMPROVEMENT['sine'][2]:g} %, pulse "
+            f"{PAPER_IMPROVEMENT['pulse'][2]:g} % (text; Table 6 gives {t6z.iloc[0]:.1f} %)",
+            "ours": ", ".join(f"{d}: {_pct(imps[d]['z'])}" for d in DISTURBANCES),
+            "verdict": _at_least([imps[d]["z"] for d in DISTURBANCES], 17.0),
+            "rule": z_rule,
+        },
         {
-            "claim": "ILAFC improves RMS body jerk in x and y by about 60 %",
-            "measure": "x, y jerk improvement over PID with disturbance (paper 59-65 %)",
-            "ours": ", ".join(
-                f"{d} {a}: {imps[d][a]:.1f} % (after 5 s: {lates[d][a]:.1f} %)"
-                for d in DISTURBANCES
-                for a in ("x", "y")
-            ),
-            "verdict": _verdict([v >= 50 for v in xy], [v > 0 for v in xy]),
-        }
-    )
+            "claim": z_claim + late_label,
+            "judged_on": OUR_MEASURE,
+            "measure": "z RMS jerk from t = 5 s on, improvement over PID with disturbance",
+            "paper": "no after-transient figure",
+            "ours": ", ".join(f"{d}: {_pct(lates[d]['z'])}" for d in DISTURBANCES),
+            "verdict": _at_least([lates[d]["z"] for d in DISTURBANCES], 17.0),
+            "rule": z_rule,
+        },
+        {
+            "claim": xy_claim,
+            "judged_on": PAPERS,
+            "measure": "x, y whole-run RMS jerk, improvement over PID with disturbance",
+            "paper": xy_paper + " (text)",
+            "ours": ", ".join(f"{d} {a}: {_pct(imps[d][a])}" for d, a in xy),
+            "verdict": _at_least([imps[d][a] for d, a in xy], 50.0, 60.0),
+            "rule": xy_rule,
+        },
+        {
+            "claim": xy_claim + late_label,
+            "judged_on": OUR_MEASURE,
+            "measure": "x, y RMS jerk from t = 5 s on, improvement over PID with disturbance",
+            "paper": "no after-transient figure",
+            "ours": ", ".join(f"{d} {a}: {_pct(lates[d][a])}" for d, a in xy),
+            "verdict": _at_least([lates[d][a] for d, a in xy], 50.0, 60.0),
+            "rule": xy_rule,
+        },
+    ]
     return pd.DataFrame(rows)
 
 
@@ -328,8 +430,10 @@ def run_study(
     return StudyResult(cfg, r, names, ch, tables, claims)
 
 
+_D = StudyConfig()
 SENSITIVITY = {
-    "default (sine 1 Hz, step, N = 100, backward, z/phi/theta)": {},
+    f"default (sine 1 {_D.frequency_unit}, {_D.reference}, N = {_D.filter_coefficient:g}, "
+    f"{_D.jerk_method}, {'/'.join(_D.channels)})": {},
     "sine at 1 rad/s": {"frequency_unit": "rad/s"},
     "minimum-jerk reference": {"reference": "min_jerk"},
     "derivative filter N = 50": {"filter_coefficient": 50.0},
@@ -346,10 +450,18 @@ SENSITIVITY = {
 def run_sensitivity(progress: Callable[[str], None] | None = None) -> pd.DataFrame:
     """The claims under each unstated choice: rows = variants, columns = claims."""
     say = progress or (lambda _msg: None)
-    rows = []
+    results = {}
     for i, (label, change) in enumerate(SENSITIVITY.items(), 1):
         say(f"sensitivity {i}/{len(SENSITIVITY)}: {label}")
-        res = run_study(StudyConfig(**change))
+        results[label] = run_study(StudyConfig(**change))
+    return sensitivity_table(results)
+
+
+def sensitivity_table(results: dict[str, StudyResult]) -> pd.DataFrame:
+    """One row of verdicts per labelled study, and a last row saying whether each claim is
+    reproduced under every one."""
+    rows = []
+    for label, res in results.items():
         row = {"variant": label}
         for _, c in res.claims.iterrows():
             row[c.claim] = c.verdict
