@@ -13,9 +13,9 @@ import pytest
 from quadafc.analysis import jerk, rms
 from quadafc.analysis.metrics import axis_metrics
 from quadafc.control import SCHEMES
-from quadafc.study import run_study
+from quadafc.study import StudyConfig, run_study
 from quadafc.study.paper import CASES, PAPER_TABLE5
-from quadafc.study.report import write_study
+from quadafc.study.report import _report_md, write_study
 
 
 @pytest.fixture(scope="module")
@@ -221,3 +221,17 @@ def test_readme_headline_quotes_the_studys_verdicts(study):
     assert set(quoted) == set(verdicts)
     for claim, text in quoted.items():
         assert re.match(rf"{verdicts[claim]}\b", text), (claim, text, verdicts[claim])
+
+
+@pytest.mark.parametrize(
+    ("reference", "n", "kick"), [("min_jerk", 50.0, False), ("step", 200.0, True)]
+)
+def test_report_prose_follows_the_settings_used(reference, n, kick):
+    res = run_study(StudyConfig(reference=reference, filter_coefficient=n, duration=6.0))
+    md = _report_md(res, [], None)
+    assert f"N = {n:g}" in md and "N = 100" not in md
+    assert ("minimum-jerk quintic" in md) == (reference == "min_jerk")
+    assert ("derivative kick" in md) == kick
+    t5 = res.tables["table5"]
+    z = t5[(t5.case == CASES[0]) & (t5.motion == "z")].rms_jerk.item()
+    assert "e" not in f"{z:.4g}" and f"The z RMS jerk is {z:.4g} m/s³" in md

@@ -3,20 +3,32 @@
 from __future__ import annotations
 
 import base64
-import html
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from markdown_it import MarkdownIt
 
+from quadafc.analysis.jerk import jerk, rms
 from quadafc.control.afc import nominal_inertia
 from quadafc.control.registry import SCHEMES
 from quadafc.io import atomic_write, write_csv
 from quadafc.signals.disturbances import evaluate
-from quadafc.study.paper import CASES, DISTURBANCES, StudyResult
+from quadafc.study.paper import (
+    CASES,
+    DISTURBANCES,
+    PAPER_IMPROVEMENT,
+    PAPER_TABLE5,
+    PARTLY,
+    TRANSIENT,
+    StudyResult,
+)
 
 __all__ = ["write_study"]
+
+#: s; the share of the z jerk in the first START seconds tells a start-up kick from the rest
+START = 0.1
 
 
 def _figures(res: StudyResult, out: Path, svg: bool) -> list[tuple[str, str]]:
@@ -94,19 +106,124 @@ def _fmt(v) -> str:
         return "-"
     if isinstance(v, float):
         return f"{v:.4g}"
-    return str(v)
+    return str(v).replace("|", "\\|")
+
+
+#: Column headers as the report shows them, with units; the CSVs keep the plain names.
+HEADERS = {
+    "judged_on": "judged on",
+    "rms_jerk": "RMS jerk [m/s³]",
+    "paper_rms_jerk": "paper's RMS jerk [m/s³]",
+    "improvement_pct": "improvement [%]",
+    "paper_improvement_pct": "paper's improvement [%]",
+    "rms_jerk_after_5s": f"RMS jerk after {TRANSIENT:g} s [m/s³]",
+    "improvement_after_5s_pct": f"improvement after {TRANSIENT:g} s [%]",
+    "timeseries": "time series",
+    "settling_time": "settling time [s]",
+    "peak_time": "peak time [s]",
+    "steady_state_error": "steady-state error [m]",
+    "overshoot": "overshoot [%]",
+    "rms_error": "RMS error [m]",
+    "rms_error_after_5s": f"RMS error after {TRANSIENT:g} s [m]",
+}
 
 
 def _md_table(df: pd.DataFrame) -> str:
+    """A Markdown table with unit-bearing headers; numeric columns right-aligned."""
     cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    numeric = [pd.api.types.is_numeric_dtype(df[c]) for c in cols]
+    lines = [
+        "| " + " | ".join(HEADERS.get(c, c) for c in cols) + " |",
+        "|" + "".join("---:|" if n else "---|" for n in numeric),
+    ]
     for _, row in df.iterrows():
-        lines.append("| " + " | ".join(_fmt(row[c]) for c in cols) + " |")
+        cells = [_fmt(row[c]) for c in cols]
+        if "timeseries" in cols:  # a link to the file the row was computed from
+            i = cols.index("timeseries")
+            cells[i] = f"[{Path(cells[i]).name}]({cells[i]})"
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _num(v: float, digits: int = 4) -> str:
+    """``digits`` significant digits in positional notation (prose reads 50130, not 5.013e+04)."""
+    if abs(v) < 1e-9:  # rounding noise, e.g. u_z at hover
+        return "0"
+    return np.format_float_positional(v, precision=digits, unique=False, fractional=False, trim="-")
+
+
+def _reference_text(scn) -> str:
+    ref = scn.reference
+    target = f"x = {ref.x:g} m, y = {ref.y:g} m, z = {ref.z:g} m, psi = {ref.psi:g} rad"
+    if ref.kind == "step":
+        return f"a step at t = {ref.time:g} s to {target} (the paper's raw set-points)"
+    if ref.kind == "min_jerk":
+        return (
+            f"a {ref.duration:g} s minimum-jerk quintic from t = {ref.start_time:g} s to {target}"
+        )
+    return f"{ref.kind} reference to {target}"
+
+
+def _jerk_text(res: StudyResult) -> str:
+    """Why our whole-run jerk differs from the paper's, in numbers measured on this run."""
+    cfg, r = res.config, res.result
+    b = res.index("pid_none")
+    scn, s = r.scenarios[b], r.series(b)
+    t = s["t"]
+    j = jerk(s["accel"][:, 2], r.sample_time, cfg.jerk_method)
+    early = t < START
+    share = float(np.sum(j[early] ** 2) / np.sum(j**2))
+    whole, rest = float(rms(j)), float(rms(j[~early]))
+    paper = PAPER_TABLE5[CASES[0]][2]
+    u1, hover = float(s["u"][0, 0]), scn.vehicle.hover_thrust
+    u_z = u1 / scn.vehicle.mass - scn.vehicle.gravity
+    peak = int(np.argmax(np.abs(j)))
+    carried = f"all but {100 * (1 - share):.2g} %" if share > 0.99 else f"{100 * share:.3g} %"
+    text = [
+        f"Why the jerk numbers differ: in the run of PID without disturbance ({cfg.reference} "
+        f"reference, derivative filter N = {cfg.filter_coefficient:g}, jerk by "
+        f"{cfg.jerk_method} differences at {1 / r.sample_time:g} Hz), the first control sample "
+        f"commands U1 = {_num(u1)} N, against {_num(hover)} N to hover (u_z = {_num(u_z)} "
+        f"m/s²). The largest z jerk, {_num(abs(j[peak]))} m/s³, comes at t = {t[peak]:g} s, "
+        f"and the first {START:g} s carry {carried} of the z jerk's mean square. The z RMS jerk "
+        f"is {_num(whole)} m/s³ over the whole run ({_num(whole / paper, 3)} times the "
+        f"paper's {paper:g}) and {_num(rest)} m/s³ from t = {START:g} s on."
+    ]
+    if share > 0.5:
+        cause = (
+            "the derivative kick of a raw set-point step"
+            if u1 > 2 * hover and cfg.reference == "step"
+            else "the start-up transient"
+        )
+        text.append(
+            f"So the whole-run figures measure {cause}, not the disturbance, and the paper's "
+            f"{paper:g} cannot come from this reference and differentiator "
+            "(docs/paper-notes.md, 'Body jerk')."
+        )
+    t5, t6 = res.tables["table5"], res.tables["table6"]
+
+    def z(t, col):
+        return float(t[(t.case == CASES[2]) & (t.motion == "z")][col].iloc[0])
+
+    text.append(
+        "The improvement percentages are computed the paper's way, with PID with disturbance as "
+        f"the base; the paper's own Table 6 gives {z(t6, 'paper_improvement_pct'):.1f} % for z "
+        f"where its text says {PAPER_IMPROVEMENT['pulse'][2]:g} %. The columns after "
+        f"{TRANSIENT:g} s (`rms_jerk_after_5s` and `improvement_after_5s_pct` in table5.csv and "
+        f"table6.csv) leave out the first {TRANSIENT:g} s: there ILAFC's z jerk improvement "
+        "over PID is "
+        f"{z(t5, 'improvement_after_5s_pct'):.1f} % (sine) and "
+        f"{z(t6, 'improvement_after_5s_pct'):.1f} % (pulse), against "
+        f"{z(t5, 'improvement_pct'):.1f} % and {z(t6, 'improvement_pct'):.1f} % over the whole "
+        "run (a negative improvement is a rise). That after-transient figure is ours, not the "
+        "paper's measure, and the claims table judges it on a row of its own."
+    )
+    return " ".join(text[:-1]) + "\n\n" + text[-1]
 
 
 def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) -> str:
     cfg = res.config
+    scn = res.result.scenarios[res.index("pid_none")]
     ch = res.characteristics
     summary = ch[ch.axis == "z"][
         [
@@ -119,6 +236,8 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
             "rms_error_after_5s",
         ]
     ]
+    control_dt = scn.control_dt or scn.dt
+    claims = res.claims
     parts = [
         "# quadafc: the paper's study, reproduced",
         "",
@@ -129,16 +248,28 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
         "",
         "## Settings",
         "",
-        f"- Steps to x = y = z = 1 m, psi = 0 from rest ({cfg.reference} reference), "
-        f"{cfg.duration:g} s, RK4 at 1 ms, controller at 1 kHz.",
+        f"- Reference: {_reference_text(scn)}, from rest; {cfg.duration:g} s, fixed-step RK4 at "
+        f"{1e3 * scn.dt:g} ms, controller every {1e3 * control_dt:g} ms.",
         f"- Disturbances on {', '.join(cfg.channels)} for the comparison and on "
         f"{', '.join(cfg.jerk_channels)} for the jerk study; sine at 1 {cfg.frequency_unit}.",
         f"- PID derivative filter N = {cfg.filter_coefficient:g}; jerk by {cfg.jerk_method} "
-        "differences of the model acceleration at 1 kHz.",
+        f"differences of the model acceleration at {1 / res.result.sample_time:g} Hz.",
         "",
         "## The paper's claims",
         "",
-        _md_table(res.claims),
+        "A claim is **reproduced** when every case meets the paper's figure, **partly** when "
+        f"every case reaches at least {100 * PARTLY:g} % of the paper's effect (for a "
+        "comparison the paper states without a number: when it holds in at least "
+        f"{100 * PARTLY:g} % of the cases), and **not reproduced** otherwise. Claims on the "
+        "paper's own measure (whole-run RMS jerk, as in Tables 5 and 6) are judged on it; rows "
+        "marked *ours, not the paper's* use a measure of ours, shown beside it and never in "
+        "its place.",
+        "",
+        _md_table(claims[["claim", "paper", "ours", "verdict"]]),
+        "",
+        "How each claim is judged:",
+        "",
+        _md_table(claims[["claim", "judged_on", "measure", "rule"]]),
         "",
         "## Table 5 (sinusoidal disturbance on z): RMS body jerk, ours beside the paper's",
         "",
@@ -148,14 +279,7 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
         "",
         _md_table(res.tables["table6"]),
         "",
-        "Why the jerk numbers differ: with the paper's raw 1 m set-points and a derivative on "
-        "the error (N = 100), the t = 0 derivative kick commands u_z = 500 m/s^2 for one sample, "
-        "which alone puts the z RMS jerk near 830 m/s^3; the paper's 17.37 cannot come from "
-        "this reference and differentiator (docs/paper-notes.md, 'Body jerk'). The improvement "
-        "percentages are computed the paper's way (PID with disturbance as the base); the "
-        "paper's own Table 6 gives 23 % for z where its text says 18 %. The columns "
-        "`rms_jerk_after_5s` and `improvement_after_5s_pct` leave out the start-up transient: "
-        "there the disturbance-induced jerk is what remains, and AFC removes most of it.",
+        _jerk_text(res),
         "",
         "## z-axis characteristics",
         "",
@@ -165,10 +289,14 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
         "",
     ]
     if sensitivity is not None:
+        # claims down the side, variants across: the claim texts are long, the verdicts short
+        sens = sensitivity.set_index("variant").T.reset_index(names="claim")
         parts += [
             "## Sensitivity: do the conclusions survive the unstated choices?",
             "",
-            _md_table(sensitivity),
+            "Each column is the whole study rerun with one choice changed (`sensitivity.csv`).",
+            "",
+            _md_table(sens),
             "",
         ]
     parts += ["## Figures", ""]
@@ -177,52 +305,42 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
     return "\n".join(parts)
 
 
+_STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 2em auto;
+       padding: 0 1em; line-height: 1.45; color: #222; }
+.table-wrap { overflow-x: auto; max-width: 100%; margin: 0.8em 0; }
+table { border-collapse: collapse; font-size: 88%; }
+th, td { border: 1px solid #ccc; padding: 3px 6px; vertical-align: top; }
+th { background: #f2f2f2; text-align: left; }
+/* in a table of eight or more columns the first (a label) keeps room to read */
+tr > :first-child:nth-last-child(n+8) { min-width: 13em; }
+code { font-size: 92%; background: #f4f4f4; padding: 0 2px; }
+img { max-width: 100%; height: auto; }
+"""
+
+
 def _md_to_html(md: str, out: Path) -> str:
-    """A small converter for the report's own Markdown (headings, lists, tables, images),
-    with figures embedded as base64 so the file stands alone."""
-    body, table = [], []
+    """Render the report's Markdown with markdown-it-py (CommonMark and tables); each table in
+    a scroll container, each figure embedded as base64 so the file stands alone."""
+    renderer = MarkdownIt("commonmark", {"html": False}).enable("table")
+    default_image = renderer.renderer.rules["image"]
 
-    def flush_table():
-        if table:
-            rows = [r.strip("|").split("|") for r in table if not set(r) <= set("|-")]
-            head, *rest = rows
-            body.append(
-                "<table><tr>"
-                + "".join(f"<th>{html.escape(c.strip())}</th>" for c in head)
-                + "</tr>"
-                + "".join(
-                    "<tr>" + "".join(f"<td>{html.escape(c.strip())}</td>" for c in r) + "</tr>"
-                    for r in rest
-                )
-                + "</table>"
-            )
-            table.clear()
+    def image(self, tokens, idx, options, env):
+        tok = tokens[idx]
+        src = str(tok.attrGet("src"))
+        data = base64.b64encode((out / src).read_bytes()).decode()
+        tok.attrSet("src", f"data:image/png;base64,{data}")
+        return default_image(tokens, idx, options, env)
 
-    for line in md.splitlines():
-        if line.startswith("|"):
-            table.append(line)
-            continue
-        flush_table()
-        if line.startswith("#"):
-            level = len(line) - len(line.lstrip("#"))
-            body.append(f"<h{level}>{html.escape(line[level:].strip())}</h{level}>")
-        elif line.startswith("!["):
-            alt, src = line[2:].split("](")
-            data = base64.b64encode((out / src.rstrip(")")).read_bytes()).decode()
-            body.append(f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">')
-        elif line.startswith("- "):
-            body.append(f"<p>&bull; {html.escape(line[2:])}</p>")
-        elif line.strip():
-            body.append(f"<p>{html.escape(line)}</p>")
-    flush_table()
-    style = (
-        "body{font-family:sans-serif;max-width:1100px;margin:2em auto;line-height:1.4}"
-        "table{border-collapse:collapse;font-size:90%}td,th{border:1px solid #ccc;"
-        "padding:3px 6px}img{max-width:100%}"
-    )
+    renderer.add_render_rule("image", image)
+    renderer.add_render_rule("table_open", lambda *a: '<div class="table-wrap"><table>\n')
+    renderer.add_render_rule("table_close", lambda *a: "</table></div>\n")
+    body = renderer.render(md)
     return (
-        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>quadafc study</title>"
-        f"<style>{style}</style></head><body>{''.join(body)}</body></html>"
+        "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>quadafc study</title><style>{_STYLE}</style></head>\n"
+        f"<body>\n{body}</body></html>\n"
     )
 
 
