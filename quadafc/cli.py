@@ -1,43 +1,86 @@
-"""Command-line interface: ``quadafc run``, ``quadafc schemes``.
+"""Command-line interface: ``quadafc run``, ``study``, ``sweep``, ``sweep-report``, ``schemes``.
 
-Bad input prints one line naming the field, the value and what is allowed, and exits 2.
-A run that diverges still writes what it computed up to that time, says where it stopped,
-and exits 3.
+The error contract: bad input -- a flag, a scenario file, a path, an output folder that
+cannot be written, a run too large for memory -- prints ONE line on stderr naming the field,
+the value and what is allowed, and exits 2; never a traceback, never a line of a file it
+read. A run that diverges (the engine's criteria, or any non-finite value in what it
+recorded) writes what it computed up to that time -- timeseries.csv holds only finite rows,
+metrics.json says where it stopped -- and exits 3. Anything else is a bug: one line naming
+the exception, exit 1, and ``QUADAFC_TRACEBACK=1`` shows the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import os
+import re
+import shutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-EXIT_OK, EXIT_USAGE, EXIT_DIVERGED = 0, 2, 3
+EXIT_OK, EXIT_BUG, EXIT_USAGE, EXIT_DIVERGED = 0, 1, 2, 3
+
+#: Memory a recorded sample costs while ``run`` builds its outputs: the engine's arrays
+#: (43 floats), the DataFrame and the Arrow table written as CSV (44 columns each), measured
+#: with tracemalloc at 1.7 kB and rounded up.
+BYTES_PER_SAMPLE = 2048
+#: timeseries.csv bytes per sample (about 600 measured; more for AFC schemes' IN columns).
+CSV_BYTES_PER_SAMPLE = 700
 
 _CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, no usage dump, exit 2
-        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}\n")
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {_argparse_message(message)}\n")
+
+
+def _argparse_message(message: str) -> str:
+    """argparse's wording in the ConfigError form: ``--flag: got 'v'; allowed: ...``."""
+    m = re.fullmatch(r"argument ([^:]+): (.*)", message, re.DOTALL)
+    if not m:
+        return " ".join(message.split())
+    flag, rest = m.group(1).split("/")[-1], m.group(2)
+    choice = re.fullmatch(r"invalid choice: (.*) \(choose from (.*)\)", rest, re.DOTALL)
+    if choice:
+        rest = f"got {choice.group(1)}; allowed: one of {choice.group(2)}"
+    kind = re.fullmatch(r"invalid (\w+) value: (.*)", rest, re.DOTALL)
+    if kind:
+        words = {"int": "an integer", "float": "a number"}.get(kind.group(1), kind.group(1))
+        rest = f"got {kind.group(2)}; allowed: {words}"
+    if rest == "expected one argument":
+        rest = "got nothing; allowed: a value after the flag"
+    return " ".join(f"{flag}: {rest}".split())
 
 
 def _number(name: str, positive: bool = True):
+    """An argparse type: a finite float (> 0 when ``positive``); argparse prefixes the flag."""
+
     def parse(text: str) -> float:
+        words = "a finite number" + (" > 0" if positive else "")
         try:
             v = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name}: got {text!r}; allowed: a number{' > 0' if positive else ''}"
-            ) from None
+            raise argparse.ArgumentTypeError(f"got {text!r}; allowed: {words}") from None
         if not math.isfinite(v) or (positive and v <= 0):
-            raise argparse.ArgumentTypeError(
-                f"{name}: got {text!r}; allowed: a finite number{' > 0' if positive else ''}"
-            )
+            raise argparse.ArgumentTypeError(f"got {text!r}; allowed: {words}")
         return v
 
     return parse
+
+
+def _count(text: str) -> int:
+    """An argparse type: an integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer >= 1") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer >= 1")
+    return v
 
 
 def _axes(text: str) -> tuple[str, ...]:
@@ -45,7 +88,7 @@ def _axes(text: str) -> tuple[str, ...]:
     bad = [p for p in parts if p not in _CHANNELS]
     if not parts or bad or len(set(parts)) != len(parts):
         raise argparse.ArgumentTypeError(
-            f"--axes: got {text!r}; allowed: a comma-separated list of distinct channels from "
+            f"got {text!r}; allowed: a comma-separated list of distinct channels from "
             + ", ".join(_CHANNELS)
         )
     return parts
@@ -117,6 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="output folder (default results/run)",
     )
+    r.add_argument(
+        "--save-every",
+        type=_count,
+        default=1,
+        metavar="N",
+        help="record every N-th plant step (default 1); for long runs or small --dt",
+    )
     r.add_argument("--no-plot", action="store_true", help="skip response.png")
 
     st = sub.add_parser(
@@ -176,7 +226,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="finish an interrupted sweep in DIR (same spec only)",
     )
-    sw.add_argument("--workers", type=int, default=None, help="Dask LocalCluster of N processes")
+    sw.add_argument("--workers", type=_count, default=None, help="Dask LocalCluster of N processes")
     sw.add_argument(
         "--scheduler",
         default=None,
@@ -237,39 +287,149 @@ def metrics_table(metrics: dict) -> str:
     return "\n".join(lines)
 
 
+def _size(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000
+    return f"{n:.3g} PB"  # pragma: no cover
+
+
+def available_memory() -> int | None:
+    """Bytes this process can still allocate, as far as Linux says (MemAvailable, bounded by
+    a cgroup v2 ``memory.max``); None where neither is known."""
+    known = []
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                known.append(int(line.split()[1]) * 1024)
+    with contextlib.suppress(OSError, ValueError):
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+            known.append(int(limit) - used)
+    if not known:
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            known.append(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    return min(known) if known else None
+
+
+def _check_recording(scn, args: argparse.Namespace) -> None:
+    """Refuse, before running, a recording that cannot fit in memory (``--dt 1e-9`` asks
+    for 2e10 samples), naming the number and the remedy."""
+    from quadafc.errors import ConfigError
+
+    samples = scn.n_steps // args.save_every + 1
+    need = samples * BYTES_PER_SAMPLE
+    have = available_memory()
+    if have is None or need <= have:
+        return
+    every = math.ceil(scn.n_steps / max(have // BYTES_PER_SAMPLE - 1, 1))
+    field, value = ("--dt", args.dt) if args.dt else ("--duration", args.duration)
+    if value is None:
+        field, value = "duration", scn.duration
+    allowed = (
+        f"a run whose recording fits in memory: {scn.duration:g} s / {scn.dt:g} s gives "
+        f"{samples:.3g} samples x {BYTES_PER_SAMPLE} B = {_size(need)} needed, "
+        f"{_size(have)} available; record every N-th step with --save-every N "
+        f"(N >= {every}), or use a larger dt or a shorter duration"
+    )
+    raise ConfigError(field, value, allowed)
+
+
+def check_output_folder(out: Path, flag: str = "--out", need_bytes: int = 0) -> None:
+    """Refuse an output folder that cannot be written, before any work: a file, a path under
+    a file, a read-only folder, or too little free space for ``need_bytes``. Nothing is
+    created."""
+    from quadafc.errors import ConfigError
+
+    probe = out
+    while not probe.exists() and probe.parent != probe:
+        probe = probe.parent  # the nearest folder that exists; the rest is created later
+    if probe == out and not out.is_dir():
+        raise ConfigError(flag, str(out), "a folder (this is a file)")
+    if not probe.is_dir():
+        raise ConfigError(flag, str(out), f"a folder path ({probe} is a file)")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise ConfigError(flag, str(out), f"a writable folder ({probe} is read-only)")
+    if need_bytes:
+        with contextlib.suppress(OSError):
+            free = shutil.disk_usage(probe).free
+            if free < need_bytes:
+                raise ConfigError(flag, str(out), f"a folder with room for the results "
+                                  f"({_size(need_bytes)} needed, {_size(free)} free)")  # fmt: skip
+
+
+@contextlib.contextmanager
+def _writing(flag: str, out: Path) -> Iterator[None]:
+    """Turn a failed write (full disk, permissions changed mid-run) into a ConfigError."""
+    from quadafc.errors import ConfigError
+
+    try:
+        yield
+    except OSError as e:
+        what = os.strerror(e.errno) if e.errno else str(e)
+        raise ConfigError(flag, str(out), f"a writable folder with free space ({what})") from None
+
+
+def _finite_prefix(df) -> tuple[object, float | None]:
+    """The rows of ``df`` before the first one holding a non-finite value, and that row's
+    time (None when every value is finite)."""
+    import numpy as np
+
+    ok = np.isfinite(df.to_numpy(dtype=float)).all(axis=1)
+    if ok.all():
+        return df, None
+    first = int(np.argmin(ok))
+    return df.iloc[:first], float(df["t"].iloc[first])
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    from quadafc.io import write_csv, write_json
+    from quadafc.io import json_safe, write_csv, write_json
     from quadafc.sim.engine import simulate
 
     scn = _scenario(args)
-    result = simulate(scn, engine=args.engine)
     out: Path = args.out
-    df = result.to_dataframe(0)
-    write_csv(out / "timeseries.csv", df)
+    _check_recording(scn, args)
+    samples = scn.n_steps // args.save_every + 1
+    check_output_folder(out, "--out", samples * CSV_BYTES_PER_SAMPLE)
+    result = simulate(scn, engine=args.engine, save_every=args.save_every)
     metrics = result.metrics(0)
+    df, bad_t = _finite_prefix(result.to_dataframe(0))
+    divergence = str(result.divergences[0]) if result.divergences[0] is not None else None
+    if bad_t is not None and divergence is None:
+        # The engine checks the state; a non-finite input or acceleration it recorded is a
+        # divergence too (a CSV of inf is not a result).
+        divergence = f"diverged at t = {bad_t:.4f} s: a recorded value is not finite"
+        metrics.update(outcome="diverged", divergence={"time": bad_t}, axes=None)
+    if bad_t is not None:
+        metrics["divergence"]["recorded_until"] = float(df["t"].iloc[-1]) if len(df) else None
     metrics["settings"] = {
         "dt": scn.dt,
         "control_dt": scn.control_sample_time,
         "duration": scn.duration,
+        "save_every": args.save_every,
         "engine": args.engine,
         "jerk_method": scn.metrics.jerk_method,
         "disturbances": [
             {"kind": d.kind, **{k: v for k, v in vars(d).items()}} for d in scn.disturbances
         ],
     }
-    write_json(out / "metrics.json", metrics)
-    if not args.no_plot:
-        from quadafc.plots import response_figure, save_figure
+    with _writing("--out", out):
+        write_csv(out / "timeseries.csv", df)
+        write_json(out / "metrics.json", json_safe(metrics))
+        if not args.no_plot:
+            from quadafc.plots import response_figure, save_figure
 
-        save_figure(response_figure(result, 0), out / "response.png")
+            save_figure(response_figure(result, 0), out / "response.png")
     print(f"{scn.name}: scheme {scn.scheme}, {scn.duration:g} s at dt = {scn.dt:g} s "
           f"({args.engine}); outcome: {metrics['outcome']}")  # fmt: skip
     if metrics["axes"] is not None:
         print(metrics_table(metrics))
     print(f"wrote {out / 'timeseries.csv'}, {out / 'metrics.json'}"
           + ("" if args.no_plot else f", {out / 'response.png'}"))  # fmt: skip
-    if result.divergences[0] is not None:
-        print(f"quadafc: {scn.name}: {result.divergences[0]}", file=sys.stderr)
+    if divergence is not None:
+        print(f"quadafc: {scn.name}: {divergence}", file=sys.stderr)
         return EXIT_DIVERGED
     return EXIT_OK
 
@@ -285,10 +445,12 @@ def cmd_study(args: argparse.Namespace) -> int:
     def say(msg: str) -> None:
         print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
 
+    check_output_folder(args.out)
     cfg = StudyConfig(frequency_unit=args.frequency_unit, reference=args.reference)
     res = run_study(cfg, progress=say)
     sens = run_sensitivity(progress=say) if args.sensitivity else None
-    write_study(res, args.out, svg=args.svg, sensitivity=sens, progress=say)
+    with _writing("--out", args.out):
+        write_study(res, args.out, svg=args.svg, sensitivity=sens, progress=say)
     print()
     for _, c in res.claims.iterrows():
         print(f"{c.verdict:>15}  {c.claim}: {c.ours}")
@@ -307,14 +469,18 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
+    from quadafc.io import read_toml
     from quadafc.sweeps import load_spec, run_sweep
 
+    read_toml(args.spec, "spec", "TOML sweep spec")  # the file's own faults, in one line
     spec = load_spec(args.spec)
     if args.resume is not None and args.out is not None and args.out != args.resume:
         raise ConfigError("--out", str(args.out), "the same folder as --resume, or nothing")
     out = args.resume or args.out or Path("results") / f"sweep-{spec.name}"
-    df = run_sweep(spec, out, resume=args.resume is not None, workers=args.workers,
-                   scheduler=args.scheduler, progress=True)  # fmt: skip
+    check_output_folder(out, "--resume" if args.resume is not None else "--out")
+    with _writing("--out", out):
+        df = run_sweep(spec, out, resume=args.resume is not None, workers=args.workers,
+                       scheduler=args.scheduler, progress=True)  # fmt: skip
     div = int((df.outcome == "diverged").sum())
     print(f"{spec.name}: {len(df)} runs ({spec.samples} samples x {len(spec.schemes)} schemes), "
           f"{div} diverged; parts in {out / 'parts'}")  # fmt: skip
@@ -325,36 +491,55 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
     from quadafc.sweeps import read_sweep
     from quadafc.sweeps.report import write_sweep_report
 
-    write_sweep_report(read_sweep(args.dir), args.dir)
+    with _writing("DIR", args.dir):
+        write_sweep_report(read_sweep(args.dir), args.dir)
     print(f"wrote {args.dir / 'summary.csv'}, {args.dir / 'summary.md'}, {args.dir / 'figures'}")
     return EXIT_OK
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``quadafc`` command."""
+    """Entry point of the ``quadafc`` command (see the module docstring for exit codes)."""
     from quadafc.errors import ConfigError
 
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        if args.command == "run":
-            return cmd_run(args)
-        if args.command == "study":
-            return cmd_study(args)
-        if args.command == "sweep":
-            return cmd_sweep(args)
-        if args.command == "sweep-report":
-            return cmd_sweep_report(args)
-        if args.command == "schemes":
-            from quadafc.control.registry import describe_schemes
-
-            print(describe_schemes())
-            return EXIT_OK
-        parser.print_help()
-        return EXIT_USAGE
+        return _dispatch(parser, args)
     except ConfigError as e:
         print(f"quadafc: error: {e}", file=sys.stderr)
         return EXIT_USAGE
+    except MemoryError:
+        print("quadafc: error: out of memory; allowed: a smaller run (a larger --dt, a shorter "
+              "--duration or --save-every N)", file=sys.stderr)  # fmt: skip
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("quadafc: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if os.environ.get("QUADAFC_TRACEBACK"):
+            raise
+        msg = " ".join(str(e).split())[:200]
+        print(f"quadafc: internal error: {type(e).__name__}: {msg} (a bug: please report it; "
+              "QUADAFC_TRACEBACK=1 shows the traceback)", file=sys.stderr)  # fmt: skip
+        return EXIT_BUG
+
+
+def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    if args.command == "run":
+        return cmd_run(args)
+    if args.command == "study":
+        return cmd_study(args)
+    if args.command == "sweep":
+        return cmd_sweep(args)
+    if args.command == "sweep-report":
+        return cmd_sweep_report(args)
+    if args.command == "schemes":
+        from quadafc.control.registry import describe_schemes
+
+        print(describe_schemes())
+        return EXIT_OK
+    parser.print_help()
+    return EXIT_USAGE
 
 
 if __name__ == "__main__":

@@ -6,9 +6,14 @@ given and what is allowed, so the CLI can print it on one line.
 
 from __future__ import annotations
 
+import numbers
 from typing import Any
 
-__all__ = ["ConfigError", "SimulationDiverged", "from_kind_table"]
+__all__ = ["ConfigError", "SimulationDiverged", "from_kind_table", "require_int", "require_number"]
+
+#: Longest value representation a message quotes; longer ones are cut (a message is one line
+#: naming a field, never a dump of what a file held).
+MAX_VALUE_CHARS = 80
 
 
 class ConfigError(ValueError):
@@ -28,7 +33,18 @@ class ConfigError(ValueError):
         self.field = field
         self.value = value
         self.allowed = allowed
-        super().__init__(f"{field}: got {value!r}; allowed: {allowed}")
+        super().__init__(_one_line(f"{field}: got {_short_repr(value)}; allowed: {allowed}"))
+
+
+def _short_repr(value: Any) -> str:
+    text = repr(value)
+    if len(text) > MAX_VALUE_CHARS:
+        text = text[: MAX_VALUE_CHARS - 15] + f"... ({len(text)} chars)"
+    return text
+
+
+def _one_line(text: str) -> str:
+    return " ".join(text.split()) if "\n" in text or "\r" in text else text
 
 
 class SimulationDiverged(RuntimeError):
@@ -38,8 +54,11 @@ class SimulationDiverged(RuntimeError):
 def require_number(
     field: str, value: Any, *, positive: bool = False, nonneg: bool = False, finite: bool = True
 ) -> float:
-    """Return ``value`` as float or raise :class:`ConfigError` naming ``field``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    """Return ``value`` as float or raise :class:`ConfigError` naming ``field``.
+
+    Any real number is accepted, NumPy scalars too (``np.int64``, ``np.float32``); booleans
+    (Python's or NumPy's) are not numbers here."""
+    if not is_real(value):
         raise ConfigError(field, value, _number_words(positive, nonneg))
     v = float(value)
     if finite and not (v == v and abs(v) != float("inf")):
@@ -48,6 +67,29 @@ def require_number(
         raise ConfigError(field, value, _number_words(positive, nonneg))
     if nonneg and not v >= 0:
         raise ConfigError(field, value, _number_words(positive, nonneg))
+    return v
+
+
+def is_real(value: Any) -> bool:
+    """True for int, float and NumPy integer/float scalars; False for bool and np.bool_."""
+    return (
+        isinstance(value, numbers.Real)
+        and not isinstance(value, bool)
+        and (
+            type(value).__name__ != "bool_"  # np.bool_ is not registered as a number; be explicit
+        )
+    )
+
+
+def require_int(field: str, value: Any, *, minimum: int | None = None) -> int:
+    """Return ``value`` as int (NumPy integers too) or raise :class:`ConfigError`."""
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+        raise ConfigError(
+            field, value, "an integer" + (f" >= {minimum}" if minimum is not None else "")
+        )
+    v = int(value)
+    if minimum is not None and v < minimum:
+        raise ConfigError(field, value, f"an integer >= {minimum}")
     return v
 
 

@@ -1,15 +1,89 @@
-"""Writing results: atomic files, so nothing a user asked to save is half-written."""
+"""Reading inputs and writing results.
+
+Inputs: :func:`read_text` and :func:`read_toml` turn every way a file can be unreadable
+(missing, a folder, not UTF-8, too large, nested too deeply, not TOML) into one
+:class:`~quadafc.errors.ConfigError` that names the key and the path -- never what the file
+holds, so pointing a key at a private file does not print it. A UTF-8 byte-order mark
+(written by some Windows editors) is accepted and ignored.
+
+Outputs: atomic files, so nothing a user asked to save is half-written.
+"""
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
+import tomllib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["atomic_write", "write_csv", "write_json"]
+from quadafc.errors import ConfigError
+
+__all__ = ["atomic_write", "json_safe", "read_text", "read_toml", "write_csv", "write_json"]
+
+#: Largest input file read, bytes. Scenario, sweep and .fis files are a few kB; this bounds
+#: what a mistaken path (a log, a disk image) can cost before it is refused.
+MAX_INPUT_BYTES = 1 << 20
+_BOM = "\ufeff"
+
+
+def read_text(path: str | Path, field: str, what: str, max_bytes: int = MAX_INPUT_BYTES) -> str:
+    """The text of a UTF-8 file (a leading byte-order mark dropped).
+
+    Raises :class:`ConfigError` naming ``field`` and the path (``what`` names the
+    expected kind of file, e.g. ``"TOML scenario file"``) if the file is missing, unreadable,
+    larger than ``max_bytes`` or not UTF-8. The message never quotes the file's content.
+    """
+    p = Path(path)
+    try:
+        with p.open("rb") as f:
+            size = os.fstat(f.fileno()).st_size
+            if size > max_bytes:
+                raise ConfigError(field, str(p), f"a {what} of at most {max_bytes} bytes "
+                                  f"(this one has {size})")  # fmt: skip
+            raw = f.read(max_bytes + 1)
+    except OSError as e:
+        raise ConfigError(field, str(p), f"a readable {what} ({e.strerror})") from None
+    if len(raw) > max_bytes:  # a pipe or a file that grew: st_size was not the whole story
+        raise ConfigError(field, str(p), f"a {what} of at most {max_bytes} bytes")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ConfigError(field, str(p), f"a {what} in UTF-8 (byte {e.start} is not UTF-8; "
+                          "save the file as UTF-8)") from None  # fmt: skip
+    return text[1:] if text.startswith(_BOM) else text
+
+
+def read_toml(path: str | Path, field: str, what: str = "TOML file") -> dict[str, Any]:
+    """Parse a TOML file read with :func:`read_text`; every failure is a :class:`ConfigError`
+    naming ``field`` and the path, with the parser's position (never the text there)."""
+    p = Path(path)
+    text = read_text(p, field, what)
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        # tomllib's message is "<reason> (at line L, column C)" and does not quote the text.
+        raise ConfigError(field, str(p), f"valid TOML ({e})") from None
+    except RecursionError:
+        raise ConfigError(field, str(p), f"a {what} with arrays and tables nested less "
+                          "deeply (the parser ran out of stack)") from None  # fmt: skip
+
+
+def json_safe(data: Any) -> Any:
+    """A copy of ``data`` that :func:`write_json` accepts: NaN and +-inf become None (JSON
+    null), NumPy scalars and arrays become Python numbers and lists, tuples lists."""
+    if isinstance(data, dict):
+        return {str(k): json_safe(v) for k, v in data.items()}
+    if isinstance(data, (list, tuple)):
+        return [json_safe(v) for v in data]
+    if hasattr(data, "tolist") and not isinstance(data, (str, bytes)):  # NumPy scalar/array
+        return json_safe(data.tolist())
+    if isinstance(data, float) and not math.isfinite(data):
+        return None
+    return data
 
 
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:

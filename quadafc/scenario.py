@@ -8,7 +8,6 @@ checked: an unknown key, a wrong type or an out-of-range value raises
 from __future__ import annotations
 
 import dataclasses
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ from quadafc.control.learning import LearningConfig
 from quadafc.control.registry import SCHEMES
 from quadafc.control.selftuning import SelfTuningConfig
 from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.io import read_toml
 from quadafc.model.params import VehicleParams
 from quadafc.signals.disturbances import Disturbance, Pulse, Sine, disturbance_from_dict
 from quadafc.signals.references import Reference, StepReference, reference_from_dict
@@ -116,6 +116,7 @@ class Scenario:
     name: str = "scenario"
 
     def __post_init__(self) -> None:
+        _check_types(self)
         require_choice("scheme", self.scheme, tuple(SCHEMES))
         dt = require_number("dt", self.dt, positive=True)
         dur = require_number("duration", self.duration, positive=True)
@@ -165,16 +166,16 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
-        """Load a scenario file. See ``examples/default.toml`` for every key."""
+        """Load a scenario file. See ``examples/default.toml`` for every key.
+
+        The file is UTF-8 (a leading byte-order mark is ignored). A relative path in it
+        (``fuzzy_inertia.fis``) is relative to the scenario file's folder, not to the
+        working directory. Every problem is a :class:`ConfigError` naming the key and the
+        path; no message quotes what a file holds.
+        """
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as e:
-            raise ConfigError("scenario", str(p), f"a readable TOML file ({e.strerror})") from None
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as e:
-            raise ConfigError("scenario", str(p), f"valid TOML ({e})") from None
+        data = read_toml(p, "scenario", "TOML scenario file")
+        _check_loaded(data, p.parent)
         return cls.from_dict(data, name=p.stem)
 
     @classmethod
@@ -220,6 +221,52 @@ class Scenario:
         if "metrics" in data:
             kw["metrics"] = MetricsConfig.from_dict(data["metrics"])
         return cls(**kw)
+
+
+def _check_types(scn: Scenario) -> None:
+    """Each part is an object of its class: a table (dict) is for :meth:`Scenario.from_dict`."""
+    parts = {
+        "vehicle": VehicleParams, "pid": CascadePIDConfig, "afc": AFCConfig,
+        "learning": LearningConfig, "fuzzy_inertia": FuzzyInertiaConfig,
+        "self_tuning": SelfTuningConfig, "divergence": DivergenceCriteria,
+        "metrics": MetricsConfig,
+    }  # fmt: skip
+    for name, cls in parts.items():
+        v = getattr(scn, name)
+        if not isinstance(v, cls):
+            raise ConfigError(name, v, f"a {cls.__name__} (for a table of keys use "
+                              "Scenario.from_dict or from_toml)")  # fmt: skip
+    if not isinstance(scn.reference, Reference):
+        raise ConfigError("reference", scn.reference, "a StepReference, MinimumJerk or Waypoints")
+    d = scn.disturbances
+    if not isinstance(d, (list, tuple)) or not all(isinstance(x, Disturbance) for x in d):
+        raise ConfigError("disturbances", d, "a tuple of Sine, Pulse or Step")
+    if not isinstance(scn.name, str):
+        raise ConfigError("name", scn.name, "a string")
+
+
+def _check_loaded(data: dict[str, Any], base_dir: Path) -> None:
+    """Checks of a loaded file that the parts' constructors would otherwise meet as Python
+    errors, and paths made relative to the file (in place)."""
+    fi = data.get("fuzzy_inertia")
+    if not isinstance(fi, dict):
+        return
+    fis = fi.get("fis")
+    if fis is not None:
+        if not isinstance(fis, str) or not fis:
+            raise ConfigError("fuzzy_inertia.fis", fis, "the path of a .fis file")
+        fp = Path(fis).expanduser()
+        fi["fis"] = str(fp if fp.is_absolute() else base_dir / fp)
+    rules = fi.get("rules")
+    if rules is not None:
+        ok = isinstance(rules, list) and rules and all(isinstance(r, list) for r in rules)
+        if not ok or len({len(r) for r in rules}) != 1:
+            want = "rows of equal length, e.g. [[2, 2, 1], [2, 1, 1], [1, 1, 0]]"
+            raise ConfigError("fuzzy_inertia.rules", rules, want)
+        for row in rules:
+            for v in row:
+                if isinstance(v, bool) or not isinstance(v, int):
+                    raise ConfigError("fuzzy_inertia.rules", v, "output set indices 0, 1, 2 or -1")
 
 
 def _initial_state(value: Any) -> tuple[float, ...]:

@@ -62,14 +62,14 @@ def test_scenario_file_and_overrides(tmp_path):
 @pytest.mark.parametrize(
     "argv,needle",
     [
-        (["run", "--scheme", "lqr"], "--scheme: invalid choice: 'lqr'"),
-        (["run", "--duration", "abc"], "--duration: got 'abc'; allowed: a number > 0"),
+        (["run", "--scheme", "lqr"], "--scheme: got 'lqr'; allowed: one of 'pid'"),
+        (["run", "--duration", "abc"], "--duration: got 'abc'; allowed: a finite number > 0"),
         (["run", "--duration", "-3"], "--duration: got '-3'; allowed: a finite number > 0"),
         (["run", "--dt", "5", "--duration", "1"], "dt: got 5.0; allowed: a step no larger"),
         (["run", "--axes", "z,w", "--disturbance", "sine"], "--axes: got 'z,w'"),
         (["run", "--axes", "z"], "--axes: got 'z'; allowed: only together with --disturbance"),
-        (["run", "--disturbance", "wind"], "--disturbance: invalid choice: 'wind'"),
-        (["frobnicate"], "invalid choice: 'frobnicate'"),
+        (["run", "--disturbance", "wind"], "--disturbance: got 'wind'"),
+        (["frobnicate"], "got 'frobnicate'; allowed: one of"),
     ],
 )
 def test_cli_errors_are_one_line_exit_2(argv, needle, capsys, tmp_path):
