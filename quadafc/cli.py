@@ -40,6 +40,10 @@ class _Parser(argparse.ArgumentParser):
 
 def _argparse_message(message: str) -> str:
     """argparse's wording in the ConfigError form: ``--flag: got 'v'; allowed: ...``."""
+    unknown = re.fullmatch(r"unrecognized arguments: (.*)", message, re.DOTALL)
+    if unknown:
+        return (f"{unknown.group(1)}: got an unknown argument; allowed: the arguments "
+                "'quadafc COMMAND --help' lists")  # fmt: skip
     m = re.fullmatch(r"argument ([^:]+): (.*)", message, re.DOTALL)
     if not m:
         return " ".join(message.split())
@@ -328,9 +332,10 @@ def _check_recording(scn, args: argparse.Namespace) -> None:
     field, value = ("--dt", args.dt) if args.dt else ("--duration", args.duration)
     if value is None:
         field, value = "duration", scn.duration
+    n = str(samples) if samples < 1e9 else f"{samples:.3g}"
     allowed = (
         f"a run whose recording fits in memory: {scn.duration:g} s / {scn.dt:g} s gives "
-        f"{samples:.3g} samples x {BYTES_PER_SAMPLE} B = {_size(need)} needed, "
+        f"{n} samples x {BYTES_PER_SAMPLE} B = {_size(need)} needed, "
         f"{_size(have)} available; record every N-th step with --save-every N "
         f"(N >= {every}), or use a larger dt or a shorter duration"
     )
@@ -344,8 +349,11 @@ def check_output_folder(out: Path, flag: str = "--out", need_bytes: int = 0) -> 
     from quadafc.errors import ConfigError
 
     probe = out
-    while not probe.exists() and probe.parent != probe:
-        probe = probe.parent  # the nearest folder that exists; the rest is created later
+    try:
+        while not probe.exists() and probe.parent != probe:
+            probe = probe.parent  # the nearest folder that exists; the rest is created later
+    except OSError as e:  # a name too long, a loop of symbolic links
+        raise ConfigError(flag, str(out), f"a usable folder path ({e.strerror})") from None
     if probe == out and not out.is_dir():
         raise ConfigError(flag, str(out), "a folder (this is a file)")
     if not probe.is_dir():

@@ -1,0 +1,424 @@
+"""Hostile input to the command line: every case gives one line on stderr naming the field,
+no traceback, and exit 2 (bad input) or 3 (the run diverged).
+
+Each case is (id, argv, files, exit code, needle): ``files`` are written into the test's
+folder first (str as UTF-8, bytes as they are), ``{d}`` in argv is that folder, and the single
+stderr line must contain ``needle`` (the field). Runs are 10 ms long and go through
+``quadafc.cli.main`` in process; a few at the end go through the installed command.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from quadafc import ConfigError, Scenario, VehicleParams
+from quadafc.cli import main
+
+EXAMPLE_FIS = (Path(__file__).resolve().parents[1] / "examples" / "flafc.fis").read_text()
+SHORT = ["--duration", "0.01", "--no-plot"]
+SECRET = "hunter2-do-not-print"
+
+
+def _fis(old: str, new: str) -> str:
+    assert old in EXAMPLE_FIS, old
+    return EXAMPLE_FIS.replace(old, new, 1)
+
+
+def _flafc(fis_text: str | bytes) -> dict[str, str | bytes]:
+    """A pid-flafc scenario whose fis path is relative to the scenario file."""
+    toml = "duration = 0.01\nscheme = 'pid-flafc'\n[fuzzy_inertia]\nfis = 'sys.fis'\n"
+    return {"s.toml": toml, "sys.fis": fis_text}
+
+
+def _toml(text: str | bytes) -> dict[str, str | bytes]:
+    return {"s.toml": text}
+
+
+RUN_S = ["run", "{d}/s.toml", "--no-plot", "--out", "{d}/out"]
+DEEP_ARRAY = "x = " + "[" * 5000 + "]" * 5000 + "\n"
+DEEP_TABLE = "x = " + "{a = " * 3000 + "1" + "}" * 3000 + "\n"
+
+CASES = [
+    # -- flags ---------------------------------------------------------------------------
+    ("duration-negative", ["run", "--duration", "-1"], {}, 2, "--duration: got '-1'"),
+    ("duration-text", ["run", "--duration", "abc"], {}, 2, "--duration: got 'abc'"),
+    ("duration-nan", ["run", "--duration", "nan"], {}, 2, "--duration"),
+    ("duration-inf", ["run", "--duration", "inf"], {}, 2, "--duration"),
+    ("duration-zero", ["run", "--duration", "0"], {}, 2, "--duration"),
+    ("duration-missing-value", ["run", "--duration"], {}, 2, "--duration: got nothing"),
+    ("duration-not-multiple", ["run", "--duration", "0.0105"], {}, 2, "duration"),
+    ("dt-zero", ["run", "--dt", "0"], {}, 2, "--dt"),
+    ("dt-negative", ["run", "--dt", "-1e-3"], {}, 2, "--dt"),
+    ("dt-text", ["run", "--dt", "fast"], {}, 2, "--dt"),
+    ("dt-above-duration", ["run", "--dt", "5", "--duration", "1"], {}, 2, "dt: got 5.0"),
+    ("control-dt-zero", ["run", "--control-dt", "0"], {}, 2, "--control-dt"),
+    ("control-dt-not-multiple", ["run", *SHORT, "--control-dt", "0.0015"], {}, 2, "control_dt"),
+    ("scheme-unknown", ["run", "--scheme", "lqr"], {}, 2, "--scheme: got 'lqr'"),
+    ("disturbance-unknown", ["run", "--disturbance", "wind"], {}, 2, "--disturbance"),
+    ("axes-unknown", ["run", "--disturbance", "sine", "--axes", "z,w"], {}, 2, "--axes"),
+    ("axes-repeated", ["run", "--disturbance", "sine", "--axes", "z,z"], {}, 2, "--axes"),
+    ("axes-alone", ["run", *SHORT, "--axes", "z"], {}, 2, "--axes"),
+    ("engine-unknown", ["run", "--engine", "warp"], {}, 2, "--engine"),
+    ("frequency-unit", ["run", "--frequency-unit", "kHz"], {}, 2, "--frequency-unit"),
+    ("save-every-zero", ["run", "--save-every", "0"], {}, 2, "--save-every"),
+    ("save-every-text", ["run", "--save-every", "x"], {}, 2, "--save-every"),
+    ("unknown-flag", ["run", "--foo"], {}, 2, "--foo"),
+    ("unknown-command", ["frobnicate"], {}, 2, "frobnicate"),
+    ("study-reference", ["study", "--reference", "wiggle"], {}, 2, "--reference"),
+    ("sweep-workers-zero", ["sweep", "x.toml", "--workers", "0"], {}, 2, "--workers"),
+    ("sweep-workers-text", ["sweep", "x.toml", "--workers", "many"], {}, 2, "--workers"),
+    # -- sizes too large for memory: refused before running, with the number --------------
+    ("dt-1e-9", ["run", "--dt", "1e-9"], {}, 2, "--dt: got 1e-09"),
+    ("duration-1e7", ["run", "--duration", "1e7"], {}, 2, "--duration"),
+    ("duration-1e9-file", RUN_S, _toml("duration = 1e9\n"), 2, "duration: got 1000000000.0"),
+    # -- scenario files ------------------------------------------------------------------
+    ("scenario-missing", ["run", "{d}/nope.toml"], {}, 2, "scenario"),
+    ("scenario-is-folder", ["run", "{d}"], {}, 2, "scenario"),
+    ("scenario-latin1", RUN_S, _toml(b"name = 'caf\xe9'\n"), 2, "UTF-8"),
+    ("scenario-utf16", RUN_S, _toml("duration = 0.01\n".encode("utf-16")), 2, "UTF-8"),
+    ("scenario-bom-then-bad-key", RUN_S, _toml("\ufeffwingspan = 1.0\n"), 2, "wingspan"),
+    ("scenario-not-toml", RUN_S, _toml("[vehicle\nmass = 1\n"), 2, "valid TOML"),
+    ("scenario-deep-arrays", RUN_S, _toml(DEEP_ARRAY), 2, "nested"),
+    ("scenario-deep-tables", RUN_S, _toml(DEEP_TABLE), 2, "nested"),
+    ("scenario-oversized", RUN_S, _toml("# x\n" * 300_000), 2, "at most"),
+    ("scenario-binary", RUN_S, _toml(bytes(range(256))), 2, "scenario"),
+    ("unknown-key", RUN_S, _toml("wingspan = 3\n"), 2, "wingspan"),
+    ("scheme-number", RUN_S, _toml("scheme = 5\n"), 2, "scheme"),
+    ("duration-string", RUN_S, _toml("duration = 'long'\n"), 2, "duration"),
+    ("dt-bool", RUN_S, _toml("dt = true\n"), 2, "dt"),
+    ("mass-negative", RUN_S, _toml("[vehicle]\nmass = -0.65\n"), 2, "vehicle.mass"),
+    ("mass-string", RUN_S, _toml("[vehicle]\nmass = 'heavy'\n"), 2, "vehicle.mass"),
+    ("mass-nan", RUN_S, _toml("[vehicle]\nmass = nan\n"), 2, "vehicle.mass"),
+    ("mass-inf", RUN_S, _toml("[vehicle]\nmass = inf\n"), 2, "vehicle.mass"),
+    ("vehicle-not-table", RUN_S, _toml("vehicle = 3\n"), 2, "vehicle"),
+    ("vehicle-unknown-key", RUN_S, _toml("[vehicle]\nwingspan = 1.0\n"), 2, "vehicle.wingspan"),
+    ("initial-state-short", RUN_S, _toml("initial_state = [0, 0]\n"), 2, "initial_state"),
+    ("initial-state-name", RUN_S, _toml("[initial_state]\nw = 1\n"), 2, "initial_state.w"),
+    (
+        "initial-state-text",
+        RUN_S,
+        _toml("initial_state = [0,0,0,0,0,0,0,0,0,0,0,'a']\n"),
+        2,
+        "initial_state.psi_dot",
+    ),
+    ("disturbance-not-array", RUN_S, _toml("disturbance = 3\n"), 2, "disturbance"),
+    ("disturbance-kind", RUN_S, _toml("[[disturbance]]\nkind = 'wind'\n"), 2, "kind"),
+    (
+        "disturbance-nan",
+        RUN_S,
+        _toml("[[disturbance]]\nkind = 'sine'\namplitude = nan\n"),
+        2,
+        "amplitude",
+    ),
+    ("reference-kind", RUN_S, _toml("[reference]\nkind = 'zigzag'\n"), 2, "reference.kind"),
+    (
+        "divergence-negative",
+        RUN_S,
+        _toml("[divergence]\nmax_tilt_deg = -1\n"),
+        2,
+        "divergence.max_tilt_deg",
+    ),
+    ("metrics-not-table", RUN_S, _toml("metrics = 3\n"), 2, "metrics"),
+    ("control-dt-file", RUN_S, _toml("duration = 0.01\ncontrol_dt = 0.0015\n"), 2, "control_dt"),
+    # -- fuzzy rule tables ---------------------------------------------------------------
+    (
+        "rules-ragged",
+        RUN_S,
+        _toml("[fuzzy_inertia]\nrules = [[2, 2, 1], [2, 1], [1, 1, 0]]\n"),
+        2,
+        "fuzzy_inertia.rules",
+    ),
+    ("rules-text", RUN_S, _toml("[fuzzy_inertia]\nrules = 'abc'\n"), 2, "fuzzy_inertia.rules"),
+    ("rules-flat", RUN_S, _toml("[fuzzy_inertia]\nrules = [1, 2, 3]\n"), 2, "fuzzy_inertia.rules"),
+    (
+        "rules-float",
+        RUN_S,
+        _toml("[fuzzy_inertia]\nrules = [[2.0, 2, 1], [2, 1, 1], [1, 1, 0]]\n"),
+        2,
+        "fuzzy_inertia.rules",
+    ),
+    (
+        "rules-4x4",
+        RUN_S,
+        _toml("[fuzzy_inertia]\nrules = [[1,1,1,1],[1,1,1,1],[1,1,1,1],[1,1,1,1]]\n"),
+        2,
+        "rules",
+    ),
+    (
+        "rules-index",
+        RUN_S,
+        _toml("[fuzzy_inertia]\nrules = [[2, 2, 7], [2, 1, 1], [1, 1, 0]]\n"),
+        2,
+        "rules",
+    ),
+    (
+        "self-tuning-ragged",
+        RUN_S,
+        _toml("[self_tuning]\nkp_rules = [[0, 1], [1]]\n"),
+        2,
+        "self_tuning.kp_rules",
+    ),
+    # -- .fis files (the path is relative to the scenario file) ---------------------------
+    ("fis-path-number", RUN_S, _toml("[fuzzy_inertia]\nfis = 3\n"), 2, "fuzzy_inertia.fis"),
+    ("fis-missing", RUN_S, _toml("[fuzzy_inertia]\nfis = 'none.fis'\n"), 2, "fis"),
+    ("fis-range-one-number", RUN_S, _flafc(_fis("Range=[0 1]", "Range=[0]")), 2, "Input1.Range"),
+    (
+        "fis-range-inverted",
+        RUN_S,
+        _flafc(_fis("Name='inertia'\nRange=[0 1]", "Name='inertia'\nRange=[1 0]")),
+        2,
+        "Output1.Range",
+    ),
+    ("fis-range-nan", RUN_S, _flafc(_fis("Range=[0 1]", "Range=[0 nan]")), 2, "Input1.Range"),
+    ("fis-nummfs-text", RUN_S, _flafc(_fis("NumMFs=3", "NumMFs=abc")), 2, "Input1.NumMFs"),
+    ("fis-nummfs-huge", RUN_S, _flafc(_fis("NumMFs=3", "NumMFs=100000")), 2, "Input1.NumMFs"),
+    ("fis-nummfs-fraction", RUN_S, _flafc(_fis("NumMFs=3", "NumMFs=2.5")), 2, "Input1.NumMFs"),
+    ("fis-param-nan", RUN_S, _flafc(_fis("[-0.5 0 0.5]", "[-0.5 nan 0.5]")), 2, "Input1.MF1"),
+    ("fis-param-inf", RUN_S, _flafc(_fis("[0 0.5 1]", "[0 0.5 inf]")), 2, "Input1.MF2"),
+    ("fis-param-unordered", RUN_S, _flafc(_fis("[-0.5 0 0.5]", "[0.5 0 -0.5]")), 2, "Input1.MF1"),
+    (
+        "fis-sets-fewer-than-rules",
+        RUN_S,
+        _flafc(_fis("NumMFs=3\nMF1", "NumMFs=2\nMF1")),
+        2,
+        "fis.Rules (line",
+    ),
+    (
+        "fis-two-sets",
+        RUN_S,
+        _flafc(
+            _fis("NumMFs=3\nMF1", "NumMFs=2\nMF1").split("[Rules]")[0] + "[Rules]\n1 1, 1 (1) : 1\n"
+        ),
+        2,
+        "fuzzy_inertia.system",
+    ),
+    ("fis-rule-index", RUN_S, _flafc(_fis("1 1, 3 (1) : 1", "4 1, 3 (1) : 1")), 2, "fis.Rules"),
+    ("fis-rule-conflict", RUN_S, _flafc(EXAMPLE_FIS + "0 0, 1 (1) : 1\n"), 2, "fis.Rules"),
+    ("fis-rule-garbage", RUN_S, _flafc(EXAMPLE_FIS + "1 1 1 1\n"), 2, "fis.Rules"),
+    ("fis-inputs-text", RUN_S, _flafc(_fis("NumInputs=2", "NumInputs=abc")), 2, "NumInputs"),
+    ("fis-no-input2", RUN_S, _flafc(EXAMPLE_FIS.replace("[Input2]", "[Other]")), 2, "Input2"),
+    ("fis-empty", RUN_S, _flafc(""), 2, "fis"),
+    ("fis-latin1", RUN_S, _flafc(EXAMPLE_FIS.encode() + b"% caf\xe9\n"), 2, "UTF-8"),
+    ("fis-oversized", RUN_S, _flafc(EXAMPLE_FIS + "1 1, 3 (1) : 1\n" * 20_000), 2, "at most"),
+    ("fis-not-a-fis", RUN_S, _flafc(f"password = {SECRET}\n"), 2, "fis"),
+    # -- output folders --------------------------------------------------------------------
+    ("out-is-file", ["run", *SHORT, "--out", "{d}/f"], {"f": "x"}, 2, "--out"),
+    ("out-under-file", ["run", *SHORT, "--out", "{d}/f/run"], {"f": "x"}, 2, "--out"),
+    ("out-name-too-long", ["run", *SHORT, "--out", "{d}/" + "n" * 300], {}, 2, "--out"),
+    ("scenario-name-too-long", ["run", "{d}/" + "n" * 300 + ".toml"], {}, 2, "scenario"),
+    ("study-out-is-file", ["study", "--out", "{d}/f"], {"f": "x"}, 2, "--out"),
+    # -- sweeps: the spec file's own faults ---------------------------------------------------
+    ("sweep-spec-missing", ["sweep", "{d}/nope.toml"], {}, 2, "spec"),
+    ("sweep-spec-latin1", ["sweep", "{d}/s.toml"], _toml(b"name = 'caf\xe9'\n"), 2, "UTF-8"),
+    ("sweep-spec-deep", ["sweep", "{d}/s.toml"], _toml(DEEP_ARRAY), 2, "nested"),
+    ("sweep-report-missing", ["sweep-report", "{d}/none"], {}, 2, "none"),
+    # -- divergence: exit 3 -----------------------------------------------------------------
+    ("mass-denormal", RUN_S, _toml("duration = 0.01\n[vehicle]\nmass = 5e-324\n"), 3, "diverged"),
+    (
+        "mass-denormal-python",
+        [*RUN_S, "--engine", "python"],
+        _toml("duration = 0.01\n[vehicle]\nmass = 5e-324\n"),
+        3,
+        "diverged",
+    ),
+]
+
+
+def _run(argv: list[str], tmp_path: Path, files: dict[str, str | bytes]) -> int:
+    for name, content in files.items():
+        p = tmp_path / name
+        if isinstance(content, bytes):
+            p.write_bytes(content)
+        else:
+            p.write_text(content, encoding="utf-8")
+    argv = [a.replace("{d}", str(tmp_path)) for a in argv]
+    if argv[0] == "run" and "--out" not in argv:
+        argv += ["--out", str(tmp_path / "out")]
+    try:
+        return main(argv)
+    except SystemExit as e:  # argparse's own refusals
+        return int(e.code)
+
+
+def _one_line(capsys) -> str:
+    err = capsys.readouterr().err
+    assert "Traceback" not in err, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    return lines[0]
+
+
+@pytest.mark.parametrize(
+    "argv,files,code,needle", [c[1:] for c in CASES], ids=[c[0] for c in CASES]
+)
+def test_hostile_input(argv, files, code, needle, tmp_path, capsys):
+    got = _run(argv, tmp_path, files)
+    line = _one_line(capsys)
+    assert got == code, line
+    assert needle in line, line
+    assert SECRET not in line
+
+
+def test_the_table_is_large():
+    assert len(CASES) >= 60
+    assert len({c[0] for c in CASES}) == len(CASES)
+
+
+def test_a_bom_is_accepted(tmp_path, capsys):
+    code = _run(RUN_S, tmp_path, _toml("\ufeffduration = 0.01\n[vehicle]\nmass = 0.7\n"))
+    assert code == 0, capsys.readouterr().err
+    assert len(pd.read_csv(tmp_path / "out" / "timeseries.csv")) == 11
+
+
+def test_fis_path_is_relative_to_the_scenario_file(tmp_path, capsys, monkeypatch):
+    sub = tmp_path / "cases"
+    sub.mkdir()
+    (sub / "s.toml").write_text(_flafc(EXAMPLE_FIS)["s.toml"])
+    (sub / "sys.fis").write_text(EXAMPLE_FIS)
+    monkeypatch.chdir(tmp_path)  # the working directory has no sys.fis
+    assert main(["run", "cases/s.toml", "--no-plot", "--out", str(tmp_path / "o")]) == 0
+
+
+def test_private_files_are_not_quoted(tmp_path, capsys):
+    """A key pointed at a file that is not what it should be names the key and the path."""
+    secret = tmp_path / "secret.txt"
+    secret.write_text(f"root:{SECRET}:0:0\nline two\n")
+    (tmp_path / "s.toml").write_text(f"scheme = 'pid-flafc'\n[fuzzy_inertia]\nfis = '{secret}'\n")
+    assert _run(RUN_S, tmp_path, {}) == 2
+    line = _one_line(capsys)
+    assert "fis" in line and str(secret) in line and SECRET not in line and "root:" not in line
+
+
+def test_long_values_are_cut(tmp_path, capsys):
+    assert _run(RUN_S, tmp_path, _toml(f"wingspan = '{'x' * 5000}'\n")) == 2
+    line = _one_line(capsys)
+    assert "wingspan" in line and len(line) < 400
+
+
+def test_read_only_output_folder(tmp_path, capsys, monkeypatch):
+    """Root ignores permission bits, so the read-only folder is simulated where the CLI asks."""
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == ro else real(p, mode))
+    assert main(["run", *SHORT, "--out", str(ro / "run")]) == 2
+    line = _one_line(capsys)
+    assert "--out" in line and "read-only" in line
+    assert list(ro.iterdir()) == []
+
+
+def test_too_little_free_space_is_refused_before_running(tmp_path, capsys, monkeypatch):
+    import shutil
+
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: shutil._ntuple_diskusage(10, 10, 10))
+    assert main(["run", *SHORT, "--out", str(tmp_path / "o")]) == 2
+    line = _one_line(capsys)
+    assert "--out" in line and "free" in line and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("which", ["csv", "json"])
+def test_full_disk_while_writing(tmp_path, capsys, monkeypatch, which):
+    """ENOSPC from the writer: one line, no partial or temporary file left."""
+    import pyarrow.csv
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    if which == "csv":
+        monkeypatch.setattr(pyarrow.csv, "write_csv", full)
+    else:
+        monkeypatch.setattr(Path, "write_text", full)
+    out = tmp_path / "o"
+    assert main(["run", *SHORT, "--out", str(out)]) == 2
+    line = _one_line(capsys)
+    assert "--out" in line and "No space left on device" in line
+    assert not (out / "metrics.json").exists()
+    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+
+
+def test_memory_estimate_names_the_numbers_and_the_remedy(tmp_path, capsys, monkeypatch):
+    import quadafc.cli
+
+    monkeypatch.setattr(quadafc.cli, "available_memory", lambda: 10_000_000)
+    # 20 s at 1 ms: 20001 samples x 2 kB = 41 MB > 10 MB; --save-every 5 fits.
+    assert main(["run", "--duration", "20", "--no-plot", "--out", str(tmp_path / "o")]) == 2
+    line = _one_line(capsys)
+    assert "--duration" in line and "20001 samples" in line and "41 MB needed" in line
+    assert "--save-every N (N >= 5)" in line
+    argv = ["run", "--duration", "20", "--save-every", "5", "--no-plot", "--out"]
+    assert main([*argv, str(tmp_path / "o")]) == 0
+    assert len(pd.read_csv(tmp_path / "o" / "timeseries.csv")) == 4001
+
+
+def test_divergence_to_nan_writes_metrics_and_finite_csv(tmp_path, capsys):
+    files = _toml("duration = 0.01\n[vehicle]\nmass = 5e-324\n")
+    assert _run([*RUN_S[:-3], "--out", "{d}/out"], tmp_path, files) == 3  # with the plot
+    assert "diverged at t = 0.0010 s" in _one_line(capsys)
+    m = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert m["outcome"] == "diverged" and m["divergence"]["time"] == pytest.approx(0.001)
+    assert m["divergence"]["state"]["x"] is None  # NaN is written as null
+    df = pd.read_csv(tmp_path / "out" / "timeseries.csv")
+    assert np.isfinite(df.to_numpy(dtype=float)).all()  # no row: the first one held inf
+    assert "inf" not in (tmp_path / "out" / "timeseries.csv").read_text()
+
+
+# -- the Python API -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs,field",
+    [
+        ({"vehicle": {"mass": 0.65}}, "vehicle"),
+        ({"pid": {"z": 1}}, "pid"),
+        ({"reference": "step"}, "reference"),
+        ({"disturbances": [1.0]}, "disturbances"),
+        ({"divergence": None}, "divergence"),
+        ({"metrics": {}}, "metrics"),
+        ({"name": 3}, "name"),
+        ({"duration": np.array([1.0, 2.0])}, "duration"),
+        ({"dt": np.bool_(True)}, "dt"),
+    ],
+)
+def test_api_errors_name_the_argument(kwargs, field):
+    with pytest.raises(ConfigError) as e:
+        Scenario(**kwargs)
+    assert e.value.field == field
+
+
+def test_numpy_scalars_are_numbers():
+    s = Scenario(duration=np.float32(2.0), dt=np.float64(1e-3), control_dt=np.int64(0) + 0.002)
+    assert s.duration == 2.0 and isinstance(s.duration, float) and s.control_every == 2
+    assert Scenario(duration=np.int64(1)).n_steps == 1000
+    assert VehicleParams(mass=np.float32(0.7)).mass == pytest.approx(0.7)
+
+
+# -- the installed command: no traceback reaches a terminal -----------------------------------
+
+
+@pytest.mark.parametrize(
+    "argv,files,code,needle",
+    [
+        (RUN_S, _toml(b"\xff\xfe\x00"), 2, "UTF-8"),
+        (RUN_S, _toml(DEEP_ARRAY), 2, "nested"),
+        (RUN_S, _toml("duration = 0.01\n[vehicle]\nmass = 5e-324\n"), 3, "diverged"),
+    ],
+    ids=["latin1", "deep", "denormal-mass"],
+)
+def test_installed_command(argv, files, code, needle, tmp_path):
+    for name, content in files.items():
+        (tmp_path / name).write_bytes(content if isinstance(content, bytes) else content.encode())
+    argv = [a.replace("{d}", str(tmp_path)) for a in argv]
+    proc = subprocess.run([sys.executable, "-m", "quadafc.cli", *argv], capture_output=True,
+                          text=True)  # fmt: skip
+    assert proc.returncode == code, proc.stderr
+    assert "Traceback" not in proc.stderr and needle in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
