@@ -58,3 +58,22 @@ def test_unsupported_features_are_named(old, new, needle):
     with pytest.raises(ConfigError, match=needle) as e:
         parse_fis(_edit(old, new))
     assert "unsupported" in str(e.value) or needle.startswith("fis.System")
+
+
+def test_repeated_rules_merge_before_expanding():
+    """Thousands of repeated don't-care lines (a 250 kB file) give the system one line gives:
+    the parser merges them first, so its work grows with the file, not with lines x sets."""
+    head = EXAMPLE.read_text().split("[Rules]")[0]
+    once = parse_fis(head + "[Rules]\n0 0, 2 (1) : 1\n")
+    many = parse_fis(head + "[Rules]\n" + "0 0, 2 (1) : 1\n" * 16_000)
+    assert many == once and all(v == 1 for row in many.rules for v in row)
+
+
+def test_oversized_systems_are_refused_before_their_sets_are_read():
+    from quadafc.control.fis import MAX_FIS_BYTES, MAX_INPUT_SETS
+
+    text = EXAMPLE.read_text().replace("NumMFs=3", f"NumMFs={MAX_INPUT_SETS + 1}", 1)
+    with pytest.raises(ConfigError, match=r"fis\.Input1\.NumMFs"):
+        parse_fis(text)  # MF4.. are absent: the count is refused first
+    with pytest.raises(ConfigError, match=f"at most {MAX_FIS_BYTES}"):
+        parse_fis(EXAMPLE.read_text() + "%" * MAX_FIS_BYTES)
