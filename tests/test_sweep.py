@@ -529,7 +529,9 @@ def test_an_unreachable_scheduler_is_refused_at_once(tmp_path, capsys):
                  f"tcp://127.0.0.1:{port}"])  # fmt: skip
     assert code == 2 and "reachable Dask scheduler" in capsys.readouterr().err
     assert not out.exists()
-    assert main(["sweep", str(spec_file), "--out", str(out), "--workers", "0"]) == 2
+    with pytest.raises(SystemExit) as e:  # argparse refuses the flag itself
+        main(["sweep", str(spec_file), "--out", str(out), "--workers", "0"])
+    assert e.value.code == 2
     assert not out.exists()
 
 
