@@ -22,6 +22,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks docs/scripts
 	$(BIN)/ruff format --check quadafc tests benchmarks docs/scripts
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
@@ -38,8 +39,8 @@ bench: $(STAMP)
 clean:
 	rm -rf $(VENV) results build *.egg-info
 
-# Compiled kernels live in a folder named after a hash of the source (quadafc/_cache.py),
-# so edits never reuse stale code; this removes every such folder and stray __pycache__ ones.
+# Compiled kernels live in generated modules whose names carry a hash of the sources they
+# compose (quadafc/_jit.py), so edits never reuse stale code; this removes all of them.
 clean-cache:
 	rm -rf "$${QUADAFC_CACHE_DIR:-$${XDG_CACHE_HOME:-$$HOME/.cache}/quadafc}"
 	find quadafc -name '*.nbi' -delete -o -name '*.nbc' -delete

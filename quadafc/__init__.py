@@ -11,6 +11,7 @@ cache) on the first simulation, and the sweep tools load on first use.
 from importlib import metadata as _metadata
 from typing import Any
 
+from quadafc import records
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.control import (
     AFCConfig,
@@ -27,7 +28,6 @@ from quadafc.control import (
     PIDGains,
     SchemeController,
     SelfTuningConfig,
-    records,
     register_scheme,
     scheme_names,
 )

@@ -9,7 +9,7 @@ Package kernels are never disk-cached by themselves. Numba keys its cache by eac
 function's own file, so a loop that inlines a kernel from another file would silently keep
 stale code after that file changes. Instead, the functions Python actually calls (the
 time loop of a scheme, a batch helper) live in small generated modules
-(:mod:`quadafc._codegen`) whose file name carries a hash of the sources of every module
+(below) whose file name carries a hash of the sources of every module
 they compile in; they are the ones cached. Editing a block recompiles exactly the
 generated modules that include it.
 
@@ -21,9 +21,17 @@ the divide-by-zero checks that block vectorisation.
 from __future__ import annotations
 
 import functools
+import hashlib
+import importlib.util
+import inspect
+import os
+import re
 import sys
+import tempfile
 import threading
-from collections.abc import Callable
+import types
+from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 FASTMATH = {"nsz", "arcp", "contract", "reassoc"}
@@ -39,7 +47,17 @@ _LAZY: list[LazyKernel] = []
 _LOCK = threading.RLock()
 _DONE = False
 
-__all__ = ["JIT", "KERNEL", "LazyKernel", "kernel", "materialize"]
+__all__ = [
+    "JIT",
+    "KERNEL",
+    "LazyKernel",
+    "cache_root",
+    "dependencies",
+    "entry_point",
+    "kernel",
+    "load_module",
+    "materialize",
+]
 
 
 class LazyKernel:
@@ -59,8 +77,6 @@ class LazyKernel:
 
     def __call__(self, *args: Any) -> Any:
         if self._entry is None:
-            from quadafc._codegen import entry_point
-
             self._entry = entry_point(self)
         return self._entry(*args)
 
@@ -124,3 +140,200 @@ def materialize(*extra_modules: Any) -> None:
             for name, value in list(d.items()):
                 if isinstance(value, LazyKernel):
                     d[name] = value.dispatcher
+
+
+# -- generated, disk-cached modules -------------------------------------------------------
+# Generated, disk-cached modules: the only place compiled code is cached.
+#
+# A generated module is a small Python file written under the cache folder
+# (``$QUADAFC_CACHE_DIR``, else ``$XDG_CACHE_HOME/quadafc``, else ``~/.cache/quadafc``) in
+# ``kernels/``. Its name ends in a key: a hash of its own text, of the source files of every
+# module it compiles in (followed transitively through their globals, within quadafc and the
+# user's own package), and of the Python and Numba versions. Numba caches the module's
+# ``cache=True`` functions next to it, so:
+#
+# - a second process with the same sources loads machine code instead of compiling;
+# - an edit to any file a kernel composes gives a new key, hence a fresh compile: stale
+#   inlined code can never run (Numba alone keys by each function's own file);
+# - an edit elsewhere (the CLI, another block) recompiles nothing.
+#
+# Functions defined where no file can be imported from (``__main__``, a notebook cell) run
+# from an in-memory module instead: correct, but compiled again in each process.
+
+_LOADED: dict[str, types.ModuleType] = {}
+_BY_SOURCE: dict[tuple, types.ModuleType] = {}
+
+
+def cache_root() -> Path:
+    """The folder generated modules and their compiled code live in."""
+    base = os.environ.get("QUADAFC_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "quadafc",
+    )
+    return Path(base)
+
+
+def _kernels_dir() -> Path | None:
+    for base in (cache_root(), Path(tempfile.gettempdir()) / f"quadafc-{os.getuid()}"):
+        path = base / "kernels"
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+            probe = path / f".probe-{os.getpid()}"
+            probe.write_bytes(b"")
+            probe.unlink()
+            return path
+        except OSError:
+            continue
+    return None
+
+
+def _module_of(value: Any) -> types.ModuleType | None:
+    if isinstance(value, types.ModuleType):
+        return value
+    target = getattr(value, "py_func", value)
+    name = getattr(target, "__module__", None)
+    return sys.modules.get(name) if isinstance(name, str) else None
+
+
+def dependencies(roots: Iterable[types.ModuleType], packages: Iterable[str] = ()) -> list[Path]:
+    """Source files of ``roots`` and of every module reachable from their globals whose
+    top-level package is quadafc, a root's own package, or one of ``packages``."""
+    roots = list(roots)
+    tops = {"quadafc", *packages}
+    tops |= {m.__name__.split(".")[0] for m in roots if m.__name__ != "__main__"}
+    seen: dict[str, Path] = {}
+    stack = list(roots)
+    while stack:
+        m = stack.pop()
+        f = getattr(m, "__file__", None)
+        if not f or m.__name__ in seen:
+            continue
+        seen[m.__name__] = Path(f)
+        for value in list(vars(m).values()):
+            dep = _module_of(value)
+            if dep is not None and dep.__name__.split(".")[0] in tops and dep.__name__ not in seen:
+                stack.append(dep)
+    return sorted(p for p in seen.values() if p.suffix == ".py")
+
+
+_IMPORT = re.compile(r"^(?:from\s+([\w.]+)\s+import|import\s+([\w.]+))", re.M)
+
+
+def _imported_modules(source: str) -> list[types.ModuleType]:
+    """The quadafc modules a generated source imports (imported now if needed)."""
+    out = []
+    for a, b in _IMPORT.findall(source):
+        name = a or b
+        if name.split(".")[0] == "quadafc":
+            out.append(importlib.import_module(name))
+    return out
+
+
+def module_key(source: str, files: Iterable[Path]) -> str:
+    """Hash of a generated module's text, the files it depends on and the toolchain."""
+    import numba
+
+    h = hashlib.sha256(source.encode())
+    h.update(f"{sys.version}|{numba.__version__}".encode())
+    for p in sorted(set(files)):
+        h.update(str(p).encode())
+        try:
+            h.update(p.read_bytes())
+        except OSError:
+            h.update(b"<unreadable>")
+    return h.hexdigest()[:20]
+
+
+def load_module(
+    stem: str,
+    source: str,
+    roots: Iterable[types.ModuleType],
+    packages: Iterable[str] = (),
+    injected: dict[str, Any] | None = None,
+) -> types.ModuleType:
+    """Write (once) and import the generated module ``source``; ``roots`` are the modules
+    its code comes from (for the cache key). ``injected`` globals (functions that cannot
+    be imported by name) make it an in-memory module, compiled in each process."""
+    memo = (stem, source, tuple(id(v) for v in (injected or {}).values()))
+    if memo in _BY_SOURCE:  # this process generated it already: skip hashing the sources
+        return _BY_SOURCE[memo]
+    roots = list(roots) + _imported_modules(source)
+    materialize(*roots)
+    files = dependencies([m for m in roots if m.__name__ != "__main__"], packages)
+    key = module_key(source, files)
+    if injected:
+        key += "_" + "_".join(f"{id(v):x}" for v in injected.values())
+    name = f"quadafc_generated.{stem}_{key}"
+    with _LOCK:
+        if "quadafc_generated" not in sys.modules:  # a namespace for generated modules
+            pkg = types.ModuleType("quadafc_generated")
+            pkg.__path__ = []
+            sys.modules["quadafc_generated"] = pkg
+        if name in _LOADED:
+            return _LOADED[name]
+        folder = None if injected else _kernels_dir()
+        if folder is None:  # nowhere to cache: an in-memory module, compiled per process
+            mod = types.ModuleType(name)
+            mod.__dict__["_CACHE"] = False
+            mod.__dict__["_INJECTED"] = dict(injected or {})
+            exec(compile(source, f"<{name}>", "exec"), mod.__dict__)
+        else:
+            path = folder / f"{stem}_{key}.py"
+            if not path.exists():
+                fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+                with os.fdopen(fd, "w") as f:
+                    f.write(source)
+                os.replace(tmp, path)
+            spec = importlib.util.spec_from_file_location(name, path)
+            assert spec is not None and spec.loader is not None
+            mod = importlib.util.module_from_spec(spec)
+            sys.modules[name] = mod
+            spec.loader.exec_module(mod)
+        _LOADED[name] = mod
+        _BY_SOURCE[memo] = mod
+        return mod
+
+
+def is_compiled(module: types.ModuleType, function: str) -> bool:
+    """Whether ``module.function`` has machine code on disk already (Numba's index file)."""
+    f = getattr(module, "__file__", None)
+    if not f:
+        return False
+    p = Path(f)
+    pattern = f"{p.stem}.{function}-*.nbi"
+    places = [p.parent / "__pycache__"]
+    numba_dir = os.environ.get("NUMBA_CACHE_DIR")
+    if numba_dir:
+        places.append(Path(numba_dir) / p.parent.relative_to(p.parent.anchor))
+    return any(any(d.glob(pattern)) for d in places if d.is_dir())
+
+
+def options_source(options: dict[str, Any]) -> str:
+    """Numba options as keyword-argument text, in a fixed order (a set's repr is not)."""
+    parts = []
+    for k in sorted(options):
+        v = options[k]
+        if isinstance(v, (set, frozenset)):
+            v = sorted(v)
+            parts.append(f"{k}=set({v!r})")
+        else:
+            parts.append(f"{k}={v!r}")
+    return ", ".join(parts)
+
+
+def entry_point(lk: LazyKernel) -> Any:
+    """A disk-cached dispatcher that calls kernel ``lk`` from Python."""
+    fn = lk.py_func
+    params = ", ".join(inspect.signature(fn).parameters)
+    mod = sys.modules[fn.__module__]
+    source = (
+        f'"""Generated entry for {fn.__module__}.{fn.__name__}; do not edit."""\n'
+        "import numba\n"
+        f"from {fn.__module__} import {fn.__name__} as _impl\n"
+        "_CACHE = globals().get('_CACHE', True)\n\n\n"
+        f"@numba.njit(cache=_CACHE, {options_source(lk.options)})\n"
+        f"def entry({params}):\n"
+        f"    return _impl({params})\n"
+    )
+    stem = f"entry_{fn.__module__.replace('.', '_')}_{fn.__name__}"
+    return load_module(stem, source, [mod]).entry

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import importlib
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -24,3 +29,42 @@ class ConstantInput:
 @pytest.fixture
 def constant_input():
     return ConstantInput
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def user_pd():
+    """examples/user_pd.py, imported by name (as a user's module would be): its compiled
+    loop is cached on disk like any importable controller's."""
+    sys.path.insert(0, str(ROOT / "examples"))
+    try:
+        yield importlib.import_module("user_pd")
+    finally:
+        sys.path.remove(str(ROOT / "examples"))
+
+
+@pytest.fixture(scope="session")
+def installed_plugin(tmp_path_factory):
+    """A tiny package installed into this environment with pip: it registers the
+    examples/user_pd.py controller as the entry point ``test-pd`` of ``quadafc.schemes``.
+    Uninstalled afterwards."""
+    src = tmp_path_factory.mktemp("plugin")
+    pkg = src / "quadafc_testpd"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text((ROOT / "examples" / "user_pd.py").read_text())
+    (src / "pyproject.toml").write_text(
+        '[build-system]\nrequires = ["setuptools>=61"]\nbuild-backend = "setuptools.build_meta"\n'
+        '[project]\nname = "quadafc-testpd"\nversion = "0.1"\n'
+        '[project.entry-points."quadafc.schemes"]\ntest-pd = "quadafc_testpd:CascadedPD"\n'
+        '[tool.setuptools]\npackages = ["quadafc_testpd"]\n'
+    )
+    pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
+    subprocess.run([*pip, "install", "--no-deps", str(src)], check=True)
+    importlib.invalidate_caches()
+    try:
+        yield "quadafc_testpd"
+    finally:
+        subprocess.run([*pip, "uninstall", "-y", "quadafc-testpd"], check=True)
+        importlib.invalidate_caches()

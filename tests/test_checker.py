@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 
 from quadafc.control import SCHEMES
-from quadafc.control.checker import ControllerCheckError, check_controller
+from quadafc.sim.checker import ControllerCheckError, check_controller
 
 
 @pytest.mark.parametrize("scheme", list(SCHEMES))
 def test_registered_schemes_pass(scheme):
-    check_controller(scheme)
+    report = check_controller(scheme)
+    assert report.ok, str(report)
+    assert report.kind == "scheme" and "batch equals single runs" in report.passed
 
 
 class LevelHover:
@@ -31,7 +33,14 @@ class LevelHover:
 
 
 def test_user_controller_passes():
-    check_controller(LevelHover(), make=LevelHover)
+    report = check_controller(LevelHover(), make=LevelHover)
+    assert report.ok and report.kind == "python", str(report)
+
+
+def test_user_compiled_controller_passes(user_pd):
+    report = check_controller(user_pd.CascadedPD(), make=user_pd.CascadedPD)
+    assert report.ok and report.kind == "compiled", str(report)
+    assert "compiled equals python engine" in report.passed
 
 
 class Drifting(LevelHover):
@@ -55,5 +64,8 @@ class NoBatch(LevelHover):
     [(Drifting(), "determinism"), (NoBatch(), "init"), (object(), "interface")],
 )
 def test_broken_controllers_are_told_why(ctrl, needle):
+    report = check_controller(ctrl)
+    assert not report.ok and report.failed[0][0] == needle, str(report)
+    assert needle in str(report)
     with pytest.raises(ControllerCheckError, match=needle):
-        check_controller(ctrl)
+        report.raise_for_failure()

@@ -17,7 +17,7 @@ from quadafc._jit import kernel
 from quadafc._math import sincos
 from quadafc.control.cascade import thrust_and_attitude
 from quadafc.control.pid import P_KD, P_KI, P_KP, P_PER_LOOP, pid_eval
-from quadafc.control.records import M_ACC, M_STATE, M_TS, M_UPREV
+from quadafc.records import M_ACC, M_STATE, M_TS, M_UPREV
 
 # <composition>
 AFC = False

@@ -19,6 +19,7 @@ from quadafc._jit import kernel
 from quadafc._layout import LOOPS
 from quadafc.control._config import factor_pair, from_table, per_channel
 from quadafc.control.afc import A_ON, A_PER
+from quadafc.control.fis import load_fis
 from quadafc.control.fuzzy import MamdaniSystem, infer
 from quadafc.errors import ConfigError
 
@@ -72,8 +73,6 @@ class FuzzyInertiaConfig:
     def from_dict(cls, data: dict[str, Any]) -> FuzzyInertiaConfig:
         data = dict(data)
         if "fis" in data:  # a MATLAB .fis file replaces the whole system
-            from quadafc.control.fis import load_fis
-
             data["system"] = load_fis(data.pop("fis"))
         if "rules" in data:  # a TOML rule table replaces Table 1
             rules = data.pop("rules")

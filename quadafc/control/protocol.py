@@ -5,7 +5,7 @@ A compiled controller is any object with
 - ``step``: a ``@numba.njit`` function ``step(p, x, meas, ref, u) -> None`` that reads its
   parameters ``p`` (n_param,), its state ``x`` (n_state,, advanced in place), the
   measurement record ``meas`` and the reference record ``ref``
-  (:mod:`quadafc.control.records`), and writes U1..U4 into ``u`` (4,). It must not
+  (:mod:`quadafc.records`), and writes U1..U4 into ``u`` (4,). It must not
   allocate arrays inside (declare scratch as state slots instead) and must be defined at
   module level in an importable module (so its compiled loop is cached on disk);
 - ``params(scenario) -> array (n_param,)``: its numbers for one scenario;
@@ -29,11 +29,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from quadafc._codegen import load_module, options_source
-from quadafc._jit import KERNEL
+from quadafc._jit import KERNEL, load_module, options_source
 from quadafc.control.base import Observation
-from quadafc.control.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV, N_MEAS, N_REF
 from quadafc.errors import ConfigError
+from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV, N_MEAS, N_REF
 
 __all__ = [
     "CompiledAdapter",

@@ -20,8 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._codegen import load_module, options_source
-from quadafc._jit import KERNEL
+from quadafc._jit import KERNEL, load_module, options_source
 from quadafc._layout import LOOPS
 from quadafc.control import _cascade_step as template
 from quadafc.control import afc as afc_block

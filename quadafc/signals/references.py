@@ -179,7 +179,7 @@ def _reference_at(segs, n, t, out):
 def _reference_full(segs, n, t, out):
     """Reference at ``t`` with its derivatives into ``out`` (12,): x, y, z [m], psi [rad],
     then their first and second time derivatives (the layout of
-    :mod:`quadafc.control.records`). Positions equal :func:`_reference_at` to the bit."""
+    :mod:`quadafc.records`). Positions equal :func:`_reference_at` to the bit."""
     _reference_at(segs, n, t, out)
     for a in range(4, 12):
         out[a] = 0.0

@@ -11,7 +11,7 @@ run in one go to the bit.
 Stage signatures (all arrays float64, one lane):
 
 - ``sensor_step(sp, ss, t, ts, s, u, wr, vp, d, meas, scratch)``: fills the measurement
-  record ``meas`` (:mod:`quadafc.control.records`) from the true state ``s`` (12,), the
+  record ``meas`` (:mod:`quadafc.records`) from the true state ``s`` (12,), the
   input ``u`` (4,) applied over the last sample, the rotor-speed sum ``wr``, the vehicle
   ``vp`` and the disturbance ``d`` (6,) at ``t``; ``sp``/``ss`` are its parameters and state.
 - ``ctl_step(p, x, meas, ref, u)``: the controller (:mod:`quadafc.control.protocol`).
@@ -28,7 +28,7 @@ import numpy as np
 
 from quadafc._layout import B_POS, B_RATE, B_TILT, N_STATE, PHI, THETA
 from quadafc.analysis.online import accumulate
-from quadafc.control.records import M_STATE, M_TS, N_MEAS, N_REF
+from quadafc.records import M_STATE, M_TS, N_MEAS, N_REF
 from quadafc.model.dynamics import _derivative, _relative_rotor_speed
 from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.references import _reference_at, _reference_full

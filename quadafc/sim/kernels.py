@@ -2,7 +2,7 @@
 
 The compiled engine does not use these: its loop is generated per controller
 (:mod:`quadafc.sim.loop`). These are entry points, each disk-cached through
-:mod:`quadafc._codegen`.
+:mod:`quadafc._jit`.
 """
 
 from __future__ import annotations

@@ -9,6 +9,7 @@ one segment, and what a Gymnasium environment or trial-to-trial learning steps t
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 import threading
@@ -17,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._codegen import is_compiled, load_module
+from quadafc._jit import is_compiled, load_module
 from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
 from quadafc.analysis.online import init_accumulators
 from quadafc.control.protocol import bind_source, controller_name, step_function
@@ -31,6 +32,11 @@ __all__ = ["Simulation", "loop_module"]
 _TEMPLATE = Path(__file__).with_name("_loop_template.py")
 _ANNOUNCED: set[str] = set()
 _LOCK = threading.Lock()
+
+
+@functools.cache
+def _template_text() -> str:
+    return _TEMPLATE.read_text()
 
 
 def loop_source(controller: Any) -> tuple[str, list[Any], dict[str, Any]]:
@@ -50,7 +56,7 @@ def loop_source(controller: Any) -> tuple[str, list[Any], dict[str, Any]]:
         header.append(f"from {controller.module().__name__} import evaluate as ctl_evaluate")
     else:
         header.append("ctl_evaluate = None")
-    text = _TEMPLATE.read_text()
+    text = _template_text()
     a = text.index("# <stages>")
     b = text.index("# </stages>")
     text = (

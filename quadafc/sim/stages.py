@@ -6,8 +6,8 @@ the commanded inputs."""
 from __future__ import annotations
 
 from quadafc._jit import kernel
-from quadafc.control.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
 from quadafc.model.dynamics import _derivative, _rotor_speed_squares
+from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
 
 __all__ = ["ideal_actuators", "ideal_sensors", "ideal_sensors_no_accel"]
 
