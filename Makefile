@@ -20,8 +20,8 @@ demo: $(STAMP)
 	$(BIN)/quadafc study --out results
 
 test: $(STAMP)
-	$(BIN)/ruff check quadafc tests benchmarks docs/scripts
-	$(BIN)/ruff format --check quadafc tests benchmarks docs/scripts
+	$(BIN)/ruff check quadafc tests benchmarks docs/scripts examples
+	$(BIN)/ruff format --check quadafc tests benchmarks docs/scripts examples
 	$(BIN)/lint-imports
 	$(BIN)/python -m pytest -q
 
@@ -29,8 +29,8 @@ lint: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks
 
 format: $(STAMP)
-	$(BIN)/ruff format quadafc tests benchmarks docs/scripts
-	$(BIN)/ruff check --fix quadafc tests benchmarks docs/scripts
+	$(BIN)/ruff format quadafc tests benchmarks docs/scripts examples
+	$(BIN)/ruff check --fix quadafc tests benchmarks docs/scripts examples
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_engine.py

@@ -21,8 +21,8 @@ def pd_step(p, x, meas, ref, u):
     ax = kp * (ref[R_POS] - s[0]) + kd * (ref[R_VEL] - s[6]) + ref[R_ACC]
     ay = kp * (ref[R_POS + 1] - s[1]) + kd * (ref[R_VEL + 1] - s[7]) + ref[R_ACC + 1]
     az = kp * (ref[R_POS + 2] - s[2]) + kd * (ref[R_VEL + 2] - s[8]) + ref[R_ACC + 2]
-    sphi, cphi = sincos(s[3])
-    sth, cth = sincos(s[4])
+    _, cphi = sincos(s[3])
+    _, cth = sincos(s[4])
     spsi, cpsi = sincos(s[5])
     u[0] = m * (g + az) / (cphi * cth)
     phi_d = min(max((ax * spsi - ay * cpsi) / (g + az), -lim), lim)
