@@ -2,22 +2,42 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
 
-from quadafc import ConfigError, Pulse, Scenario, Sine, VehicleParams, simulate
+from quadafc import (
+    CascadePIDConfig,
+    ConfigError,
+    PIDGains,
+    Pulse,
+    Scenario,
+    Sine,
+    VehicleParams,
+    paper_disturbance,
+    simulate,
+)
+from quadafc.control.cascade import TABLE4_GAINS
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "default.toml"
 
 
-def test_example_file_equals_the_defaults_with_the_sine():
+def test_default_example_is_exactly_the_defaults():
     s = Scenario.from_toml(EXAMPLE)
     d = Scenario()
-    assert s.vehicle == d.vehicle and s.pid == d.pid and s.reference == d.reference
-    assert s.metrics == d.metrics and s.divergence == d.divergence
+    assert s.name == "paper-default"
+    for f in dataclasses.fields(Scenario):
+        if f.name != "name":
+            assert getattr(s, f.name) == getattr(d, f.name), f.name
+    assert dataclasses.replace(s, name=d.name) == d
+
+
+def test_sine_example_is_the_defaults_with_the_paper_sine():
+    s = Scenario.from_toml(EXAMPLE.parent / "sine.toml")
     assert s.disturbances == (Sine(1.0, 1.0, "Hz", 0.0, 0.0, ("z", "phi", "theta")),)
-    assert s.name == "paper-default-sine"
+    assert s.disturbances == paper_disturbance("sine")
+    assert s.replace(name="scenario", disturbances=()) == Scenario()
 
 
 def _load(tmp_path, text):
@@ -103,3 +123,41 @@ def test_bad_afc_family_keys_name_the_field(tmp_path, text, field):
     with pytest.raises(ConfigError) as e:
         _load(tmp_path, text)
     assert e.value.field == field, str(e.value)
+
+
+@pytest.mark.parametrize(
+    "table,want",
+    [
+        ("z = { kp = 12.0 }", PIDGains(12.0, 4.0, 5.0)),
+        ("z = { ki = 0.0 }", PIDGains(10.0, 0.0, 5.0)),
+        ("phi = { kd = 0.7, kp = 0.6 }", PIDGains(0.6, 0.0, 0.7)),
+        ("x = {}", TABLE4_GAINS["x"]),
+    ],
+)
+def test_partial_gains_keep_table4_for_the_rest(tmp_path, table, want):
+    s = _load(tmp_path, f"[pid.gains]\n{table}\n")
+    loop = table.split()[0]
+    assert s.pid.gains[loop] == want
+    assert {k: v for k, v in s.pid.gains.items() if k != loop} == {
+        k: v for k, v in TABLE4_GAINS.items() if k != loop
+    }
+    assert CascadePIDConfig(gains={loop: want.to_dict()}) == s.pid
+
+
+def test_partial_gains_in_the_api():
+    assert CascadePIDConfig(gains={"z": {"kp": 10.5}}).gains["z"] == PIDGains(10.5, 4.0, 5.0)
+    # A PIDGains object is the whole loop: its unset gains are 0.
+    assert CascadePIDConfig(gains={"z": PIDGains(kp=10.5)}).gains["z"] == PIDGains(10.5)
+    base = CascadePIDConfig(gains={"z": {"kd": 6.0}})
+    assert base.with_gains(z={"kp": 9.0}).gains["z"] == PIDGains(9.0, 4.0, 6.0)
+    assert base.with_gains(z=PIDGains(1.0)).gains["z"] == PIDGains(1.0)
+    with pytest.raises(ConfigError) as e:
+        base.with_gains(w={"kp": 1.0})
+    assert e.value.field == "pid.gains.w"
+    with pytest.raises(ConfigError) as e:
+        CascadePIDConfig(gains={"z": {"kp": -1.0}})
+    assert e.value.field == "pid.gains.z.kp"
+    with pytest.raises(ConfigError) as e:
+        CascadePIDConfig(gains=[("z", 1.0)])
+    assert e.value.field == "pid.gains"
+

@@ -40,8 +40,11 @@ class CascadePIDConfig:
 
     Parameters
     ----------
-    gains : dict of loop name -> PIDGains
-        Loops x, y, z, phi, theta, psi; Table 4 by default.
+    gains : dict of loop name -> PIDGains or dict
+        Loops x, y, z, phi, theta, psi; Table 4 for the loops not given. A loop given as a
+        table of some of kp, ki, kd (``{"z": {"kp": 10}}``, in TOML
+        ``[pid.gains] z = { kp = 10 }``) keeps Table 4's other gains; a ``PIDGains``
+        replaces all three.
     filter_coefficient : float
         Derivative filter coefficient N, 1/s (Simulink default 100).
     derivative : {"error", "measurement"}
@@ -68,12 +71,16 @@ class CascadePIDConfig:
     model_gravity: float | None = None
 
     def __post_init__(self) -> None:
+        if not isinstance(self.gains, dict):
+            raise ConfigError("pid.gains", self.gains, "a table of loops")
+        if not isinstance(self.output_limits, dict):
+            raise ConfigError("pid.output_limits", self.output_limits, "a table of loops")
         gains = dict(TABLE4_GAINS)
         for name, g in self.gains.items():
             if name not in LOOPS:
                 raise ConfigError(f"pid.gains.{name}", g, "a loop name: " + ", ".join(LOOPS))
-            if not isinstance(g, PIDGains):
-                g = PIDGains.from_dict(g, f"pid.gains.{name}")
+            if not isinstance(g, PIDGains):  # a partial table changes only what it names
+                g = PIDGains.from_dict(g, f"pid.gains.{name}", TABLE4_GAINS[name])
             gains[name] = g
         object.__setattr__(self, "gains", gains)
         n = require_number("pid.filter_coefficient", self.filter_coefficient, positive=True)
@@ -114,16 +121,24 @@ class CascadePIDConfig:
             if key not in names:
                 raise ConfigError(f"pid.{key}", data[key], "one of " + ", ".join(names))
         data = dict(data)
-        if "gains" in data:
-            g = data["gains"]
-            if not isinstance(g, dict):
-                raise ConfigError("pid.gains", g, "a table of loops")
-            data["gains"] = {k: PIDGains.from_dict(v, f"pid.gains.{k}") for k, v in g.items()}
+        if "gains" in data and not isinstance(data["gains"], dict):
+            raise ConfigError("pid.gains", data["gains"], "a table of loops")
+        # Loop tables stay tables: __post_init__ merges each onto Table 4.
         return cls(**data)
 
-    def with_gains(self, **gains: PIDGains) -> CascadePIDConfig:
-        """Copy with some loops' gains replaced."""
-        return replace(self, gains={**self.gains, **gains})
+    def with_gains(self, **gains: PIDGains | dict[str, float]) -> CascadePIDConfig:
+        """Copy with some loops' gains changed: a ``PIDGains`` replaces the loop's three
+        gains, a table of some of kp, ki, kd changes only those (``with_gains(z={"kp": 12})``)."""
+        new = dict(self.gains)
+        for name, g in gains.items():
+            if name not in LOOPS:
+                raise ConfigError(f"pid.gains.{name}", g, "a loop name: " + ", ".join(LOOPS))
+            new[name] = (
+                g
+                if isinstance(g, PIDGains)
+                else PIDGains.from_dict(g, f"pid.gains.{name}", self.gains[name])
+            )
+        return replace(self, gains=new)
 
     def pack_loops(self, control_dt: float) -> np.ndarray:
         """Parameter slots of the six PID loops (x, y, z, phi, theta, psi), shape (48,)."""

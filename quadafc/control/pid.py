@@ -37,16 +37,22 @@ class PIDGains:
             )
 
     @classmethod
-    def from_dict(cls, data: Any, field: str) -> PIDGains:
+    def from_dict(cls, data: Any, field: str, defaults: PIDGains | None = None) -> PIDGains:
+        """Gains from a table of some of kp, ki, kd; the missing ones are ``defaults``' (0
+        when None), so ``{"kp": 10}`` changes only Kp."""
         if not isinstance(data, dict):
             raise ConfigError(field, data, "a table with kp, ki, kd")
         for k in data:
             if k not in ("kp", "ki", "kd"):
                 raise ConfigError(f"{field}.{k}", data[k], "one of kp, ki, kd")
+        base = {} if defaults is None else defaults.to_dict()
         try:
-            return cls(**data)
+            return cls(**{**base, **data})
         except ConfigError as e:
             raise ConfigError(f"{field}.{e.field.split('.')[-1]}", e.value, e.allowed) from None
+
+    def to_dict(self) -> dict[str, float]:
+        return {"kp": self.kp, "ki": self.ki, "kd": self.kd}
 
     def __repr__(self) -> str:
         return f"PIDGains(kp={self.kp:g}, ki={self.ki:g}, kd={self.kd:g})"
