@@ -400,6 +400,7 @@ def _finite_prefix(df) -> tuple[object, float | None]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from quadafc import __version__
     from quadafc.io import json_safe, write_csv, write_json
     from quadafc.sim.engine import simulate
 
@@ -430,6 +431,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             {"kind": d.kind, **{k: v for k, v in vars(d).items()}} for d in scn.disturbances
         ],
     }
+    # Provenance: every setting the run used, as a table Scenario.from_dict reads back.
+    metrics["quadafc_version"] = __version__
+    metrics["scenario"] = scn.to_dict()
     with _writing("--out", out):
         write_csv(out / "timeseries.csv", df)
         write_json(out / "metrics.json", json_safe(metrics))

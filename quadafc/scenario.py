@@ -7,11 +7,13 @@ checked: an unknown key, a wrong type or an out-of-range value raises
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from quadafc import _toml
 from quadafc._layout import STATE_NAMES
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.control._config import from_table
@@ -22,12 +24,12 @@ from quadafc.control.learning import LearningConfig
 from quadafc.control.registry import get_scheme
 from quadafc.control.selftuning import SelfTuningConfig
 from quadafc.errors import ConfigError, require_choice, require_number
-from quadafc.io import read_toml
+from quadafc.io import atomic_write, read_toml
 from quadafc.model.params import VehicleParams
 from quadafc.signals.disturbances import Disturbance, Pulse, Sine, disturbance_from_dict
 from quadafc.signals.references import Reference, StepReference, reference_from_dict
 
-__all__ = ["DivergenceCriteria", "Scenario", "paper_disturbance"]
+__all__ = ["DivergenceCriteria", "Scenario", "check_table", "load_table", "paper_disturbance"]
 
 
 @dataclass(frozen=True)
@@ -173,6 +175,42 @@ class Scenario:
         """Copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 
+    def to_dict(self) -> dict[str, Any]:
+        """The whole scenario as the mapping a TOML file parses to: every field, defaults
+        included, so ``Scenario.from_dict(s.to_dict()) == s``.
+
+        Lists stand for tuples; a field whose value is None (``control_dt``,
+        ``pid.model_mass``, ...) is left out, as TOML has no null; the fuzzy-inertia system
+        is written out whole (``[fuzzy_inertia.system]``: sets, rules, output range),
+        wherever it was loaded from. ``controller`` is a copy of the options as given.
+        """
+        out: dict[str, Any] = {"name": self.name, "scheme": self.scheme,
+                               "duration": self.duration, "dt": self.dt}  # fmt: skip
+        if self.control_dt is not None:
+            out["control_dt"] = self.control_dt
+        out["initial_state"] = list(self.initial_state)
+        for key in ("vehicle", "pid", "afc", "learning", "fuzzy_inertia", "self_tuning",
+                    "reference"):  # fmt: skip
+            out[key] = _table(getattr(self, key))
+        out["disturbance"] = [_table(d) for d in self.disturbances]
+        out["divergence"] = _table(self.divergence)
+        out["metrics"] = _table(self.metrics)
+        out["controller"] = copy.deepcopy(self.controller)
+        return out
+
+    def to_toml(self, path: str | Path | None = None) -> str:
+        """The scenario as TOML text that :meth:`from_toml` loads back to an equal scenario
+        (see :meth:`to_dict` for what is written); also written to ``path`` if given
+        (atomically). Raises :class:`ConfigError` naming the key if a ``controller`` option
+        is not a value TOML can hold."""
+        text = _toml.dumps(
+            self.to_dict(), header="A quadafc scenario (Scenario.to_toml): every key, "
+            "defaults included.\nLoad it with Scenario.from_toml or quadafc run."
+        )  # fmt: skip
+        if path is not None:
+            atomic_write(path, lambda p: p.write_text(text, encoding="utf-8"))
+        return text
+
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
         """Load a scenario file. See ``examples/default.toml`` for every key.
@@ -183,9 +221,7 @@ class Scenario:
         path; no message quotes what a file holds.
         """
         p = Path(path)
-        data = read_toml(p, "scenario", "TOML scenario file")
-        _check_loaded(data, p.parent)
-        return cls.from_dict(data, name=p.stem)
+        return cls.from_dict(load_table(p), name=p.stem)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], name: str = "scenario") -> Scenario:
@@ -234,6 +270,25 @@ class Scenario:
         return cls(**kw)
 
 
+def _table(obj: Any) -> Any:
+    """A config object as TOML-ready data: a dataclass as a table of its fields (and its
+    ``kind`` for references and disturbances), tuples as lists, None fields left out."""
+    if hasattr(obj, "to_dict") and dataclasses.is_dataclass(obj):
+        return obj.to_dict()
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {"kind": obj.kind} if isinstance(getattr(type(obj), "kind", None), str) else {}
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if v is not None:
+                out[f.name] = _table(v)
+        return out
+    if isinstance(obj, dict):
+        return {k: _table(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_table(v) for v in obj]
+    return obj
+
+
 def _check_types(scn: Scenario) -> None:
     """Each part is an object of its class: a table (dict) is for :meth:`Scenario.from_dict`."""
     parts = {
@@ -256,9 +311,20 @@ def _check_types(scn: Scenario) -> None:
         raise ConfigError("name", scn.name, "a string")
 
 
-def _check_loaded(data: dict[str, Any], base_dir: Path) -> None:
-    """Checks of a loaded file that the parts' constructors would otherwise meet as Python
-    errors, and paths made relative to the file (in place)."""
+def load_table(path: str | Path, field: str = "scenario") -> dict[str, Any]:
+    """The table a scenario file holds, read with :func:`quadafc.io.read_toml` (every failure
+    a :class:`ConfigError` naming ``field`` and the path) and passed through
+    :func:`check_table`: relative paths in it are relative to the file's folder."""
+    p = Path(path)
+    data = read_toml(p, field, "TOML scenario file")
+    check_table(data, p.parent)
+    return data
+
+
+def check_table(data: dict[str, Any], base_dir: Path) -> None:
+    """Checks of a loaded scenario table that the parts' constructors would otherwise meet
+    as Python errors, and its relative paths (``fuzzy_inertia.fis``) made relative to
+    ``base_dir``, the folder of the file that holds the table (in place)."""
     fi = data.get("fuzzy_inertia")
     if not isinstance(fi, dict):
         return

@@ -11,7 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from quadafc import COLUMNS
+import quadafc
+from quadafc import COLUMNS, Scenario
 from quadafc.cli import main
 
 
@@ -57,6 +58,12 @@ def test_scenario_file_and_overrides(tmp_path):
     out = tmp_path / "o"
     assert main(["run", str(scn), "--duration", "1", "--out", str(out), "--no-plot"]) == 0
     assert len(pd.read_csv(out / "timeseries.csv")) == 1001
+    # metrics.json records the resolved scenario (file, then flags) and the version.
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["quadafc_version"] == quadafc.__version__
+    want = Scenario.from_toml(scn).replace(duration=1.0)
+    assert Scenario.from_dict(m["scenario"]) == want
+    assert m["scenario"]["vehicle"]["mass"] == 0.7 and m["scenario"]["pid"]["gains"]["z"]["ki"] == 4
 
 
 @pytest.mark.parametrize(

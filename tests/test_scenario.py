@@ -114,7 +114,7 @@ def test_afc_example_file_loads_with_the_defaults():
         ("[afc]\ninertia_factor = 0\n", "afc.inertia_factor"),
         ("[learning]\nbounds = [2.0, 1.0]\n", "learning.bounds"),
         ("[learning]\nrate = 1\n", "learning.rate"),
-        ("[fuzzy_inertia]\nrules = [[0, 1], [1, 0]]\n", "fuzzy.rules"),
+        ("[fuzzy_inertia]\nrules = [[0, 1], [1, 0]]\n", "fuzzy_inertia.rules"),
         ("[self_tuning]\nkp_rules = [[0, 1]]\n", "self_tuning.kp_rules"),
         ("[self_tuning]\nintegral = 'none'\n", "self_tuning.integral"),
     ],

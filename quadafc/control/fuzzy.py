@@ -12,11 +12,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from quadafc._jit import kernel
-from quadafc.errors import ConfigError
+from quadafc.errors import ConfigError, require_number
 
 __all__ = ["MamdaniSystem"]
 
@@ -319,6 +320,8 @@ def _mf_array(name: str, mfs: Sequence[Sequence[float]]) -> np.ndarray:
     for m in mfs:
         if not isinstance(m, (list, tuple)) or len(m) not in (3, 4):
             raise ConfigError(name, mfs, "a list of triangles [a, b, c] or trapezoids [a, b, c, d]")
+        for v in m:
+            require_number(name, v)
         rows.append(as_trapezoid(m))
     arr = np.asarray(rows, dtype=np.float64)
     if np.any(np.diff(arr, axis=1) < 0) or np.any(arr[:, 0] == arr[:, 3]):
@@ -355,20 +358,57 @@ class MamdaniSystem:
         mo = _mf_array("fuzzy.output", self.output)
         if mo.shape[0] > MAX_OUT_SETS:
             raise ConfigError("fuzzy.output", self.output, f"at most {MAX_OUT_SETS} sets")
-        r = np.asarray(self.rules)
+        shape = f"a {m1.shape[0]} x {m2.shape[0]} table of set indices"
+        try:  # ragged rows: NumPy refuses them with a bare ValueError
+            r = np.asarray(self.rules)
+        except (ValueError, TypeError):
+            want = shape + " (rows of equal length)"
+            raise ConfigError("fuzzy.rules", self.rules, want) from None
         if r.shape != (m1.shape[0], m2.shape[0]) or not np.issubdtype(r.dtype, np.integer):
-            raise ConfigError(
-                "fuzzy.rules", self.rules, f"a {m1.shape[0]} x {m2.shape[0]} table of set indices"
-            )
+            raise ConfigError("fuzzy.rules", self.rules, shape)
         if r.min() < -1 or r.max() >= mo.shape[0]:
             raise ConfigError("fuzzy.rules", self.rules, f"indices 0..{mo.shape[0] - 1} or -1")
-        lo, hi = self.output_range
+        rng = self.output_range
+        if not isinstance(rng, (list, tuple)) or len(rng) != 2:
+            raise ConfigError("fuzzy.output_range", rng, "(lo, hi) with lo < hi")
+        lo = require_number("fuzzy.output_range", rng[0])
+        hi = require_number("fuzzy.output_range", rng[1])
         if not lo < hi:
             raise ConfigError("fuzzy.output_range", self.output_range, "lo < hi")
         for name, v in (("input1", m1), ("input2", m2), ("output", mo)):
             object.__setattr__(self, name, tuple(map(tuple, v.tolist())))  # as trapezoids
         object.__setattr__(self, "rules", tuple(map(tuple, r.astype(int).tolist())))
         object.__setattr__(self, "output_range", (float(lo), float(hi)))
+
+    @classmethod
+    def from_dict(cls, data: Any, field: str = "fuzzy") -> MamdaniSystem:
+        """Build from a table with keys input1, input2, output, rules, output_range (what
+        :meth:`to_dict` gives); errors name ``field`` and the key."""
+        names = ("input1", "input2", "output", "rules", "output_range")
+        if not isinstance(data, dict):
+            raise ConfigError(field, data, "a table with " + ", ".join(names))
+        for k in names:
+            if k not in data:
+                raise ConfigError(f"{field}.{k}", None, "a value (a system needs "
+                                  + ", ".join(names) + ")")  # fmt: skip
+        for k in data:
+            if k not in names:
+                raise ConfigError(f"{field}.{k}", data[k], "one of " + ", ".join(names))
+        try:
+            return cls(**data)
+        except ConfigError as e:
+            raise ConfigError(f"{field}.{e.field.split('.')[-1]}", e.value, e.allowed) from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The sets (as trapezoids), rules and output range as lists: a table that
+        :meth:`from_dict` (and a scenario's ``[fuzzy_inertia.system]``) reads back."""
+        return {
+            "input1": [list(m) for m in self.input1],
+            "input2": [list(m) for m in self.input2],
+            "output": [list(m) for m in self.output],
+            "rules": [list(r) for r in self.rules],
+            "output_range": list(self.output_range),
+        }
 
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Input-1 sets (n1, 4), input-2 sets (n2, 4), rules (n1, n2), output sets (n, 4), with

@@ -19,6 +19,7 @@ from quadafc._jit import kernel
 from quadafc._layout import LOOPS
 from quadafc.control._config import factor_pair, from_table, per_channel
 from quadafc.control.afc import A_ON, A_PER
+from quadafc.control.fis import load_fis
 from quadafc.control.fuzzy import MamdaniSystem, infer
 from quadafc.errors import ConfigError
 
@@ -60,6 +61,9 @@ class FuzzyInertiaConfig:
 
     def __post_init__(self) -> None:
         s = self.system
+        if not isinstance(s, MamdaniSystem):
+            raise ConfigError("fuzzy_inertia.system", s, "a MamdaniSystem (in a table: "
+                              "FuzzyInertiaConfig.from_dict)")  # fmt: skip
         if len(s.input1) != 3 or len(s.input2) != 3 or len(s.output) != 3:
             raise ConfigError("fuzzy_inertia.system", s, "three sets per variable (S, M, L)")
         for name in ("error_scale", "output_scale"):
@@ -70,15 +74,40 @@ class FuzzyInertiaConfig:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FuzzyInertiaConfig:
+        """Build from a TOML ``[fuzzy_inertia]`` table. The system is one of: ``fis`` (a
+        .fis file), ``rules`` (Table 1's sets with these rules) or ``system`` (a table of
+        sets, rules and output range, as :meth:`MamdaniSystem.to_dict` writes)."""
+        if not isinstance(data, dict):
+            raise ConfigError("fuzzy_inertia", data, "a table")
         data = dict(data)
+        given = [k for k in ("fis", "rules", "system") if k in data]
+        if len(given) > 1:
+            want = f"one of fis, rules, system (this table also has {given[0]})"
+            raise ConfigError(f"fuzzy_inertia.{given[1]}", data[given[1]], want)
         if "fis" in data:  # a MATLAB .fis file replaces the whole system
-            from quadafc.control.fis import load_fis
-
-            data["system"] = load_fis(data.pop("fis"))
-        if "rules" in data:  # a TOML rule table replaces Table 1
+            fis = data.pop("fis")
+            if not isinstance(fis, str) or not fis:
+                raise ConfigError("fuzzy_inertia.fis", fis, "the path of a .fis file")
+            data["system"] = load_fis(fis, field="fuzzy_inertia.fis")
+        elif "rules" in data:  # a TOML rule table replaces Table 1
             rules = data.pop("rules")
-            data["system"] = MamdaniSystem(SML, SML, SML, rules, (0.0, 1.0))
+            try:
+                data["system"] = MamdaniSystem(SML, SML, SML, rules, (0.0, 1.0))
+            except ConfigError as e:
+                raise ConfigError("fuzzy_inertia.rules", e.value, e.allowed) from None
+        elif "system" in data:
+            data["system"] = MamdaniSystem.from_dict(data["system"], "fuzzy_inertia.system")
         return from_table(cls, data, "fuzzy_inertia")
+
+    def to_dict(self) -> dict[str, Any]:
+        """A ``[fuzzy_inertia]`` table that :meth:`from_dict` reads back to this config; the
+        system is written out whole (sets, rules, range), wherever it came from."""
+        return {
+            "system": self.system.to_dict(),
+            "error_scale": dict(self.error_scale),
+            "output_scale": dict(self.output_scale),
+            "inertia_range": list(self.inertia_range),
+        }
 
 
 # Parameter slots per channel (input scales, output range), then the Mamdani system on
