@@ -31,7 +31,7 @@ from quadafc.control import (
     register_scheme,
     scheme_names,
 )
-from quadafc.errors import ConfigError, SimulationDiverged
+from quadafc.errors import ConfigError, QuadafcWarning, ReferenceClippedWarning, SimulationDiverged
 from quadafc.model import VehicleParams
 from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
 from quadafc.signals import MinimumJerk, Pulse, Sine, Step, StepReference, Waypoints
@@ -73,6 +73,8 @@ __all__ = [
     "Outcome",
     "PIDGains",
     "Pulse",
+    "QuadafcWarning",
+    "ReferenceClippedWarning",
     "Scenario",
     "SchemeController",
     "SelfTuningConfig",

@@ -9,7 +9,15 @@ from __future__ import annotations
 import numbers
 from typing import Any
 
-__all__ = ["ConfigError", "SimulationDiverged", "from_kind_table", "require_int", "require_number"]
+__all__ = [
+    "ConfigError",
+    "QuadafcWarning",
+    "ReferenceClippedWarning",
+    "SimulationDiverged",
+    "from_kind_table",
+    "require_int",
+    "require_number",
+]
 
 #: Longest value representation a message quotes; longer ones are cut (a message is one line
 #: naming a field, never a dump of what a file held).
@@ -45,6 +53,17 @@ def _short_repr(value: Any) -> str:
 
 def _one_line(text: str) -> str:
     return " ".join(text.split()) if "\n" in text or "\r" in text else text
+
+
+class QuadafcWarning(UserWarning):
+    """A setting quadafc accepts but that probably does not do what was meant. Filter all of
+    quadafc's warnings with ``warnings.simplefilter("ignore", QuadafcWarning)`` (or turn them
+    into errors with ``"error"``)."""
+
+
+class ReferenceClippedWarning(QuadafcWarning):
+    """A reference the controller cannot follow because it clips its set-point: e.g. a yaw
+    reference beyond ``pid.attitude_limit_deg``."""
 
 
 class SimulationDiverged(RuntimeError):

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from quadafc import _toml
-from quadafc._layout import STATE_NAMES
+from quadafc._layout import R_P0, R_P1, STATE_NAMES
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.control._config import from_table
 from quadafc.control.afc import AFCConfig
@@ -23,7 +27,7 @@ from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
 from quadafc.control.learning import LearningConfig
 from quadafc.control.registry import get_scheme
 from quadafc.control.selftuning import SelfTuningConfig
-from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.errors import ConfigError, ReferenceClippedWarning, require_choice, require_number
 from quadafc.io import atomic_write, read_toml
 from quadafc.model.params import VehicleParams
 from quadafc.signals.disturbances import Disturbance, Pulse, Sine, disturbance_from_dict
@@ -92,6 +96,9 @@ class Scenario:
     self_tuning : SelfTuningConfig
         Fuzzy gain schedule (st-fpid, st-fpid-afc).
     reference : StepReference, MinimumJerk or Waypoints
+        With a built-in scheme, a yaw reference beyond ``pid.attitude_limit_deg`` warns
+        (:class:`~quadafc.errors.ReferenceClippedWarning`): the cascade clips psi_d to the
+        limit, so psi cannot follow it.
     disturbances : tuple of Sine, Pulse, Step
         Summed per channel.
     initial_state : tuple of 12 floats
@@ -156,6 +163,7 @@ class Scenario:
         object.__setattr__(self, "disturbances", tuple(self.disturbances))
         # The derivative filter must be stable at the control rate; fail here, not in the engine.
         self.pid.pack_loops(self.control_sample_time)
+        _warn_if_yaw_clipped(self)
 
     @property
     def n_steps(self) -> int:
@@ -287,6 +295,28 @@ def _table(obj: Any) -> Any:
     if isinstance(obj, (list, tuple)):
         return [_table(v) for v in obj]
     return obj
+
+
+def _warn_if_yaw_clipped(scn: Scenario) -> None:
+    """Warn when the cascade's clip of psi_d to +-attitude_limit_deg (``thrust_and_attitude``)
+    cuts the yaw reference: psi then settles at the limit, not at the reference. Every
+    reference moves monotonically between its segments' end points, so they bound it. Only
+    for the built-in schemes, which all use the cascade; a user scheme may not clip."""
+    if get_scheme(scn.scheme).source != "built-in":
+        return
+    x0 = scn.initial_state
+    segs = scn.reference.segments([x0[0], x0[1], x0[2], x0[5]])
+    peak = math.degrees(float(np.abs(segs[:, [R_P0 + 3, R_P1 + 3]]).max()))
+    lim = scn.pid.attitude_limit_deg
+    if peak > lim * (1 + 1e-9):
+        warnings.warn(
+            f"{scn.name}: the yaw reference (reference.psi, or initial_state.psi) reaches "
+            f"{peak:.4g} deg, beyond pid.attitude_limit_deg = {lim:g} deg; the cascade clips "
+            f"psi_d to +-{lim:g} deg, so psi settles at the limit (raise the limit or lower "
+            "the reference)",
+            ReferenceClippedWarning,
+            stacklevel=4,  # past __post_init__ and the dataclass __init__: the caller's line
+        )
 
 
 def _check_types(scn: Scenario) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from pathlib import Path
 
 import pytest
@@ -10,15 +11,19 @@ import pytest
 from quadafc import (
     CascadePIDConfig,
     ConfigError,
+    MinimumJerk,
     PIDGains,
     Pulse,
     Scenario,
     Sine,
+    StepReference,
     VehicleParams,
+    Waypoints,
     paper_disturbance,
     simulate,
 )
 from quadafc.control.cascade import TABLE4_GAINS
+from quadafc.errors import QuadafcWarning, ReferenceClippedWarning
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "default.toml"
 
@@ -161,3 +166,40 @@ def test_partial_gains_in_the_api():
         CascadePIDConfig(gains=[("z", 1.0)])
     assert e.value.field == "pid.gains"
 
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"reference": StepReference(psi=0.5)},
+        {"reference": MinimumJerk(psi=-0.4)},
+        {"reference": Waypoints(((0.0, 1, 1, 1, 0.0), (5.0, 1, 1, 1, 1.0)))},
+        # The reference holds the initial pose (psi = 0.6 rad) until the step at 2 s.
+        {"initial_state": (0.0,) * 5 + (0.6,) + (0.0,) * 6, "reference": StepReference(time=2.0)},
+        {"pid": CascadePIDConfig(attitude_limit_deg=10.0), "reference": StepReference(psi=0.2)},
+    ],
+)
+def test_a_yaw_reference_beyond_the_attitude_limit_is_warned_about(kw):
+    with pytest.warns(ReferenceClippedWarning, match="pid.attitude_limit_deg") as rec:
+        Scenario(**kw)
+    assert issubclass(rec[0].category, QuadafcWarning)
+    assert rec[0].filename == __file__  # points at the caller, not at quadafc
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"reference": StepReference(psi=0.34)},  # 19.5 deg
+        {"reference": StepReference(psi=0.5), "pid": CascadePIDConfig(attitude_limit_deg=30.0)},
+        {"reference": StepReference(x=50.0, y=-50.0)},  # x/y steps: eqs. (26)-(27) clip, by design
+    ],
+)
+def test_no_warning_within_the_limit(kw):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        Scenario(**kw)
+
+
+def test_a_scenario_file_with_a_clipped_yaw_warns(tmp_path):
+    with pytest.warns(ReferenceClippedWarning, match="57.3 deg"):
+        _load(tmp_path, "[reference]\npsi = 1.0\n")
