@@ -23,7 +23,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import tomllib
 from dataclasses import dataclass
 from dataclasses import field as _field
 from pathlib import Path
@@ -33,7 +32,8 @@ import numpy as np
 
 from quadafc.control.registry import get_scheme
 from quadafc.errors import ConfigError, require_number
-from quadafc.scenario import Scenario
+from quadafc.io import read_toml
+from quadafc.scenario import Scenario, check_table, load_table
 
 __all__ = ["Parameter", "SweepSpec", "load_spec"]
 
@@ -311,14 +311,20 @@ class SweepSpec:
         for k in data:
             if k not in allowed:
                 raise ConfigError(k, data[k], "a sweep key: " + ", ".join(sorted(allowed)))
-        base = dict(data.get("base", {}))
+        base = data.get("base", {})
+        if not isinstance(base, dict):
+            raise ConfigError("base", base, "a table of scenario keys")
+        base = copy.deepcopy(base)
+        # A relative path in a table is relative to the file holding it: [base] to the spec,
+        # base_file's keys to base_file (as for a scenario file).
+        check_table(base, base_dir if base_dir is not None else Path())
         if "base_file" in data:
-            p = Path(data["base_file"])
+            bf = data["base_file"]
+            if not isinstance(bf, str) or not bf:
+                raise ConfigError("base_file", bf, "the path of a scenario file")
+            p = Path(bf).expanduser()
             p = p if p.is_absolute() or base_dir is None else base_dir / p
-            try:
-                base = {**tomllib.loads(p.read_text()), **base}
-            except (OSError, tomllib.TOMLDecodeError) as e:
-                raise ConfigError("base_file", str(p), f"a readable scenario file ({e})") from None
+            base = {**load_table(p, "base_file"), **base}
         params = data.get("parameters", {})
         if not isinstance(params, dict):
             raise ConfigError("parameters", params, "a table of path = { dist = ... }")
@@ -371,10 +377,5 @@ def _security(dask: Any, base_dir: Path | None) -> dict[str, str] | None:
 def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec file."""
     p = Path(path)
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise ConfigError("spec", str(p), f"a readable TOML file ({e.strerror})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError("spec", str(p), f"valid TOML ({e})") from None
+    data = read_toml(p, "spec", "TOML sweep spec")
     return SweepSpec.from_dict(data, base_dir=p.parent)
