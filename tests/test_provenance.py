@@ -263,7 +263,7 @@ def test_a_custom_fuzzy_system_is_written_whole():
     scn = Scenario(
         scheme="pid-flafc",
         fuzzy_inertia=FuzzyInertiaConfig(
-            _CUSTOM_FIS.__class__(
+            MamdaniSystem(
                 _CUSTOM_FIS.input1,
                 _CUSTOM_FIS.input1,
                 _CUSTOM_FIS.output[:3],
@@ -275,7 +275,7 @@ def test_a_custom_fuzzy_system_is_written_whole():
     text = scn.to_toml()
     assert "[fuzzy_inertia.system]" in text
     assert Scenario.from_dict(tomllib.loads(text)).fuzzy_inertia.system == scn.fuzzy_inertia.system
-    # A system with other set counts (2 x 3 rules, 5 output sets) round-trips as a table too.
+    # A system with other set counts (3 x 2 rules, 5 output sets) round-trips as a table too.
     back = MamdaniSystem.from_dict(tomllib.loads(dumps({"s": _CUSTOM_FIS.to_dict()}))["s"])
     assert back == _CUSTOM_FIS
 
