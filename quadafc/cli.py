@@ -7,12 +7,19 @@ read. A run that diverges (the engine's criteria, or any non-finite value in wha
 recorded) writes what it computed up to that time -- timeseries.csv holds only finite rows,
 metrics.json says where it stopped -- and exits 3. Anything else is a bug: one line naming
 the exception, exit 1, and ``QUADAFC_TRACEBACK=1`` shows the traceback.
+
+Output: a command's results (the metrics table, the study's verdicts) go to stdout; progress
+lines and notes (the files written, the kernel compile notice, sweep progress) go through
+the ``quadafc`` logger to stderr. ``--quiet`` keeps only the results, warnings and errors;
+``--verbose`` adds the resolved settings, timings and every file written with its size.
+Errors are printed directly, whatever the level.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import logging
 import math
 import os
 import re
@@ -31,6 +38,49 @@ BYTES_PER_SAMPLE = 2048
 CSV_BYTES_PER_SAMPLE = 700
 
 _CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+
+log = logging.getLogger("quadafc")
+
+
+class _StderrHandler(logging.Handler):
+    """Writes to the ``sys.stderr`` of the moment (a redirect, pytest's capture), one line
+    per record: ``quadafc: message`` (``quadafc: warning: message`` at WARNING and above)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            tag = "warning: " if record.levelno >= logging.WARNING else ""
+            sys.stderr.write(f"quadafc: {tag}{record.getMessage()}\n")
+            sys.stderr.flush()
+        except Exception:  # pragma: no cover - a closed stream
+            self.handleError(record)
+
+
+@contextlib.contextmanager
+def _console(args: argparse.Namespace) -> Iterator[None]:
+    """Route the ``quadafc`` logger to stderr at the level ``--quiet`` / ``--verbose`` ask
+    for, for the duration of one command; the logger is left as it was found."""
+    if getattr(args, "quiet", False):
+        level = logging.WARNING
+    elif getattr(args, "verbose", False):
+        level = logging.DEBUG
+    else:
+        level = logging.INFO
+    handler = _StderrHandler(level)
+    saved = log.level, log.propagate
+    log.addHandler(handler)
+    log.setLevel(level)
+    log.propagate = False  # an application's root handlers would print each line twice
+    try:
+        yield
+    finally:
+        log.removeHandler(handler)
+        log.setLevel(saved[0])
+        log.propagate = saved[1]
+
+
+def _formats(args: argparse.Namespace) -> list[str]:
+    """The figure formats asked for: PNG always, SVG and PDF on request."""
+    return ["png"] + (["svg"] if args.svg else []) + (["pdf"] if args.pdf else [])
 
 
 class _Parser(argparse.ArgumentParser):
@@ -108,13 +158,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"quadafc {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    talk = argparse.ArgumentParser(add_help=False)
+    level = talk.add_mutually_exclusive_group()
+    level.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="print only results, warnings and errors: no progress or notes",
+    )
+    level.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="also print the resolved settings, timings and every file written",
+    )
+    figs = argparse.ArgumentParser(add_help=False)
+    figs.add_argument("--svg", action="store_true", help="also write each figure as SVG")
+    figs.add_argument("--pdf", action="store_true", help="also write each figure as PDF")
 
     r = sub.add_parser(
         "run",
+        parents=[talk, figs],
         help="simulate one scenario and write timeseries.csv, metrics.json, response.png",
         description="Simulate one scenario. Options given here override the scenario file. "
         "Writes DIR/timeseries.csv, DIR/metrics.json and DIR/response.png and prints a "
-        "metrics table. Exit status: 0 completed, 2 bad input, 3 the run diverged.",
+        "metrics table (--svg, --pdf: response.svg, response.pdf too). Exit status: 0 "
+        "completed, 2 bad input, 3 the run diverged.",
     )
     r.add_argument(
         "scenario",
@@ -178,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     st = sub.add_parser(
         "study",
+        parents=[talk],
         help="run the paper's whole comparative study and write tables, figures and a report",
         description="Every scheme under the sinusoidal and the pulsating disturbance, the "
         "body-jerk study (Tables 5, 6) and the paper's claims checked. Writes "
@@ -212,6 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser(
         "sweep",
+        parents=[talk],
         help="Monte Carlo sweep over perturbed scenarios (docs/sweeps.md)",
         description="Run every sample of SPEC.toml under every scheme, streaming one Parquet "
         "part per chunk to DIR/parts with DIR/manifest.json. In process by default; "
@@ -242,12 +313,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sr = sub.add_parser(
         "sweep-report",
+        parents=[talk, figs],
         help="summary statistics and figures of a sweep folder",
-        description="Write DIR/summary.csv, DIR/summary.md and DIR/figures/.",
+        description="Write DIR/summary.csv, DIR/summary.md and DIR/figures/ (PNG; --svg and "
+        "--pdf add those formats).",
     )
     sr.add_argument("dir", type=Path, metavar="DIR")
 
-    sub.add_parser("schemes", help="list the control schemes", description="List the schemes.")
+    sub.add_parser("schemes", parents=[talk], help="list the control schemes",
+                   description="List the schemes.")  # fmt: skip
     return p
 
 
@@ -287,14 +361,20 @@ def _fmt(v) -> str:
 
 
 def metrics_table(metrics: dict) -> str:
-    """A plain-text table of per-axis metrics."""
-    from quadafc.analysis.metrics import METRIC_NAMES
+    """A plain-text table of per-axis metrics: a header of names, a header of units (those
+    of a position axis; an angle's rows read rad in place of m, as the last line says)."""
+    from quadafc.analysis.metrics import METRIC_NAMES, metric_unit
 
     axes = metrics["axes"]
     head = ["axis", *METRIC_NAMES]
+    units = ["", *(f"[{metric_unit(k)}]" for k in METRIC_NAMES)]
     rows = [[a] + [_fmt(axes[a].get(k)) for k in METRIC_NAMES] for a in axes]
-    widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in [head, *rows]]
+    table = [head, units, *rows]
+    widths = [max(len(r[i]) for r in table) for i in range(len(head))]
+    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in table]
+    angles = [a for a in axes if a in ("phi", "theta", "psi")]
+    if angles:
+        lines.append(f"({', '.join(angles)}: rad in place of m; '-' never reached)")
     return "\n".join(lines)
 
 
@@ -400,6 +480,8 @@ def _finite_prefix(df) -> tuple[object, float | None]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    import time
+
     from quadafc.io import json_safe, write_csv, write_json
     from quadafc.sim.engine import simulate
 
@@ -408,7 +490,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_recording(scn, args)
     samples = scn.n_steps // args.save_every + 1
     check_output_folder(out, "--out", samples * CSV_BYTES_PER_SAMPLE)
+    log.debug("%s: scheme %s, duration %g s, dt %g s, control dt %g s, %d steps, recording "
+              "every %d (%d samples), engine %s", scn.name, scn.scheme, scn.duration, scn.dt,
+              scn.control_sample_time, scn.n_steps, args.save_every, samples,
+              args.engine)  # fmt: skip
+    for d in scn.disturbances:
+        log.debug("disturbance %s: %s", d.kind, ", ".join(f"{k} = {v}" for k, v in vars(d).items()))
+    t0 = time.perf_counter()
     result = simulate(scn, engine=args.engine, save_every=args.save_every)
+    log.debug("simulated %d steps in %.2f s", scn.n_steps, time.perf_counter() - t0)
     metrics = result.metrics(0)
     df, bad_t = _finite_prefix(result.to_dataframe(0))
     divergence = str(result.divergences[0]) if result.divergences[0] is not None else None
@@ -431,22 +521,26 @@ def cmd_run(args: argparse.Namespace) -> int:
         ],
     }
     with _writing("--out", out):
-        write_csv(out / "timeseries.csv", df)
-        write_json(out / "metrics.json", json_safe(metrics))
+        written = [write_csv(out / "timeseries.csv", df),
+                   write_json(out / "metrics.json", json_safe(metrics))]  # fmt: skip
         if not args.no_plot:
             from quadafc.plots import response_figure, save_figure
 
-            save_figure(response_figure(result, 0), out / "response.png")
+            written += save_figure(response_figure(result, 0), out / "response", _formats(args))
     print(f"{scn.name}: scheme {scn.scheme}, {scn.duration:g} s at dt = {scn.dt:g} s "
           f"({args.engine}); outcome: {metrics['outcome']}")  # fmt: skip
     if metrics["axes"] is not None:
         print(metrics_table(metrics))
-    print(f"wrote {out / 'timeseries.csv'}, {out / 'metrics.json'}"
-          + ("" if args.no_plot else f", {out / 'response.png'}"))  # fmt: skip
-    if divergence is not None:
-        print(f"quadafc: {scn.name}: {divergence}", file=sys.stderr)
-        return EXIT_DIVERGED
-    return EXIT_OK
+    if divergence is not None:  # the one line on stderr says where the partial results are
+        print(
+            f"quadafc: {scn.name}: {divergence}; what was computed until then is in {out}",
+            file=sys.stderr,
+        )
+    else:
+        log.info("wrote %s", ", ".join(str(p) for p in written))
+    for path in written:
+        log.debug("  %s: %s", path.name, _size(path.stat().st_size))
+    return EXIT_OK if divergence is None else EXIT_DIVERGED
 
 
 def cmd_study(args: argparse.Namespace) -> int:
@@ -458,7 +552,7 @@ def cmd_study(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
-        print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)
+        log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
 
     check_output_folder(args.out)
     cfg = StudyConfig(frequency_unit=args.frequency_unit, reference=args.reference)
@@ -471,14 +565,14 @@ def cmd_study(args: argparse.Namespace) -> int:
         print(f"{c.verdict:>15}  {c.claim}: {c.ours}")
     print()
     t5 = res.tables["table5"]
-    print("Table 5 (sine on z), RMS body jerk x, y, z  [ours | paper]")
+    print("Table 5 (sine on z), RMS body jerk x, y, z [m/s^3]  (ours | paper)")
     for case in t5.case.unique():
         rows = t5[t5.case == case]
         ours = ", ".join(f"{v:.2f}" for v in rows.rms_jerk)
         paper = ", ".join(f"{v:.2f}" for v in rows.paper_rms_jerk)
         print(f"  {case:<28} {ours:<28} | {paper}")
-    print(f"wrote {args.out / 'report.md'} and {args.out / 'report.html'} "
-          f"in {time.perf_counter() - t0:.1f} s")  # fmt: skip
+    log.info("wrote %s and %s in %.1f s", args.out / "report.md", args.out / "report.html",
+             time.perf_counter() - t0)  # fmt: skip
     return EXIT_OK
 
 
@@ -493,12 +587,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise ConfigError("--out", str(args.out), "the same folder as --resume, or nothing")
     out = args.resume or args.out or Path("results") / f"sweep-{spec.name}"
     check_output_folder(out, "--resume" if args.resume is not None else "--out")
+    log.debug("%s: %d samples x %d schemes (%s), seed %s, chunks of %d, into %s", spec.name,
+              spec.samples, len(spec.schemes), ", ".join(spec.schemes), spec.seed,
+              spec.chunk_size, out)  # fmt: skip
     with _writing("--out", out):
         df = run_sweep(spec, out, resume=args.resume is not None, workers=args.workers,
-                       scheduler=args.scheduler, progress=True)  # fmt: skip
+                       scheduler=args.scheduler, progress=not args.quiet)  # fmt: skip
     div = int((df.outcome == "diverged").sum())
     print(f"{spec.name}: {len(df)} runs ({spec.samples} samples x {len(spec.schemes)} schemes), "
-          f"{div} diverged; parts in {out / 'parts'}")  # fmt: skip
+          f"{div} diverged")  # fmt: skip
+    log.info("wrote %s and %s", out / "manifest.json", out / "parts")
     return EXIT_OK
 
 
@@ -507,8 +605,9 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
     from quadafc.sweeps.report import write_sweep_report
 
     with _writing("DIR", args.dir):
-        write_sweep_report(read_sweep(args.dir), args.dir)
-    print(f"wrote {args.dir / 'summary.csv'}, {args.dir / 'summary.md'}, {args.dir / 'figures'}")
+        write_sweep_report(read_sweep(args.dir), args.dir, formats=_formats(args))
+    log.info("wrote %s, %s and %s", args.dir / "summary.csv", args.dir / "summary.md",
+             args.dir / "figures")  # fmt: skip
     return EXIT_OK
 
 
@@ -519,7 +618,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return _dispatch(parser, args)
+        with _console(args):
+            return _dispatch(parser, args)
     except ConfigError as e:
         print(f"quadafc: error: {e}", file=sys.stderr)
         return EXIT_USAGE

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -12,7 +14,7 @@ if TYPE_CHECKING:
 
     from quadafc.sim.result import SimulationResult
 
-__all__ = ["response_figure"]
+__all__ = ["FIGURE_FORMATS", "RESPONSE_PANELS", "response_figure", "save_figure"]
 
 
 def _pyplot():
@@ -25,54 +27,192 @@ def _pyplot():
 
 
 def response_figure(result: SimulationResult, b: int = 0, title: str | None = None) -> Figure:
-    """x, y, z and psi of run ``b`` against their references, plus the applied disturbance."""
+    """Run ``b`` in nine panels.
+
+    Left, the translation: x, y, z [m] against their references, then the zoom on the
+    steady state, the error r - y [mm] of x, y, z over the second half of the run with the
+    window steady_state_error is taken over shaded. Right, the rotation and the actuation:
+    phi, theta, psi [deg] in one panel (psi is often a flat zero, so it gets no panel of its
+    own), U1 [N], U2 and U3 [N] with U4 [N m] on a second scale (eqs. 9, 17), the four rotor
+    speeds [rad/s]. Below, across both columns, the applied disturbance (no panel when there
+    is none: the title says so). A derivative kick
+    at the set-point step would flatten the input and rotor panels: their scale leaves out
+    the first 0.5 s and the panel states the peak it leaves out. Panels are found by their
+    y labels, :data:`RESPONSE_PANELS`.
+    """
     plt = _pyplot()
     s = result.series(b)
+    scn = result.scenarios[b]
     t = s["t"]
-    fig, axes = plt.subplots(5, 1, figsize=(8, 10), sharex=True, constrained_layout=True)
-    panels = [
-        (0, 0, "x [m]"),
-        (1, 1, "y [m]"),
-        (2, 2, "z [m]"),
-        (5, 3, "psi [deg]"),
-    ]
-    for ax, (si, ri, label) in zip(axes[:4], panels, strict=True):
-        scale = 180 / math.pi if si == 5 else 1.0
-        ax.plot(t, s["reference"][:, ri] * scale, "--", color="0.4", lw=1.2, label="reference")
-        ax.plot(t, s["state"][:, si] * scale, color="C0", lw=1.4, label="response")
-        ax.set_ylabel(label)
+    disturbed = bool(np.any(s["disturbance"] != 0))
+    fig = plt.figure(figsize=(12, 12 if disturbed else 10), layout="constrained")
+    ratios = [1, 1, 1, 1.15] + ([0.9] if disturbed else [])
+    gs = fig.add_gridspec(len(ratios), 2, height_ratios=ratios)
+    first = fig.add_subplot(gs[0, 0])
+    left = [first] + [fig.add_subplot(gs[i, 0], sharex=first) for i in (1, 2)]
+    right = [fig.add_subplot(gs[i, 1], sharex=first) for i in range(4)]
+    zoom = fig.add_subplot(gs[3, 0])
+    for ax, (i, name) in zip(left, enumerate("xyz"), strict=True):
+        ax.plot(t, s["reference"][:, i], "--", color="0.4", lw=1.2, label="reference")
+        ax.plot(t, s["state"][:, i], color="C0", lw=1.4, label="response")
+        ax.set_ylabel(f"{name} [m]")
+    left[0].legend(loc="lower right", fontsize=8)
+    _error_zoom(zoom, t, s, scn.metrics.steady_state_window)
+
+    deg = 180 / math.pi
+    att = right[0]
+    for i, (name, ls) in enumerate(zip(("phi", "theta", "psi"), ("-", "--", "-."), strict=True)):
+        att.plot(t, s["state"][:, 3 + i] * deg, ls=ls, lw=1.2, color=f"C{i}", label=name)
+    if np.any(s["reference"][:, 3] != 0):
+        att.plot(t, s["reference"][:, 3] * deg, ":", color="0.3", lw=1.2, label="psi reference")
+    att.legend(loc="upper right", fontsize=8, ncol=4)
+    att.set_ylabel("attitude [deg]")
+    u, w = s["u"], s["rotor_speed"]
+    right[1].plot(t, u[:, 0], color="C0", lw=1.2)
+    right[1].set_ylabel("U1 [N]")
+    _skip_kick(right[1], t, u[:, :1], "N")
+    right[2].plot(t, u[:, 1], color="C1", lw=1.2, label="U2")
+    right[2].plot(t, u[:, 2], color="C2", lw=1.2, ls="--", label="U3")
+    right[2].set_ylabel("U2, U3 [N]")
+    _skip_kick(right[2], t, u[:, 1:3], "N")
+    if np.any(u[:, 3] != 0):
+        twin = right[2].twinx()
+        twin.plot(t, u[:, 3], color="C3", lw=1.0, ls=":", label="U4")
+        twin.set_ylabel("U4 [N m]")
+        _skip_kick(twin, t, u[:, 3:], "N m", corner="lower right")
+        twin.legend(loc="upper left", fontsize=8)
+        right[2].legend(loc="upper center", fontsize=8, ncol=2)
+    else:
+        right[2].legend(loc="upper center", fontsize=8, ncol=3, title="U4 = 0 N m throughout",
+                        title_fontsize=8)  # fmt: skip
+    for i, ls in enumerate(("-", "--", "-.", ":")):
+        right[3].plot(t, w[:, i], lw=1.1, ls=ls, label=f"omega{i + 1}")
+    right[3].set_ylabel("rotor speed [rad/s]")
+    right[3].legend(loc="upper center", fontsize=8, ncol=4)
+    _skip_kick(right[3], t, w, "rad/s")
+    bottom = [zoom, right[3]]
+    if disturbed:
+        bottom[1] = fig.add_subplot(gs[4, :], sharex=first)
+        _disturbance_panel(bottom[1], t, s["disturbance"])
+    for ax in fig.axes:
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="lower right", fontsize=8)
+    for ax in [*left, *right[:3]]:  # the zoom has its own time axis: the rotor panel keeps it
+        ax.tick_params(labelbottom=False)
+    for ax in bottom:
+        ax.set_xlabel("time [s]")
+    div = result.divergences[b]
+    how = result.outcomes[b].value + ("" if div is None else f" at t = {div.time:.4g} s")
+    what = f"{scn.name} ({how}{'' if disturbed else ', no disturbance'})"
+    fig.suptitle(title or f"{scn.scheme.upper()} response: {what}")
+    return fig
+
+
+#: The y labels of :func:`response_figure`'s panels (U4 [N m] too, on a second scale, when
+#: U4 is not zero throughout).
+RESPONSE_PANELS = (
+    "x [m]", "y [m]", "z [m]", "error r - y [mm]", "attitude [deg]", "U1 [N]", "U2, U3 [N]",
+    "rotor speed [rad/s]", "disturbance [m/s², rad/s²]",
+)  # fmt: skip
+
+#: Seconds left out of the input and rotor panels' scale (the derivative kick of a step).
+KICK = 0.5
+
+
+def _skip_kick(ax, t: np.ndarray, ys: np.ndarray, unit: str, corner: str = "lower left") -> None:
+    """Scale ``ax`` to ``ys`` after the first :data:`KICK` s when the kick would squash the
+    rest (its range more than 3 times the later one), and state the peak left out."""
+    late = t >= KICK
+    if t.size < 2 or t[-1] < 4 * KICK or not late.any():
+        return
+    lo, hi = float(ys[late].min()), float(ys[late].max())
+    full_lo, full_hi = float(ys.min()), float(ys.max())
+    span = max(hi - lo, 1e-9 * max(abs(hi), 1.0))
+    if full_hi - full_lo <= 3 * span:
+        return
+    pad = 0.15 * span
+    ax.set_ylim(lo - pad, hi + pad)
+    k = np.unravel_index(np.argmax(np.abs(ys)), ys.shape)[0]
+    peak = ys[k][np.argmax(np.abs(ys[k]))]
+    x = 0.01 if "left" in corner else 0.99
+    y = 0.04 if "lower" in corner else 0.96
+    ax.text(x, y, f"first {KICK:g} s off scale: peak {peak:.3g} {unit} at t = {t[k]:.3g} s",
+            transform=ax.transAxes, fontsize=7.5, ha="left" if x < 0.5 else "right",
+            va="bottom" if y < 0.5 else "top", color="0.25",
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8})  # fmt: skip
+
+
+def _error_zoom(ax, t: np.ndarray, s: dict, window: float) -> None:
+    """x, y, z tracking error over the second half of the run, in mm, the last ``window``
+    fraction of the samples (where steady_state_error is taken) shaded."""
+    half = t >= t[-1] / 2
+    e = (s["reference"][:, :3] - s["state"][:, :3]) * 1000
+    for i, (name, ls) in enumerate(zip("xyz", ("-", "--", "-."), strict=True)):
+        ax.plot(t[half], e[half, i], ls=ls, lw=1.1, color=f"C{i}", label=name)
+    n_tail = max(1, round(window * t.size))
+    ax.axvspan(t[-n_tail], t[-1], color="0.88", zorder=0,
+               label=f"steady-state-error window (last {window:.0%})")  # fmt: skip
+    ax.axhline(0, color="0.4", lw=0.8)
+    ax.set_ylabel("error r - y [mm]")
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), fontsize=8, ncol=4,
+              title=f"zoom on the steady state: tracking error from t = {t[-1] / 2:g} s",
+              title_fontsize=9, frameon=False)  # fmt: skip
+
+
+def _disturbance_panel(ax, t: np.ndarray, dist: np.ndarray) -> None:
     names = ("d1 (x)", "d2 (y)", "d3 (z)", "M_dp (phi)", "M_dq (theta)", "M_dr (psi)")
-    dist = s["disturbance"]
     styles = ("-", "--", ":", "-.", (0, (5, 1)), (0, (1, 3)))
     shown = 0
     for i in range(6):
         if np.any(dist[:, i] != 0):  # identical channels overlap: tell them apart by dash
-            axes[4].plot(t, dist[:, i], lw=1.2, ls=styles[shown], label=names[i])
+            ax.plot(t, dist[:, i], lw=1.2, ls=styles[shown], label=names[i])
             shown += 1
-    if shown:
-        axes[4].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=3)
-    else:
-        axes[4].text(0.5, 0.5, "no disturbance", ha="center", va="center",
-                     transform=axes[4].transAxes)  # fmt: skip
-    axes[4].set_ylabel("disturbance\n[m/s², rad/s²]")
-    axes[4].set_xlabel("time [s]")
-    axes[4].grid(alpha=0.3)
-    scn = result.scenarios[b]
-    fig.suptitle(title or f"{scn.scheme.upper()} response: {scn.name} ({result.outcomes[b].value})")
-    return fig
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), fontsize=8, ncol=6)
+    ax.set_ylabel("disturbance [m/s², rad/s²]")
 
 
-def save_figure(fig: Figure, path) -> None:
-    """Save atomically and close the figure."""
+def save_figure(fig: Figure, path, formats: Sequence[str] | None = None) -> list[Path]:
+    """Save ``fig`` atomically and close it; return the files written.
+
+    With ``formats`` (e.g. ``("png", "svg", "pdf")``) one file per format is written:
+    ``path`` with that format's suffix appended (or replacing a figure suffix it has, so
+    ``response`` and ``response.png`` both give ``response.svg``); without, the format is
+    ``path``'s suffix. SVG and PDF carry no
+    creation date, so the same run gives the same bytes.
+    """
     from quadafc.io import atomic_write
 
     plt = _pyplot()
+    path = Path(path)
+    fmts = list(formats) if formats else [path.suffix.lstrip(".") or "png"]
+    bad = [f for f in fmts if f not in FIGURE_FORMATS]
+    if bad:
+        plt.close(fig)
+        raise ValueError(f"figure formats {bad}; allowed: {', '.join(FIGURE_FORMATS)}")
+    # "box_z.rms_error" is a stem, not a name with a suffix: only a figure format is replaced
+    stem = path.with_suffix("") if path.suffix.lstrip(".") in FIGURE_FORMATS else path
+    written = []
     try:
-        atomic_write(path, lambda p: fig.savefig(p, dpi=110, format=p.suffix.lstrip(".") or "png"))
+        for fmt in fmts:
+            target = stem.parent / f"{stem.name}.{fmt}" if formats else path
+            meta = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt)
+            atomic_write(target, lambda p, fmt=fmt, meta=meta: _savefig(fig, p, fmt, meta))
+            written.append(target)
     finally:
         plt.close(fig)
+    return written
+
+
+def _savefig(fig: Figure, path: Path, fmt: str, meta: dict | None) -> None:
+    import matplotlib
+
+    # SVG element ids are hashed with a random salt unless one is set: fix it, so the same
+    # figure gives the same file.
+    with matplotlib.rc_context({"svg.hashsalt": "quadafc"}):
+        fig.savefig(path, dpi=110, format=fmt, metadata=meta)
+
+
+#: The formats :func:`save_figure` writes.
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 #: One colour per scheme, kept across every figure.

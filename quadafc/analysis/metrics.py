@@ -19,12 +19,30 @@ import numpy as np
 from quadafc.analysis.jerk import JERK_METHODS, jerk, rms
 from quadafc.errors import ConfigError, require_choice, require_number
 
-__all__ = ["METRIC_NAMES", "MetricsConfig", "axis_metrics", "step_info"]
+__all__ = ["METRIC_NAMES", "METRIC_UNITS", "MetricsConfig", "axis_metrics", "metric_unit",
+           "step_info"]  # fmt: skip
 
 METRIC_NAMES = (
     "settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
     "rms_error", "iae", "ise", "rms_jerk",
 )  # fmt: skip
+
+#: Unit of each metric of a position axis (x, y, z); psi's read rad in place of m. ASCII,
+#: for terminals and CSV headers alike.
+METRIC_UNITS = {
+    "settling_time": "s", "peak_time": "s", "overshoot": "%", "rise_time": "s",
+    "steady_state_error": "m", "rms_error": "m", "iae": "m s", "ise": "m^2 s",
+    "rms_jerk": "m/s^3",
+}  # fmt: skip
+
+
+def metric_unit(name: str, axis: str = "x") -> str:
+    """Unit of metric ``name`` on ``axis``; ``name`` may be a sweep column ``"z.rms_jerk"``
+    (its axis then wins). Empty for a name outside :data:`METRIC_UNITS`."""
+    if "." in name:
+        axis, name = name.split(".", 1)
+    unit = METRIC_UNITS.get(name, "")
+    return unit.replace("m", "rad", 1) if axis in ("phi", "theta", "psi") else unit
 
 
 @dataclass(frozen=True)

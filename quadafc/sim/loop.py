@@ -9,8 +9,8 @@ one segment, and what a Gymnasium environment or trial-to-trial learning steps t
 
 from __future__ import annotations
 
+import logging
 import math
-import sys
 import threading
 from pathlib import Path
 from typing import Any
@@ -76,7 +76,8 @@ def _announce(mod: Any, name: str) -> None:
             return
         _ANNOUNCED.add(key)
     if not is_compiled(mod, "run_batch"):
-        print(f"quadafc: compiling kernels for {name} (first run only)", file=sys.stderr)
+        # A note, not a warning: the quadafc logger at INFO (the CLI's default) shows it.
+        logging.getLogger(__name__).info("compiling kernels for %s (first run only)", name)
 
 
 def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import math
 import os
 import re
@@ -37,6 +38,8 @@ from quadafc.errors import ConfigError
 from quadafc.io import atomic_write
 from quadafc.sim.engine import simulate, simulate_metrics
 from quadafc.sweeps.spec import SweepSpec
+
+_log = logging.getLogger(__name__)
 
 try:
     import fcntl
@@ -374,7 +377,8 @@ def _owned(out: Path):
 
 
 class _Progress:
-    """tqdm on a terminal, plain lines otherwise."""
+    """tqdm on a terminal, otherwise plain lines through the ``quadafc`` logger at INFO
+    (the CLI shows them unless ``--quiet``)."""
 
     def __init__(self, total: int, done: int, enabled: bool) -> None:
         self.total, self.done, self.t0, self.enabled = total, done, time.perf_counter(), enabled
@@ -393,11 +397,7 @@ class _Progress:
             dt = time.perf_counter() - self.t0
             rate = (self.done - self.start_done) / dt if dt > 0 else 0.0
             eta = (self.total - self.done) / rate if rate > 0 else float("inf")
-            print(
-                f"{self.done}/{self.total} samples, {rate:.1f} samples/s, ETA {eta:.0f} s",
-                file=sys.stderr,
-                flush=True,
-            )
+            _log.info("%d/%d samples, %.1f samples/s, ETA %.0f s", self.done, self.total, rate, eta)
 
     def close(self) -> None:
         if self.bar is not None:
@@ -476,7 +476,8 @@ def run_sweep(
 
     Before anything is written: the flags are checked, every sample's scenarios are built
     (:meth:`SweepSpec.check`), and ``out`` is taken exclusively (a second sweep on it fails
-    with a :class:`ConfigError` naming the folder)."""
+    with a :class:`ConfigError` naming the folder). ``progress``: a tqdm bar on a terminal,
+    else a line per chunk through the ``quadafc`` logger at INFO."""
     _check_flags(spec, workers, scheduler)
     spec.check()
     dask = workers is not None or scheduler is not None
