@@ -10,6 +10,7 @@ one segment, and what a Gymnasium environment or trial-to-trial learning steps t
 from __future__ import annotations
 
 import functools
+import logging
 import math
 import sys
 import threading
@@ -82,7 +83,15 @@ def _announce(mod: Any, name: str) -> None:
             return
         _ANNOUNCED.add(key)
     if not is_compiled(mod, "run_batch"):
-        print(f"quadafc: compiling kernels for {name} (first run only)", file=sys.stderr)
+        # A note, not a warning: through the quadafc logger where logging is set up (the
+        # CLI: shown by default, silenced by --quiet), else straight to stderr, so a long
+        # first compile never looks like a hang.
+        log = logging.getLogger(__name__)
+        msg = f"compiling kernels for {name} (first run only)"
+        if log.hasHandlers():
+            log.info(msg)
+        else:
+            print(f"quadafc: {msg}", file=sys.stderr)
 
 
 def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:
