@@ -26,12 +26,13 @@ import math
 import numba
 import numpy as np
 
-from quadafc._layout import B_POS, B_RATE, B_TILT, N_STATE, PHI, THETA
+from quadafc._layout import N_STATE
 from quadafc.analysis.online import accumulate
 from quadafc.records import M_STATE, M_TS, N_MEAS, N_REF
 from quadafc.model.dynamics import _derivative, _relative_rotor_speed
 from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.references import _reference_at, _reference_full
+from quadafc.sim.kernels import _diverged, _rk4_step
 
 # <stages>
 from quadafc.control._cascade_step import step as ctl_step
@@ -56,42 +57,6 @@ CA_BAD = 30  # state at divergence (12)
 N_CARRY = 42
 # Per-lane scratch (nothing persists): k1..k4, tmp, meas, ref, the command.
 _SCRATCH = 5 * N_STATE + N_STATE + N_MEAS + N_REF + 4
-
-
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _diverged(s, bounds):
-    for i in range(N_STATE):
-        if not math.isfinite(s[i]):
-            return True
-    if abs(s[PHI]) > bounds[B_TILT] or abs(s[THETA]) > bounds[B_TILT]:
-        return True
-    for i in range(3):
-        if abs(s[i]) > bounds[B_POS] or abs(s[9 + i]) > bounds[B_RATE]:
-            return True
-    return False
-
-
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _rk4_step(s, u, wr, vp, dist, nd, t, t_next, dt, d, k1, k2, k3, k4, tmp):
-    """One classical RK4 step of the plant with U held; ``k1`` must hold f(t, s) on entry.
-    On return ``d`` holds the disturbance at ``t_next`` (the next step's d(t))."""
-    h2 = 0.5 * dt
-    for i in range(N_STATE):
-        tmp[i] = s[i] + h2 * k1[i]
-    _disturbance_at(dist, nd, t + h2, d)
-    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k2)
-    for i in range(N_STATE):
-        tmp[i] = s[i] + h2 * k2[i]
-    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k3)
-    for i in range(N_STATE):
-        tmp[i] = s[i] + dt * k3[i]
-    _disturbance_at(dist, nd, t_next, d)
-    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, d, k4)
-    h6 = dt / 6.0
-    for i in range(N_STATE):
-        s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
@@ -189,16 +154,18 @@ def _run_lane(
 
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, parallel=True)  # fmt: skip
+            fastmath={"nsz", "arcp", "contract", "reassoc"})  # fmt: skip
 def run_batch(
-    P, X, SP, SS, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
-    k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid,
+    lo, hi, P, X, SP, SS, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub,
+    save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid,
     do_metrics, ycfg, gcfg, o_met,
 ):  # fmt: skip
-    """Advance every lane from step ``k0`` to ``k1`` (exclusive); outputs are preallocated
-    for the samples this call records."""
-    for b in numba.prange(P.shape[0]):
-        buf = np.empty(_SCRATCH)
+    """Advance lanes ``lo``..``hi - 1`` from step ``k0`` to ``k1`` (exclusive); outputs are
+    preallocated for the samples this call records. It releases the GIL: the caller runs
+    chunks of lanes on threads (quadafc.sim.loop), which costs none of the compile time of
+    Numba's ``parallel=True`` (measured: 2.4 s of 6 s per loop)."""
+    buf = np.empty(_SCRATCH)
+    for b in range(lo, hi):
         _run_lane(
             b, P, X, SP, SS, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub,
             save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx,

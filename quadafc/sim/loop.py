@@ -10,10 +10,13 @@ one segment, and what a Gymnasium environment or trial-to-trial learning steps t
 from __future__ import annotations
 
 import functools
+import itertools
 import logging
 import math
+import os
 import sys
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -92,6 +95,42 @@ def _announce(mod: Any, name: str) -> None:
             log.info(msg)
         else:
             print(f"quadafc: {msg}", file=sys.stderr)
+
+
+def threads() -> int:
+    """Threads a batch is spread over: ``$QUADAFC_NUM_THREADS``, else ``$NUMBA_NUM_THREADS``,
+    else the cores this process may use."""
+    for var in ("QUADAFC_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        v = os.environ.get(var)
+        if v and v.isdigit() and int(v) >= 1:
+            return int(v)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def _run_threaded(run: Any, batch: int, args: tuple) -> None:
+    """Run ``run(lo, hi, *args)`` over chunks of lanes on a thread pool (the kernel
+    releases the GIL). Lanes are independent, so the split changes no result; four chunks
+    per thread even out lanes that stop early."""
+    global _POOL
+    n = threads()
+    if n == 1 or batch < 2:
+        run(0, batch, *args)
+        return
+    with _LOCK:
+        if _POOL is None or _POOL._max_workers != n:
+            _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix="quadafc")
+        pool = _POOL
+    chunks = min(batch, 4 * n)
+    edges = [batch * i // chunks for i in range(chunks + 1)]
+    futures = [pool.submit(run, lo, hi, *args) for lo, hi in itertools.pairwise(edges) if hi > lo]
+    for f in futures:
+        f.result()
 
 
 def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:
@@ -242,13 +281,14 @@ class Simulation:
         }
         n_valid = np.zeros(b, dtype=np.int64)
         _announce(self.module, self.name)
-        self.module.run_batch(
+        args = (
             self.P, self.X, self.SP, self.SS, self.AP, self.AS, p.vp, p.dist, p.nd, p.segs,
             p.nseg, p.bounds, p.dt, p.n_steps, p.n_sub, save_every, k0, k1, self.carry,
             out["state"], out["reference"], out["u"], out["rotor_speed"], out["accel"],
             out["disturbance"], out["probes"], self.probe_idx, n_valid, self.do_metrics,
             self.ycfg, self.gcfg, self.acc,
         )  # fmt: skip
+        _run_threaded(self.module.run_batch, b, args)
         self.k = k1
         if nrec == 0:
             out = {k: v[:, :0] for k, v in out.items()}
