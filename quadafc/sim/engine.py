@@ -21,7 +21,7 @@ from quadafc.model.dynamics import _derivative_batch, rotor_speeds
 from quadafc.scenario import Scenario
 from quadafc.signals.references import evaluate as reference_at
 from quadafc.sim import kernels
-from quadafc.sim.loop import Plant, Simulation, loop_module
+from quadafc.sim.loop import Plant, Simulation, loop_module, precompile
 from quadafc.sim.result import Divergence, Outcome, SimulationResult
 
 __all__ = ["controller_for", "simulate", "simulate_metrics"]
@@ -181,6 +181,8 @@ def _run_compiled(
     bad = np.zeros((b, N_STATE))
     clipped = np.zeros(b, dtype=np.int64)
     names: list[tuple[str, ...]] = [()] * b
+    if len(groups) > 1:
+        precompile([(ctrl, scenarios[idx[0]]) for ctrl, idx in groups])
     for ctrl, idx in groups:
         sim = Simulation([scenarios[i] for i in idx], ctrl, plant=plant.take(idx))
         out = sim.advance(None, save_every)
@@ -238,7 +240,10 @@ def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> l
             raise ConfigError("controller", controller_name(c), "a compiled controller")
     plant = Plant(scenarios)
     out: list[dict | None] = [None] * len(scenarios)
-    for ctrl, idx in _groups(ctrls):
+    groups = _groups(ctrls)
+    if len(groups) > 1:
+        precompile([(ctrl, scenarios[idx[0]]) for ctrl, idx in groups])
+    for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
         sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx))
         sim.ycfg[...], sim.gcfg[...] = _metric_config(sub, plant.n_steps, plant.dt)

@@ -14,6 +14,7 @@ import itertools
 import logging
 import math
 import os
+import pickle
 import sys
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -131,6 +132,63 @@ def _run_threaded(run: Any, batch: int, args: tuple) -> None:
     futures = [pool.submit(run, lo, hi, *args) for lo, hi in itertools.pairwise(edges) if hi > lo]
     for f in futures:
         f.result()
+
+
+def _compile_main() -> None:
+    """Entry of a compile worker (``python -c``): compile, and so cache on disk, the loops
+    of the pickled ``[(controller, scenario), ...]`` on stdin."""
+    for ctrl, scenario in pickle.loads(sys.stdin.buffer.read()):
+        Simulation([scenario.replace(duration=scenario.dt)], ctrl).advance(1, save_every=0)
+
+
+def precompile(pairs: list[tuple[Any, Any]]) -> None:
+    """Compile, in parallel worker processes, the loops of ``(controller, scenario)``
+    pairs that are not on disk yet, so a batch of several schemes pays about one compile
+    per core instead of one per scheme. The workers are fresh interpreters (``python -c``,
+    so a user's script is never re-run). Skipped, and the loops then compile in this
+    process one after the other, for fewer than two missing loops, one thread, or
+    controllers that cannot be pickled or imported by name."""
+    import subprocess
+
+    n = threads()
+    if n < 2 or os.environ.get("QUADAFC_COMPILE_WORKER"):
+        return
+    todo = []
+    for ctrl, scn in pairs:
+        mod = loop_module(ctrl)
+        if getattr(mod, "__file__", None) and not is_compiled(mod, "run_batch"):
+            try:
+                pickle.dumps((ctrl, scn))
+            except Exception:  # an unpicklable controller compiles here instead
+                continue
+            todo.append((ctrl, scn))
+    if len(todo) < 2:
+        return
+    k = min(n, len(todo))
+    names = ", ".join(controller_name(c) for c, _ in todo)
+    msg = f"compiling kernels for {names} in {k} processes (first run only)"
+    log = logging.getLogger(__name__)
+    if log.hasHandlers():
+        log.info(msg)
+    else:
+        print(f"quadafc: {msg}", file=sys.stderr)
+    with _LOCK:
+        _ANNOUNCED.update(loop_module(c).__name__ for c, _ in pairs)
+    env = {**os.environ, "QUADAFC_COMPILE_WORKER": "1", "QUADAFC_NUM_THREADS": "1",
+           "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}  # fmt: skip
+    code = "from quadafc.sim.loop import _compile_main; _compile_main()"
+    procs = []
+    for i in range(k):
+        share = todo[i::k]
+        proc = subprocess.Popen(
+            [sys.executable, "-c", code],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
+        )  # fmt: skip
+        procs.append((proc, pickle.dumps(share)))
+    for proc, payload in procs:
+        _, err = proc.communicate(payload)
+        if proc.returncode != 0:  # the loops compile in this process instead: slower, not wrong
+            log.debug("compile worker failed: %s", err.decode(errors="replace")[-500:])
 
 
 def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:
