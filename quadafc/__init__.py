@@ -34,7 +34,15 @@ from quadafc.control import (
 from quadafc.errors import ConfigError, SimulationDiverged
 from quadafc.model import VehicleParams
 from quadafc.scenario import DivergenceCriteria, Scenario, paper_disturbance
-from quadafc.signals import MinimumJerk, Pulse, Sine, Step, StepReference, Waypoints
+from quadafc.signals import (
+    MinimumJerk,
+    PrefilteredStep,
+    Pulse,
+    Sine,
+    Step,
+    StepReference,
+    Waypoints,
+)
 from quadafc.sim import COLUMNS, Outcome, Simulation, SimulationResult, simulate
 
 try:
@@ -72,6 +80,7 @@ __all__ = [
     "Observation",
     "Outcome",
     "PIDGains",
+    "PrefilteredStep",
     "Pulse",
     "Scenario",
     "SchemeController",

@@ -31,11 +31,14 @@ D_KIND, D_CHANNEL, D_AMP, D_OMEGA, D_PHASE, D_BIAS, D_PERIOD, D_WIDTH, D_DELAY =
 N_DIST_FIELDS = 9
 KIND_SINE, KIND_PULSE, KIND_STEP, KIND_CONST = 0, 1, 2, 3
 
-# Reference segment record: start time, duration, p0 (x, y, z, psi), p1 (x, y, z, psi).
+# Reference segment record: start time, duration, p0 (x, y, z, psi), p1 (x, y, z, psi),
+# then the time constant of a first-order approach to p1 (0: none, the segment is a quintic
+# or a jump as its duration says).
 R_T0, R_DUR = 0, 1
 R_P0 = 2
 R_P1 = 6
-N_REF_FIELDS = 10
+R_TAU = 10
+N_REF_FIELDS = 11
 
 # Loops of the cascade and channels of AFC, in this order everywhere.
 LOOPS = ("x", "y", "z", "phi", "theta", "psi")

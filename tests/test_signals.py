@@ -86,3 +86,43 @@ def test_step_and_waypoint_references():
 def test_waypoints_must_increase():
     with pytest.raises(ConfigError, match="strictly increasing"):
         Waypoints(((2.0, 0, 0, 0, 0), (1.0, 0, 0, 0, 0)))
+
+
+def test_prefiltered_step_is_the_closed_form_with_exact_derivatives():
+    from quadafc import PrefilteredStep
+    from quadafc.signals.references import evaluate_with_derivatives
+
+    tau, t0 = 0.4, 0.5
+    p0, p1 = np.array([0.2, -0.1, 0.0, 0.05]), np.array([1.0, 2.0, -1.0, 0.3])
+    r = PrefilteredStep(*p1, time=t0, tau=tau)
+    t = np.linspace(0.0, 4.0, 4001)
+    full = evaluate_with_derivatives(r, t, p0)
+    decay = np.exp(-np.clip(t - t0, 0.0, None) / tau)[:, None]
+    expect = p1 + (p0 - p1) * decay
+    np.testing.assert_allclose(full[:, :4], expect, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(full[:, :4], ref(r, t, p0))  # the two kernels agree
+    assert np.all(full[t < t0, 4:] == 0)  # at rest before the step
+    # Each derivative against central differences of the kernel's own lower derivative,
+    # away from the kink at t0.
+    h = 1e-4
+    tt = np.linspace(t0 + 0.01, 4.0, 50)
+    got = evaluate_with_derivatives(r, tt, p0)
+    up, down = (evaluate_with_derivatives(r, tt + s, p0) for s in (h, -h))
+    np.testing.assert_allclose(got[:, 4:8], (up[:, :4] - down[:, :4]) / (2 * h), rtol=1e-7)
+    np.testing.assert_allclose(got[:, 8:], (up[:, 4:8] - down[:, 4:8]) / (2 * h), rtol=1e-7)
+    # Velocity jumps to (p1 - p0) / tau at the step, as a first-order filter's output does.
+    np.testing.assert_allclose(evaluate_with_derivatives(r, [t0], p0)[0, 4:8], (p1 - p0) / tau)
+
+
+def test_prefiltered_step_loads_from_toml_and_refuses_a_bad_tau(tmp_path):
+    from quadafc import PrefilteredStep, Scenario
+
+    p = tmp_path / "s.toml"
+    p.write_text('[reference]\nkind = "prefiltered_step"\nz = 2.0\ntau = 0.45\n')
+    assert Scenario.from_toml(p).reference == PrefilteredStep(z=2.0, tau=0.45)
+    assert PrefilteredStep().tau == 0.4  # the default
+    for bad in ("0.0", "-0.4", "'slow'"):
+        p.write_text(f'[reference]\nkind = "prefiltered_step"\ntau = {bad}\n')
+        with pytest.raises(ConfigError) as e:
+            Scenario.from_toml(p)
+        assert e.value.field == "reference.tau", str(e.value)

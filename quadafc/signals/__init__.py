@@ -1,6 +1,6 @@
 """Disturbance sources and reference signals."""
 
 from quadafc.signals.disturbances import Pulse, Sine, Step
-from quadafc.signals.references import MinimumJerk, StepReference, Waypoints
+from quadafc.signals.references import MinimumJerk, PrefilteredStep, StepReference, Waypoints
 
-__all__ = ["MinimumJerk", "Pulse", "Sine", "Step", "StepReference", "Waypoints"]
+__all__ = ["MinimumJerk", "PrefilteredStep", "Pulse", "Sine", "Step", "StepReference", "Waypoints"]

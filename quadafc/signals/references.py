@@ -1,8 +1,9 @@
 """Reference signals for x, y, z [m] and psi [rad].
 
-Every reference packs into a list of segments ``(t0, duration, p0, p1)``: from ``t0`` the
-reference moves from ``p0`` to ``p1`` along a minimum-jerk quintic over ``duration``
-(duration 0 means a jump). Before the first segment the reference is its ``p0``.
+Every reference packs into a list of segments ``(t0, duration, p0, p1, tau)``: from ``t0``
+the reference moves from ``p0`` to ``p1`` along a minimum-jerk quintic over ``duration``
+(duration 0 means a jump), or, when ``tau`` > 0, along the first-order approach
+p1 + (p0 - p1) exp(-(t - t0) / tau). Before the first segment the reference is its ``p0``.
 """
 
 from __future__ import annotations
@@ -15,11 +16,12 @@ from typing import Any, ClassVar
 import numpy as np
 
 from quadafc._jit import kernel
-from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0
+from quadafc._layout import N_REF_FIELDS, R_DUR, R_P0, R_P1, R_T0, R_TAU
 from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
 
 __all__ = [
     "MinimumJerk",
+    "PrefilteredStep",
     "Reference",
     "StepReference",
     "Waypoints",
@@ -55,6 +57,50 @@ class StepReference:
         target = [self.x, self.y, self.z, self.psi]
         rows = [_seg(0.0, 0.0, start, start)] if self.time > 0 else []
         rows.append(_seg(self.time, 0.0, target, target))
+        return np.array(rows)
+
+
+@dataclass(frozen=True)
+class PrefilteredStep:
+    """Set-point step at ``time`` [s] through a first-order prefilter 1 / (tau s + 1).
+
+    From the initial pose p0 to p1 = (x, y, z [m], psi [rad]):
+    r(t) = p1 + (p0 - p1) exp(-(t - time) / tau) for t >= time, p0 before; its velocity
+    (p1 - p0) exp(-(t - time) / tau) / tau and acceleration -(p1 - p0) exp(...) / tau^2
+    are exact. The paper does not describe its reference; a step shaped this way is the
+    closest explanation found for its jerk figures (docs/paper-notes.md, "Body jerk").
+
+    Parameters
+    ----------
+    x, y, z : float
+        Target position, m.
+    psi : float
+        Target yaw, rad.
+    time : float
+        Step time, s (>= 0).
+    tau : float
+        Prefilter time constant, s (> 0; 0.4 s by default).
+    """
+
+    x: float = 1.0
+    y: float = 1.0
+    z: float = 1.0
+    psi: float = 0.0
+    time: float = 0.0
+    tau: float = 0.4
+    kind: ClassVar[str] = "prefiltered_step"
+
+    def __post_init__(self) -> None:
+        for a in (*_AXES, "time", "tau"):
+            v = require_number(
+                f"reference.{a}", getattr(self, a), nonneg=a == "time", positive=a == "tau"
+            )
+            object.__setattr__(self, a, v)
+
+    def segments(self, start: Sequence[float]) -> np.ndarray:
+        target = [self.x, self.y, self.z, self.psi]
+        rows = [_seg(0.0, 0.0, start, start)] if self.time > 0 else []
+        rows.append(_seg(self.time, 0.0, start, target, self.tau))
         return np.array(rows)
 
 
@@ -134,13 +180,20 @@ class Waypoints:
         return np.array(rows)
 
 
-Reference = StepReference | MinimumJerk | Waypoints
-_KINDS: dict[str, type] = {"step": StepReference, "min_jerk": MinimumJerk, "waypoints": Waypoints}
+Reference = StepReference | PrefilteredStep | MinimumJerk | Waypoints
+_KINDS: dict[str, type] = {
+    "step": StepReference,
+    "prefiltered_step": PrefilteredStep,
+    "min_jerk": MinimumJerk,
+    "waypoints": Waypoints,
+}
 
 
-def _seg(t0: float, dur: float, p0: Sequence[float], p1: Sequence[float]) -> list[float]:
+def _seg(
+    t0: float, dur: float, p0: Sequence[float], p1: Sequence[float], tau: float = 0.0
+) -> list[float]:
     r = [0.0] * N_REF_FIELDS
-    r[R_T0], r[R_DUR] = t0, dur
+    r[R_T0], r[R_DUR], r[R_TAU] = t0, dur, tau
     r[R_P0 : R_P0 + 4] = list(p0)
     r[R_P1 : R_P1 + 4] = list(p1)
     return r
@@ -165,6 +218,13 @@ def _reference_at(segs, n, t, out):
         for a in range(4):
             out[a] = segs[0, R_P0 + a]
         return
+    tf = segs[j, R_TAU]
+    if tf > 0.0:  # first-order approach; a separate path, so the others stay bit-identical
+        decay = np.exp(-max(t - segs[j, R_T0], 0.0) / tf)
+        for a in range(4):
+            p1 = segs[j, R_P1 + a]
+            out[a] = p1 + (segs[j, R_P0 + a] - p1) * decay
+        return
     dur = segs[j, R_DUR]
     tau = 1.0
     if dur > 0.0:
@@ -188,6 +248,17 @@ def _reference_full(segs, n, t, out):
         if segs[i, R_T0] <= t + 1e-12:
             j = i
     if j < 0:
+        return
+    tf = segs[j, R_TAU]
+    if tf > 0.0:
+        dt = t - segs[j, R_T0]
+        if dt < 0.0:  # within the 1e-12 s tolerance before the step: still at rest
+            return
+        decay = np.exp(-dt / tf)
+        for a in range(4):
+            delta = segs[j, R_P1 + a] - segs[j, R_P0 + a]
+            out[4 + a] = delta * decay / tf
+            out[8 + a] = -delta * decay / (tf * tf)
         return
     dur = segs[j, R_DUR]
     if dur <= 0.0:
