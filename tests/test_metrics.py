@@ -117,3 +117,32 @@ def test_savgol_jerk_and_filter_smooth_noise():
     e_raw = rms(raw[inner] - exact[inner])
     assert rms(sg[inner] - exact[inner]) < e_raw / 5
     assert rms(lp[inner] - exact[inner]) < e_raw / 5
+
+
+def test_jerk_sample_time_differentiates_the_logged_acceleration():
+    from quadafc.analysis.jerk import logged
+    from quadafc.analysis.metrics import MetricsConfig
+    from quadafc.errors import ConfigError
+
+    h, st = 1e-3, 0.02
+    t = np.arange(0, 1 + h / 2, h)
+    rng = np.random.default_rng(1)
+    a = rng.standard_normal((t.size, 2))
+    j = jerk(a, h, "backward", sample_time=st)
+    assert j.shape == a.shape
+    coarse = np.diff(a[::20], axis=0) / st  # what a 20 ms log differentiated gives
+    np.testing.assert_array_equal(logged(j, h, st)[1:], coarse)
+    np.testing.assert_array_equal(j[:20], 0)  # the first logged sample holds 0 ...
+    np.testing.assert_array_equal(j[20:40], np.tile(coarse[0], (20, 1)))  # ... then each holds
+    np.testing.assert_array_equal(jerk(a, h, sample_time=h), jerk(a, h))  # one step: unchanged
+    # axis_metrics takes the RMS over the logged samples only.
+    y = np.zeros_like(t)
+    m = axis_metrics(t, y, y, a[:, 0], 0.0, MetricsConfig(jerk_sample_time=st))
+    assert m["rms_jerk"] == pytest.approx(rms(np.r_[0.0, coarse[:, 0]]), rel=1e-14)
+    for bad in (0.0015, 5e-4):  # not a whole number of samples
+        with pytest.raises(ConfigError) as e:
+            jerk(a, h, sample_time=bad)
+        assert e.value.field == "metrics.jerk_sample_time"
+    with pytest.raises(ConfigError) as e:
+        MetricsConfig(jerk_sample_time=-0.02)
+    assert e.value.field == "metrics.jerk_sample_time"

@@ -47,3 +47,10 @@ def test_online_metrics_equal_offline():
 def test_unsupported_settings_are_refused():
     with pytest.raises(ConfigError, match="jerk_method"):
         simulate_metrics([Scenario(metrics=MetricsConfig(jerk_method="central"))])
+
+
+def test_jerk_sample_time_needs_the_recorded_series():
+    from quadafc.analysis.online import supports
+
+    assert supports(Scenario())
+    assert not supports(Scenario(metrics=MetricsConfig(jerk_sample_time=0.02)))

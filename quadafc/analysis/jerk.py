@@ -9,7 +9,12 @@ The paper does not say how it differentiated. Methods here:
   ``savgol_window`` samples) -- a smoothing differentiator.
 
 An optional first-order low-pass at ``filter_hz`` (zero-phase, ``scipy.signal.filtfilt``)
-applies after differentiation. docs/paper-notes.md shows how each choice moves RMS jerk.
+applies after differentiation. With ``sample_time`` the acceleration is first taken every
+``sample_time`` seconds only (an integer multiple of the sample spacing) and differentiated
+at that spacing, as if logged by a Simulink To Workspace block with that sample time -- a
+hypothesis about how the paper's figures were made, not something it states. The jerk is
+held between the logged samples so it keeps the input's shape; its RMS is taken over the
+logged samples (:func:`logged`). docs/paper-notes.md shows how each choice moves RMS jerk.
 """
 
 from __future__ import annotations
@@ -18,7 +23,7 @@ import numpy as np
 
 from quadafc.errors import ConfigError, require_choice
 
-__all__ = ["JERK_METHODS", "jerk", "rms"]
+__all__ = ["JERK_METHODS", "jerk", "logged", "rms"]
 
 JERK_METHODS = ("backward", "central", "savgol")
 
@@ -29,6 +34,7 @@ def jerk(
     method: str = "backward",
     filter_hz: float | None = None,
     savgol_window: int = 21,
+    sample_time: float | None = None,
 ) -> np.ndarray:
     """Jerk from sampled acceleration along axis 0.
 
@@ -43,15 +49,24 @@ def jerk(
         Cut-off of an optional zero-phase first-order low-pass, Hz.
     savgol_window : int
         Odd window length, samples, for ``"savgol"``.
+    sample_time : float or None
+        Differentiate the acceleration taken every ``sample_time`` seconds (a multiple of
+        ``h``) instead of every sample; None (default) uses every sample.
 
     Returns
     -------
-    array, same shape as ``accel`` [m/s^3 or rad/s^3].
+    array, same shape as ``accel`` [m/s^3 or rad/s^3]. With ``sample_time``, logged sample
+    i (row ``i * m``, m = sample_time / h) holds until the next one.
     """
     require_choice("metrics.jerk_method", method, JERK_METHODS)
+    m = _stride(h, sample_time)
+    a = np.asarray(accel, dtype=np.float64)
+    if m > 1:
+        n = a.shape[0]
+        j = jerk(a[::m], h * m, method, filter_hz, savgol_window)
+        return np.repeat(j, m, axis=0)[:n]
     from scipy import signal  # imported here: it costs ~1 s at start-up otherwise
 
-    a = np.asarray(accel, dtype=np.float64)
     n = a.shape[0]
     if n < 2:
         return np.zeros_like(a)
@@ -73,6 +88,25 @@ def jerk(
         if n > 3 * max(len(b), len(aa)):
             j = signal.filtfilt(b, aa, j, axis=0)
     return j
+
+
+def _stride(h: float, sample_time: float | None) -> int:
+    """Samples per logged sample: ``sample_time / h`` as an integer (1 for None)."""
+    if sample_time is None:
+        return 1
+    m = round(sample_time / h) if h > 0 else 0
+    if m < 1 or abs(m * h - sample_time) > 1e-9 * sample_time:
+        raise ConfigError(
+            "metrics.jerk_sample_time", sample_time, f"a multiple of the sample time {h:g} s"
+        )
+    return m
+
+
+def logged(x: np.ndarray, h: float, sample_time: float | None) -> np.ndarray:
+    """The rows of ``x`` (samples spaced ``h`` [s] along axis 0) that a log every
+    ``sample_time`` seconds keeps: rows 0, m, 2m, ... (all rows for None). RMS jerk with a
+    ``sample_time`` is ``rms(logged(jerk(...), h, sample_time))``."""
+    return np.asarray(x)[:: _stride(h, sample_time)]
 
 
 def rms(x: np.ndarray, axis: int = 0) -> np.ndarray:

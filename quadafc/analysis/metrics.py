@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc.analysis.jerk import JERK_METHODS, jerk, rms
+from quadafc.analysis.jerk import JERK_METHODS, jerk, logged, rms
 from quadafc.errors import ConfigError, require_choice, require_number
 
 __all__ = ["METRIC_NAMES", "MetricsConfig", "axis_metrics", "step_info"]
@@ -46,6 +46,11 @@ class MetricsConfig:
     jerk_method : {"backward", "central", "savgol"}
     jerk_filter_hz : float or None
     savgol_window : int
+    jerk_sample_time : float or None
+        s; differentiate the acceleration logged every this many seconds (a multiple of the
+        recorded sample time) and take the RMS over those samples. None (default): every
+        sample. 0.02 s is a guess at the paper's Simulink logging interval, not a stated fact
+        (docs/paper-notes.md, "Body jerk").
     """
 
     settling_threshold: float = 0.02
@@ -55,6 +60,7 @@ class MetricsConfig:
     jerk_method: str = "backward"
     jerk_filter_hz: float | None = None
     savgol_window: int = 21
+    jerk_sample_time: float | None = None
 
     def __post_init__(self) -> None:
         th = require_number("metrics.settling_threshold", self.settling_threshold, positive=True)
@@ -70,6 +76,9 @@ class MetricsConfig:
         require_choice("metrics.jerk_method", self.jerk_method, JERK_METHODS)
         if self.jerk_filter_hz is not None:
             require_number("metrics.jerk_filter_hz", self.jerk_filter_hz, positive=True)
+        if self.jerk_sample_time is not None:
+            st = require_number("metrics.jerk_sample_time", self.jerk_sample_time, positive=True)
+            object.__setattr__(self, "jerk_sample_time", st)
         object.__setattr__(self, "rise_limits", (float(lo), float(hi)))
 
     @classmethod
@@ -183,6 +192,8 @@ def axis_metrics(
         "ise": float(np.trapezoid(e * e, t)),
     }
     if accel is not None:
-        j = jerk(accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window)
-        out["rms_jerk"] = float(rms(j))
+        j = jerk(
+            accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window, cfg.jerk_sample_time
+        )
+        out["rms_jerk"] = float(rms(logged(j, h, cfg.jerk_sample_time)))
     return out

@@ -4,7 +4,7 @@ Each of the axes x, y, z, psi keeps a handful of running sums and indices that g
 the offline metrics of :func:`quadafc.analysis.metrics.axis_metrics` (stepinfo definitions,
 y_final = the final reference, backward-difference jerk); tests/test_online_metrics.py
 checks the two agree. Other metric settings (y_final = "last", another jerk method, a jerk
-filter) need the recorded series: :func:`supports` says which.
+filter, a jerk sample time) need the recorded series: :func:`supports` says which.
 """
 
 from __future__ import annotations
@@ -29,7 +29,12 @@ AXIS_ACCEL = (0, 1, 2, 5)  # ... in the acceleration vector
 def supports(scenario) -> bool:
     """Whether the online accumulators reproduce this scenario's metric settings."""
     m = scenario.metrics
-    return m.final_value == "reference" and m.jerk_method == "backward" and m.jerk_filter_hz is None
+    return (
+        m.final_value == "reference"
+        and m.jerk_method == "backward"
+        and m.jerk_filter_hz is None
+        and m.jerk_sample_time is None
+    )
 
 
 def init_accumulators(batch: int) -> np.ndarray:

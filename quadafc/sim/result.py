@@ -145,7 +145,10 @@ class SimulationResult:
         cfg = self.scenarios[b].metrics
         s = self.series(b)
         h = self.sample_time
-        return _jerk(s["accel"], h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window)
+        return _jerk(
+            s["accel"], h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window,
+            cfg.jerk_sample_time,
+        )  # fmt: skip
 
     def to_dataframe(self, b: int = 0) -> pd.DataFrame:
         """Run ``b`` as a DataFrame with the stable :data:`COLUMNS`."""
