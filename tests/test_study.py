@@ -235,3 +235,22 @@ def test_report_prose_follows_the_settings_used(reference, n, kick):
     t5 = res.tables["table5"]
     z = t5[(t5.case == CASES[0]) & (t5.motion == "z")].rms_jerk.item()
     assert "e" not in f"{z:.4g}" and f"The z RMS jerk is {z:.4g} m/s³" in md
+
+
+def test_closest_jerk_explanation_gives_the_documented_numbers():
+    """The sensitivity variant docs/paper-notes.md quotes ("Body jerk"): a 0.4 s prefilter
+    and a 20 ms log bring PID's z RMS jerk without disturbance to 17.75 m/s³ (the paper's
+    Table 5: 17.37), x and y to 2.28 and 2.31 (the paper: 1.12, 0.92)."""
+    from quadafc import simulate
+    from quadafc.signals.references import PrefilteredStep
+    from quadafc.study.paper import SENSITIVITY, _jerk_rms
+
+    change = next(v for k, v in SENSITIVITY.items() if k.startswith("closest explanation"))
+    cfg = StudyConfig(**change)
+    scn = cfg.base()
+    assert scn.reference == PrefilteredStep(tau=0.4) and scn.metrics.jerk_sample_time == 0.02
+    r = simulate(scn)
+    np.testing.assert_allclose(_jerk_rms(r, 0, cfg), [2.276, 2.313, 17.750], atol=5e-4)
+    # The run's own metrics and the report's time series use the same logged jerk.
+    assert r.metrics(0)["axes"]["z"]["rms_jerk"] == pytest.approx(_jerk_rms(r, 0, cfg)[2])
+    assert rms(r.jerk(0)[::20, 2]) == pytest.approx(_jerk_rms(r, 0, cfg)[2])

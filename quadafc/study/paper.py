@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from quadafc.analysis.jerk import jerk, rms
+from quadafc.analysis.jerk import jerk, logged, rms
 from quadafc.control.registry import SCHEMES
 from quadafc.errors import ConfigError, require_choice
 from quadafc.scenario import Scenario, paper_disturbance
-from quadafc.signals.references import MinimumJerk
+from quadafc.signals.references import MinimumJerk, PrefilteredStep
 from quadafc.sim.engine import simulate
 from quadafc.sim.result import SimulationResult
 
@@ -51,9 +51,13 @@ class StudyConfig:
     channels : channels the comparison's disturbances act on (default z, phi, theta).
     jerk_channels : channels of the body-jerk study's disturbance (the paper: z only).
     frequency_unit : "Hz" or "rad/s" for the paper's "1 Hz" sine.
-    reference : "step" (the paper's raw set-points) or "min_jerk" (5 s quintic).
+    reference : "step" (the paper's raw set-points), "min_jerk" (5 s quintic) or
+        "prefiltered_step" (the step through 1 / (prefilter_tau s + 1)).
+    prefilter_tau : s, the prefilter's time constant (``reference = "prefiltered_step"``).
     filter_coefficient : the PID derivative filter N.
     jerk_method : "backward", "central" or "savgol".
+    jerk_sample_time : s, or None; jerk from the acceleration logged at this interval
+        (:class:`quadafc.analysis.metrics.MetricsConfig`).
     duration : s.
     """
 
@@ -61,22 +65,28 @@ class StudyConfig:
     jerk_channels: tuple[str, ...] = ("z",)
     frequency_unit: str = "Hz"
     reference: str = "step"
+    prefilter_tau: float = 0.4
     filter_coefficient: float = 100.0
     jerk_method: str = "backward"
+    jerk_sample_time: float | None = None
     duration: float = 20.0
 
     def __post_init__(self) -> None:
         require_choice("study.frequency_unit", self.frequency_unit, ("Hz", "rad/s"))
-        require_choice("study.reference", self.reference, ("step", "min_jerk"))
+        require_choice("study.reference", self.reference, ("step", "min_jerk", "prefiltered_step"))
         require_choice("study.jerk_method", self.jerk_method, ("backward", "central", "savgol"))
 
     def base(self) -> Scenario:
         scn = Scenario(duration=self.duration)
         pid = dataclasses.replace(scn.pid, filter_coefficient=self.filter_coefficient)
-        metrics = dataclasses.replace(scn.metrics, jerk_method=self.jerk_method)
+        metrics = dataclasses.replace(
+            scn.metrics, jerk_method=self.jerk_method, jerk_sample_time=self.jerk_sample_time
+        )
         scn = scn.replace(pid=pid, metrics=metrics)
         if self.reference == "min_jerk":
             scn = scn.replace(reference=MinimumJerk(duration=5.0))
+        elif self.reference == "prefiltered_step":
+            scn = scn.replace(reference=PrefilteredStep(tau=self.prefilter_tau))
         return scn
 
     def disturbance(self, kind: str, channels: tuple[str, ...]) -> tuple:
@@ -165,11 +175,11 @@ def _characteristics(r: SimulationResult, names: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _jerk_rms(r: SimulationResult, b: int, method: str, after: float = 0.0) -> np.ndarray:
-    """RMS body jerk x, y, z of run ``b``, over the samples from ``after`` [s] on."""
-    s = r.series(b)
-    j = jerk(s["accel"][:, :3], r.sample_time, method)
-    return rms(j[s["t"] >= after])
+def _jerk_rms(r: SimulationResult, b: int, cfg: StudyConfig, after: float = 0.0) -> np.ndarray:
+    """RMS body jerk x, y, z of run ``b``, over the (logged) samples from ``after`` [s] on."""
+    s, h, st = r.series(b), r.sample_time, cfg.jerk_sample_time
+    j = logged(jerk(s["accel"][:, :3], h, cfg.jerk_method, sample_time=st), h, st)
+    return rms(j[logged(s["t"], h, st) >= after])
 
 
 def _tables(r: SimulationResult, names: list[str], cfg: StudyConfig) -> dict[str, pd.DataFrame]:
@@ -180,10 +190,8 @@ def _tables(r: SimulationResult, names: list[str], cfg: StudyConfig) -> dict[str
             CASES[1]: f"jerk_pid_{dist}",
             CASES[2]: f"jerk_pid-ilafc_{dist}",
         }
-        vals = {c: _jerk_rms(r, names.index(n), cfg.jerk_method) for c, n in runs.items()}
-        late = {
-            c: _jerk_rms(r, names.index(n), cfg.jerk_method, TRANSIENT) for c, n in runs.items()
-        }
+        vals = {c: _jerk_rms(r, names.index(n), cfg) for c, n in runs.items()}
+        late = {c: _jerk_rms(r, names.index(n), cfg, TRANSIENT) for c, n in runs.items()}
         rows = []
         for case, run in runs.items():
             for i, axis in enumerate(("x", "y", "z")):
@@ -444,11 +452,41 @@ SENSITIVITY = {
         "channels": ("x", "y", "z", "phi", "theta", "psi"),
         "jerk_channels": ("x", "y", "z", "phi", "theta", "psi"),
     },
+    # docs/paper-notes.md, "Body jerk": the one setting found that brings the whole-run z
+    # jerk near Tables 5-6 (it leaves x and y about twice the paper's).
+    "closest explanation found: step through a 0.4 s first-order prefilter, jerk from the "
+    "acceleration logged every 20 ms": {
+        "reference": "prefiltered_step",
+        "prefilter_tau": 0.4,
+        "jerk_sample_time": 0.02,
+    },
 }
+#: The jerk figures each sensitivity row also reports: (column, table, case, axis), with
+#: the paper's value in the column name.
+_JERK_FIGURES = (  # (axis, table, case, label)
+    ("z", "table5", CASES[0], "PID, no disturbance"),
+    ("z", "table5", CASES[1], "PID, sine"),
+    ("z", "table5", CASES[2], "PID-ILAFC, sine"),
+    ("z", "table6", CASES[1], "PID, pulse"),
+    ("z", "table6", CASES[2], "PID-ILAFC, pulse"),
+    ("x", "table5", CASES[0], "PID, no disturbance"),
+    ("y", "table5", CASES[0], "PID, no disturbance"),
+)
+_PAPER_TABLES = {"table5": PAPER_TABLE5, "table6": PAPER_TABLE6}
+SENSITIVITY_JERK = [
+    (
+        f"{axis} RMS jerk [m/s³]: {label} (paper {_PAPER_TABLES[key][case]['xyz'.index(axis)]:g})",
+        key,
+        case,
+        axis,
+    )
+    for axis, key, case, label in _JERK_FIGURES
+]
 
 
 def run_sensitivity(progress: Callable[[str], None] | None = None) -> pd.DataFrame:
-    """The claims under each unstated choice: rows = variants, columns = claims."""
+    """The claims under each unstated choice: rows = variants, columns = claims, then the
+    RMS jerk figures of Tables 5 and 6 (:data:`SENSITIVITY_JERK`)."""
     say = progress or (lambda _msg: None)
     results = {}
     for i, (label, change) in enumerate(SENSITIVITY.items(), 1):
@@ -458,16 +496,20 @@ def run_sensitivity(progress: Callable[[str], None] | None = None) -> pd.DataFra
 
 
 def sensitivity_table(results: dict[str, StudyResult]) -> pd.DataFrame:
-    """One row of verdicts per labelled study, and a last row saying whether each claim is
-    reproduced under every one."""
+    """One row of verdicts (and jerk figures) per labelled study, and a last row saying
+    whether each claim is reproduced under every one."""
     rows = []
     for label, res in results.items():
         row = {"variant": label}
         for _, c in res.claims.iterrows():
             row[c.claim] = c.verdict
+        for col, key, case, axis in SENSITIVITY_JERK:
+            t = res.tables[key]
+            row[col] = float(t[(t.case == case) & (t.motion == axis)].rms_jerk.iloc[0])
         rows.append(row)
     df = pd.DataFrame(rows)
-    summary = {"variant": "holds under every variant"}
+    summary: dict = {"variant": "holds under every variant"}
     for col in df.columns[1:]:
-        summary[col] = "yes" if (df[col] == "reproduced").all() else "no"
+        if col not in {c for c, *_ in SENSITIVITY_JERK}:
+            summary[col] = "yes" if (df[col] == "reproduced").all() else "no"
     return pd.concat([df, pd.DataFrame([summary])], ignore_index=True)

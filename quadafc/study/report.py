@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from markdown_it import MarkdownIt
 
-from quadafc.analysis.jerk import jerk, rms
+from quadafc.analysis.jerk import jerk, logged, rms
 from quadafc.control.afc import nominal_inertia
 from quadafc.control.registry import SCHEMES
 from quadafc.io import atomic_write, write_csv
@@ -157,6 +157,11 @@ def _reference_text(scn) -> str:
     target = f"x = {ref.x:g} m, y = {ref.y:g} m, z = {ref.z:g} m, psi = {ref.psi:g} rad"
     if ref.kind == "step":
         return f"a step at t = {ref.time:g} s to {target} (the paper's raw set-points)"
+    if ref.kind == "prefiltered_step":
+        return (
+            f"a step at t = {ref.time:g} s to {target} through a first-order prefilter of "
+            f"time constant {ref.tau:g} s"
+        )
     if ref.kind == "min_jerk":
         return (
             f"a {ref.duration:g} s minimum-jerk quintic from t = {ref.start_time:g} s to {target}"
@@ -170,7 +175,11 @@ def _jerk_text(res: StudyResult) -> str:
     b = res.index("pid_none")
     scn, s = r.scenarios[b], r.series(b)
     t = s["t"]
-    j = jerk(s["accel"][:, 2], r.sample_time, cfg.jerk_method)
+    st = cfg.jerk_sample_time
+    j = logged(
+        jerk(s["accel"][:, 2], r.sample_time, cfg.jerk_method, sample_time=st), r.sample_time, st
+    )
+    t = logged(t, r.sample_time, st)
     early = t < START
     share = float(np.sum(j[early] ** 2) / np.sum(j**2))
     whole, rest = float(rms(j)), float(rms(j[~early]))
@@ -182,8 +191,8 @@ def _jerk_text(res: StudyResult) -> str:
     text = [
         f"Why the jerk numbers differ: in the run of PID without disturbance ({cfg.reference} "
         f"reference, derivative filter N = {cfg.filter_coefficient:g}, jerk by "
-        f"{cfg.jerk_method} differences at {1 / r.sample_time:g} Hz), the first control sample "
-        f"commands U1 = {_num(u1)} N, against {_num(hover)} N to hover (u_z = {_num(u_z)} "
+        f"{cfg.jerk_method} differences at {1 / (st or r.sample_time):g} Hz), the first control "
+        f"sample commands U1 = {_num(u1)} N, against {_num(hover)} N to hover (u_z = {_num(u_z)} "
         f"m/s²). The largest z jerk, {_num(abs(j[peak]))} m/s³, comes at t = {t[peak]:g} s, "
         f"and the first {START:g} s carry {carried} of the z jerk's mean square. The z RMS jerk "
         f"is {_num(whole)} m/s³ over the whole run ({_num(whole / paper, 3)} times the "
@@ -253,7 +262,8 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
         f"- Disturbances on {', '.join(cfg.channels)} for the comparison and on "
         f"{', '.join(cfg.jerk_channels)} for the jerk study; sine at 1 {cfg.frequency_unit}.",
         f"- PID derivative filter N = {cfg.filter_coefficient:g}; jerk by {cfg.jerk_method} "
-        f"differences of the model acceleration at {1 / res.result.sample_time:g} Hz.",
+        f"differences of the model acceleration at "
+        f"{1 / (cfg.jerk_sample_time or res.result.sample_time):g} Hz.",
         "",
         "## The paper's claims",
         "",
