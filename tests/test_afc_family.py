@@ -182,3 +182,67 @@ def test_trial_learning_stops_at_a_diverged_trial():
     assert res.outcomes[-1] == "diverged" and len(res.outcomes) < 5
     assert res.error_rms.shape[0] == len(res.outcomes)
     assert np.all(np.isfinite(res.error_rms))
+
+
+def _flafc_inertia(scn, e, y, nominal=2.0):
+    """IN / IN_nom per channel from the compiled FLAFC kernel at |e| = e, |y| = y."""
+    from quadafc._layout import LOOPS
+    from quadafc.control import fuzzy_inertia as fi
+    from quadafc.control.afc import A_ON, A_PER
+    from quadafc.control.fuzzy import _MAX_CAND, MAX_OUT_SETS
+
+    p_fz = fi.pack(scn, dict.fromkeys(LOOPS, nominal))
+    p_afc = np.zeros(6 * A_PER)
+    p_afc[A_ON::A_PER] = 1.0
+    x = np.zeros(12)
+    x[6:] = e  # the previous sample's errors
+    w = np.zeros(MAX_OUT_SETS + _MAX_CAND)
+    fi.fuzzy_inertia(np.concatenate([p_fz, p_afc]), 0, p_fz.size, np.full(6, float(y)), 0, x,
+                     0, 6, False, w, 0, MAX_OUT_SETS)  # fmt: skip
+    return x[:6] / nominal
+
+
+@pytest.mark.parametrize(("sets", "lo", "hi"), [("clipped", 2 / 3, 4 / 3), ("unclipped", 0.5, 1.5)])
+def test_flafc_output_sets_effective_inertia_range(sets, lo, hi):
+    """Table 1: |e|, |y| both Small fire L alone, both Large fire S alone. Clipped at 0..1,
+    a lone S or L triangle (half-width 0.5) has its centroid 1/6 inside the range, so IN
+    spans 0.5 + [1/6, 5/6] of the 0.5..1.5 range; unclipped sets reach its ends."""
+    from quadafc import FuzzyInertiaConfig
+
+    scn = Scenario(scheme="pid-flafc", fuzzy_inertia=FuzzyInertiaConfig(output_sets=sets))
+    np.testing.assert_allclose(_flafc_inertia(scn, 0.0, 0.0), hi, rtol=1e-12)
+    np.testing.assert_allclose(_flafc_inertia(scn, 5.0, 5.0), lo, rtol=1e-12)
+    inner = [_flafc_inertia(scn, e, y)[2] for e in np.linspace(0, 1, 9) for y in (0.3, 0.7)]
+    assert lo - 1e-12 <= min(inner) and max(inner) <= hi + 1e-12
+
+
+@pytest.mark.parametrize(
+    ("sets", "kp", "kd"), [("clipped", (25 / 3, 35 / 3), (25 / 6, 35 / 6)),
+                           ("unclipped", (5.0, 15.0), (2.5, 7.5))],
+)  # fmt: skip
+def test_st_fpid_output_sets_effective_gain_range(sets, kp, kd):
+    """z (Table 4: Kp 10, Kd 5, ranges 0.5..1.5 x): one rule fires alone at each extreme.
+    Clipped, a lone Small or Big set's centroid is 1/3 or 2/3, so Kp spans 8.33 to 11.67;
+    unclipped sets reach 5 to 15."""
+    from quadafc import SelfTuningConfig
+
+    scn = Scenario(scheme="st-fpid", self_tuning=SelfTuningConfig(output_sets=sets))
+    # (e, de/dt) normalised: (S, VS) -> Kp' Small, Kd' Big; (M, M) -> Kp' Big; VS -> Kd' Small
+    kp_lo, _, kd_hi = scheduled_gains(scn, "z", -0.5, -10.0)
+    kp_hi, _, _ = scheduled_gains(scn, "z", 0.0, 0.0)
+    _, _, kd_lo = scheduled_gains(scn, "z", -1.0, 0.0)
+    np.testing.assert_allclose([kp_lo, kp_hi, kd_lo, kd_hi], [*kp, *kd], rtol=1e-12)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        g, _, d = scheduled_gains(scn, "z", rng.uniform(-1.2, 1.2), rng.uniform(-3, 3))
+        assert kp[0] - 1e-9 <= g <= kp[1] + 1e-9 and kd[0] - 1e-9 <= d <= kd[1] + 1e-9
+
+
+def test_output_sets_option_is_validated_and_defaults_to_clipped():
+    from quadafc import ConfigError, FuzzyInertiaConfig, SelfTuningConfig
+
+    assert FuzzyInertiaConfig().output_sets == SelfTuningConfig().output_sets == "clipped"
+    for cls, field in ((FuzzyInertiaConfig, "fuzzy_inertia"), (SelfTuningConfig, "self_tuning")):
+        with pytest.raises(ConfigError) as e:
+            cls.from_dict({"output_sets": "shoulder"})
+        assert e.value.field == f"{field}.output_sets"

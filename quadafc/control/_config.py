@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from quadafc._layout import LOOPS
 from quadafc.errors import ConfigError, require_number
 
@@ -66,3 +68,23 @@ def from_table(cls: type, data: Any, prefix: str) -> Any:
             raise ConfigError(f"{prefix}.{k}", data[k], "one of " + ", ".join(names))
     data = {k: (tuple(v) if isinstance(v, list) else v) for k, v in data.items()}
     return cls(**data)
+
+
+#: ``output_sets`` of the fuzzy blocks: "clipped" takes the centroid over the output range
+#: with the outer sets cut by it (MATLAB's Fuzzy Logic Toolbox, the default); "unclipped"
+#: widens the range so that every output set lies whole inside it.
+OUTPUT_SETS = ("clipped", "unclipped")
+
+
+def unclipped_sets(sets: Any, lo: float, hi: float) -> tuple[np.ndarray, float, float]:
+    """Output sets (n, 4) on [lo, hi] re-expressed on a universe wide enough to hold each
+    whole, rescaled onto [lo, hi] again: returns the rescaled sets and the ends (L, U) of the
+    widened universe in the original units. A centroid c' over [lo, hi] of the rescaled sets
+    is the centroid over [L, U] of the original ones: c = L + (U - L) (c' - lo) / (hi - lo).
+
+    With the outer sets cut at lo and hi, a lone outer set's centroid lies inside the range
+    (a triangle peaking at lo with half-width w: lo + w / 3), so the output never reaches
+    the range's ends; a whole symmetric set's centroid is its peak."""
+    arr = np.asarray(sets, dtype=np.float64)
+    low, high = min(lo, float(arr.min())), max(hi, float(arr.max()))
+    return lo + (hi - lo) * (arr - low) / (high - low), low, high

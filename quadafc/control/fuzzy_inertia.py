@@ -17,10 +17,16 @@ import numpy as np
 
 from quadafc._jit import kernel
 from quadafc._layout import LOOPS
-from quadafc.control._config import factor_pair, from_table, per_channel
+from quadafc.control._config import (
+    OUTPUT_SETS,
+    factor_pair,
+    from_table,
+    per_channel,
+    unclipped_sets,
+)
 from quadafc.control.afc import A_ON, A_PER
 from quadafc.control.fuzzy import MamdaniSystem, infer
-from quadafc.errors import ConfigError
+from quadafc.errors import ConfigError, require_choice
 
 __all__ = ["TABLE1", "FuzzyInertiaConfig"]
 
@@ -51,12 +57,19 @@ class FuzzyInertiaConfig:
         angles.
     inertia_range : (low, high)
         The normalised output 0..1 maps to [low, high] x IN_nom (default 0.5..1.5).
+    output_sets : {"clipped", "unclipped"}
+        "clipped" (default): the centroid over 0..1 with the outer output sets cut there, as
+        MATLAB's Fuzzy Logic Toolbox computes it; with Table 1's sets IN then spans only
+        [0.667, 1.333] x IN_nom of the default range. "unclipped": the output universe is
+        widened to hold every set whole ([-0.5, 1.5], i.e. [0, 2] x IN_nom by default), so
+        the extreme inputs give exactly ``inertia_range`` (docs/paper-notes.md).
     """
 
     system: MamdaniSystem = field(default_factory=_default_system)
     error_scale: Any = None
     output_scale: Any = None
     inertia_range: tuple[float, float] = (0.5, 1.5)
+    output_sets: str = "clipped"
 
     def __post_init__(self) -> None:
         s = self.system
@@ -67,6 +80,7 @@ class FuzzyInertiaConfig:
             object.__setattr__(self, name, v)
         r = factor_pair("fuzzy_inertia.inertia_range", self.inertia_range)
         object.__setattr__(self, "inertia_range", r)
+        require_choice("fuzzy_inertia.output_sets", self.output_sets, OUTPUT_SETS)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> FuzzyInertiaConfig:
@@ -95,14 +109,18 @@ N_PARAM = FZ_RULES + 9
 def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
     """Parameter slots of the fuzzy-inertia block, shape (N_PARAM,)."""
     fz = scn.fuzzy_inertia
+    mf1, mf2, rules, mf_out = fz.system.arrays()
+    lo, hi = fz.inertia_range
+    if fz.output_sets == "unclipped":  # the kernel's centroid is over 0..1: rescale onto it
+        mf_out, wide_lo, wide_hi = unclipped_sets(mf_out, 0.0, 1.0)
+        lo, hi = lo + (hi - lo) * wide_lo, lo + (hi - lo) * wide_hi
     out = np.zeros(N_PARAM)
     for c, name in enumerate(LOOPS):
         o = c * F_PER
         out[o + F_ESCALE] = fz.error_scale[name]
         out[o + F_YSCALE] = fz.output_scale[name]
-        out[o + F_INLO] = fz.inertia_range[0] * nominal[name]
-        out[o + F_INHI] = fz.inertia_range[1] * nominal[name]
-    mf1, mf2, rules, mf_out = fz.system.arrays()
+        out[o + F_INLO] = lo * nominal[name]
+        out[o + F_INHI] = hi * nominal[name]
     out[FZ_E : FZ_E + 12] = mf1.ravel()
     out[FZ_Y : FZ_Y + 12] = mf2.ravel()
     out[FZ_OUT : FZ_OUT + 12] = mf_out.ravel()

@@ -21,7 +21,14 @@ import numpy as np
 
 from quadafc._jit import kernel
 from quadafc._layout import LOOPS
-from quadafc.control._config import channel_tuple, factor_pair, from_table, per_channel
+from quadafc.control._config import (
+    OUTPUT_SETS,
+    channel_tuple,
+    factor_pair,
+    from_table,
+    per_channel,
+    unclipped_sets,
+)
 from quadafc.control.fuzzy import _MAX_CAND, as_trapezoid, centroid, fire_memberships, memberships
 from quadafc.errors import ConfigError, require_choice
 
@@ -88,6 +95,14 @@ class SelfTuningConfig:
         (a PD loop stays PD); "table4": keep the configured Ki.
     kp_rules, kd_rules : 5 x 5 tables of 0 (Small) / 1 (Big)
     alpha_rules : 5 x 5 table of 2..5
+    output_sets : {"clipped", "unclipped"}
+        Kp' and Kd' sets. "clipped" (default): Small (-1, 0, 1) and Big (0, 1, 2) cut at
+        0 and 1 before the centroid, as MATLAB's Fuzzy Logic Toolbox computes it; Kp' and
+        Kd' then span only [1/3, 2/3], so Kp spans the middle third of ``kp_range``
+        (z: 8.33 to 11.67 for 5 to 15). "unclipped": the universe is widened to [-1, 2] so
+        both sets lie whole in it and the extreme inputs give exactly ``kp_range`` and
+        ``kd_range``. alpha keeps [2.33, 4.67] under both: the kernel takes its centroid
+        over [2, 5] and uses it unmapped (docs/paper-notes.md).
     """
 
     loops: tuple[str, ...] = ("z", "phi", "theta", "psi")
@@ -99,6 +114,7 @@ class SelfTuningConfig:
     kp_rules: tuple = KP_RULES
     kd_rules: tuple = KD_RULES
     alpha_rules: tuple = ALPHA_RULES
+    output_sets: str = "clipped"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "loops", channel_tuple("self_tuning.loops", self.loops))
@@ -114,6 +130,7 @@ class SelfTuningConfig:
         object.__setattr__(
             self, "alpha_rules", _table("self_tuning.alpha_rules", self.alpha_rules, {2, 3, 4, 5})
         )
+        require_choice("self_tuning.output_sets", self.output_sets, OUTPUT_SETS)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> SelfTuningConfig:
@@ -137,13 +154,20 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
     """Parameter slots of the gain schedule, shape (N_PARAM,); ``ki`` is each loop's
     configured integral gain (the schedule computes Ki only where it is non-zero)."""
     st = scn.self_tuning
+    gain_sets = np.array([as_trapezoid(m) for m in GAIN_SETS])
+    kp_range, kd_range = st.kp_range, st.kd_range
+    if st.output_sets == "unclipped":  # the kernel's centroid is over 0..1: rescale onto it
+        gain_sets, wide_lo, wide_hi = unclipped_sets(gain_sets, 0.0, 1.0)
+        kp_range, kd_range = (
+            (lo + (hi - lo) * wide_lo, lo + (hi - lo) * wide_hi) for lo, hi in (kp_range, kd_range)
+        )
     out = np.zeros(N_PARAM)
     for i, name in enumerate(LOOPS):
         sb = i * S_PER
         g = scn.pid.gains[name]
         out[sb + S_ON] = 1.0 if name in st.loops else 0.0
-        out[sb + S_KPMIN], out[sb + S_KPMAX] = st.kp_range[0] * g.kp, st.kp_range[1] * g.kp
-        out[sb + S_KDMIN], out[sb + S_KDMAX] = st.kd_range[0] * g.kd, st.kd_range[1] * g.kd
+        out[sb + S_KPMIN], out[sb + S_KPMAX] = kp_range[0] * g.kp, kp_range[1] * g.kp
+        out[sb + S_KDMIN], out[sb + S_KDMAX] = kd_range[0] * g.kd, kd_range[1] * g.kd
         out[sb + S_ESCALE] = st.error_scale[name]
         out[sb + S_DESCALE] = st.rate_scale[name]
         out[sb + S_KIMODE] = 1.0 if st.integral == "zhao" and ki[name] > 0 else 0.0
@@ -151,7 +175,7 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
     out[ST_KP_RULES : ST_KP_RULES + 25] = np.ravel(st.kp_rules)
     out[ST_KD_RULES : ST_KD_RULES + 25] = np.ravel(st.kd_rules)
     out[ST_AL_RULES : ST_AL_RULES + 25] = np.ravel(st.alpha_rules) - 2
-    out[ST_GAIN_OUT : ST_GAIN_OUT + 8] = np.ravel([as_trapezoid(m) for m in GAIN_SETS])
+    out[ST_GAIN_OUT : ST_GAIN_OUT + 8] = gain_sets.ravel()
     out[ST_AL_OUT : ST_AL_OUT + 16] = np.ravel([as_trapezoid(m) for m in ALPHA_SETS])
     return out
 
