@@ -301,14 +301,21 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
     if sensitivity is not None:
         # claims down the side, variants across: the claim texts are long, the verdicts short
         sens = sensitivity.set_index("variant").T.reset_index(names="claim")
+        variants = list(sens.columns[1:])
         parts += [
             "## Sensitivity: do the conclusions survive the unstated choices?",
             "",
-            "Each column is the whole study rerun with one choice changed (`sensitivity.csv`).",
-            "",
-            _md_table(sens),
+            "Each column is the whole study rerun with one choice changed (`sensitivity.csv`); "
+            "the last rows give each variant's RMS body jerk beside the paper's Tables 5 and 6."
+            + (
+                " The variants are split over tables that fit the page."
+                if len(variants) > 5
+                else ""
+            ),
             "",
         ]
+        for i in range(0, len(variants), 5):  # at most 5 variant columns per table
+            parts += [_md_table(sens[["claim", *variants[i : i + 5]]]), ""]
     parts += ["## Figures", ""]
     for stem, caption in figures:
         parts += [f"### {caption}", "", f"![{caption}](figures/{stem}.png)", ""]
