@@ -34,14 +34,21 @@ def best_of(fn, reps: int) -> float:
     return best
 
 
-def cold_import_seconds() -> float:
-    """Wall time of a fresh process's first simulate() (compile or load from cache)."""
+EXAMPLES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples")
+
+
+def fresh_process_seconds(scheme: str = "pid") -> tuple[float, float]:
+    """(import quadafc, import + first simulate()) in a fresh process, cache warm."""
     code = (
-        "import time; t0 = time.perf_counter(); import quadafc; "
-        "quadafc.simulate(quadafc.Scenario(duration=0.01)); print(time.perf_counter() - t0)"
+        "import time; t0 = time.perf_counter(); import quadafc; t1 = time.perf_counter(); "
+        f"quadafc.simulate(quadafc.Scenario(scheme={scheme!r}, duration=0.01)); "
+        "print(t1 - t0, time.perf_counter() - t0)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return float(out.stdout.strip())
+    env = {**os.environ, "PYTHONPATH": EXAMPLES}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env=env)  # fmt: skip
+    a, b = out.stdout.split()
+    return float(a), float(b)
 
 
 def _skfuzzy_seconds(system, x1, x2) -> float:
@@ -96,6 +103,17 @@ def main() -> None:
     ti = best_of(lambda: simulate(scn, engine="ivp"), 3)
     rows.append(("solve_ivp RK45 rtol 1e-3, B=1", DURATION, ti))
 
+    # A user's compiled controller (examples/user_pd.py) against the built-in PID, both
+    # measured in this run, at B = 1 and B = big (target: >= 70 % of PID's throughput).
+    sys.path.insert(0, EXAMPLES)
+    from user_pd import CascadedPD
+
+    pd = CascadedPD()
+    simulate(scn, controller=pd)
+    t_pd1 = best_of(lambda: simulate(scn, controller=pd, save_every=100), reps)
+    t_pdb = best_of(lambda: simulate(batch, controller=pd, save_every=100), max(2, reps // 3))
+    tb2 = best_of(lambda: simulate(batch, save_every=100), max(2, reps // 3))
+
     # Every scheme at B = 1 (saved at 10 Hz), as a ratio to PID measured in this run.
     from quadafc.control import SCHEMES
 
@@ -117,15 +135,20 @@ def main() -> None:
     t_ours = best_of(lambda: system(x1, x2), 5) / x1.size
     t_sk = _skfuzzy_seconds(system, x1[:50], x2[:50])
 
+    from quadafc.sim.loop import threads
+
     print(f"# quadafc engine benchmark, {platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} CPUs, {numba.get_num_threads()} Numba threads, "
+          f"{os.cpu_count()} CPUs, {threads()} loop threads, "
           f"numba {numba.__version__}")  # fmt: skip
     print(f"{'case':<46} {'wall s':>9} {'veh-s/wall-s':>13} {'x baseline':>11}")
     for name, sim_s, wall in rows:
         rate = sim_s / wall
         print(f"{name:<46} {wall:>9.4f} {rate:>13,.0f} {rate / base:>11,.0f}")
-    print(f"20 s PID run at 1 kHz, B=1: {t1 * 1e3:.2f} ms (target <= 5 ms)")
-    print(f"B={big}: {DURATION * big / tb:,.0f} vehicle-s per wall-s (target >= 8,000 at B=1000)")
+    print(
+        f"20 s PID run at 1 kHz, B=1: {t1 * 1e3:.2f} ms every sample saved, "
+        f"{t1n * 1e3:.2f} ms saved at 10 Hz"
+    )
+    print(f"B={big}: {DURATION * big / min(tb, tb2):,.0f} vehicle-s per wall-s")
     pid_t = scheme_rows[0][1]
     print(f"{'scheme, B=1, 20 s, saved at 10 Hz':<46} {'wall ms':>9} {'x PID':>8}")
     for name, t in scheme_rows:
@@ -133,7 +156,16 @@ def main() -> None:
     print(f"Mamdani inference + exact centroid (FLAFC system): {t_ours * 1e9:,.0f} ns per "
           f"evaluation; scikit-fuzzy centroid on 10,001 points: {t_sk * 1e6:,.0f} us "
           f"({t_sk / t_ours:,.0f}x)")  # fmt: skip
-    print(f"first simulate() in a fresh process (cache warm): {cold_import_seconds():.2f} s")
+    print(
+        f"user compiled PD (examples/user_pd.py) / built-in PID throughput: "
+        f"B=1 {t1n / t_pd1:.2f}, B={big} {min(tb, tb2) / t_pdb:.2f} (target >= 0.70)"
+    )
+    imp, first = fresh_process_seconds("pid")
+    _, first_user = fresh_process_seconds("user_pd:CascadedPD")
+    print(
+        f"fresh process, cache warm: import quadafc {imp:.2f} s (target <= 0.4); first "
+        f"simulate() pid {first:.2f} s, user PD {first_user:.2f} s (target <= 1.0)"
+    )
 
 
 if __name__ == "__main__":

@@ -77,3 +77,27 @@ def test_oversized_systems_are_refused_before_their_sets_are_read():
         parse_fis(text)  # MF4.. are absent: the count is refused first
     with pytest.raises(ConfigError, match=f"at most {MAX_FIS_BYTES}"):
         parse_fis(EXAMPLE.read_text() + "%" * MAX_FIS_BYTES)
+
+
+def test_output_range_is_honoured_by_the_compiled_scheme(tmp_path):
+    """The output's Range maps onto inertia_range: a file on [0 2] with every output set
+    doubled gives the same run as the [0 1] file (compiled FLAFC, AFC on z)."""
+    from quadafc import paper_disturbance, simulate
+
+    text = EXAMPLE.read_text()
+    head, out = text.split("[Output1]")
+    out_sets, rules = out.split("[Rules]")
+    doubled = out_sets.replace("Range=[0 1]", "Range=[0 2]")
+    for old, new in (("[-0.5 0 0.5]", "[-1 0 1]"), ("[0 0.5 1]", "[0 1 2]"),
+                     ("[0.5 1 1.5]", "[1 2 3]")):  # fmt: skip
+        assert old in doubled
+        doubled = doubled.replace(old, new)
+    wide = tmp_path / "wide.fis"
+    wide.write_text(head + "[Output1]" + doubled + "[Rules]" + rules)
+    runs = []
+    for f in (EXAMPLE, wide):
+        scn = Scenario(scheme="pid-flafc", duration=2.0, disturbances=paper_disturbance("sine"),
+                       fuzzy_inertia=FuzzyInertiaConfig(system=load_fis(f)))  # fmt: skip
+        runs.append(simulate(scn))
+    np.testing.assert_allclose(runs[1].inertia, runs[0].inertia, rtol=1e-12, atol=1e-15)
+    assert np.ptp(runs[0].inertia[0, :, 2]) > 0  # the fuzzy estimate moves

@@ -139,6 +139,11 @@ def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
     """Parameter slots of the fuzzy-inertia block, shape (N_PARAM,)."""
     fz = scn.fuzzy_inertia
     mf1, mf2, rules, mf_out = fz.system.arrays()
+    # The kernel takes the centroid over 0..1: a system with another output range (a .fis
+    # with Range=[0 2]) is mapped onto it affinely, which maps its centroid the same way
+    # (identity, to the bit, for the usual 0..1); the range's ends then mean IN's ends.
+    s_lo, s_hi = fz.system.output_range
+    mf_out = (mf_out - s_lo) / (s_hi - s_lo)
     lo, hi = fz.inertia_range
     if fz.output_sets == "unclipped":  # the kernel's centroid is over 0..1: rescale onto it
         mf_out, wide_lo, wide_hi = unclipped_sets(mf_out, 0.0, 1.0)
