@@ -144,6 +144,8 @@ def _skip_kick(ax, t: np.ndarray, ys: np.ndarray, unit: str, corner: str = "lowe
 def _error_zoom(ax, t: np.ndarray, s: dict, window: float) -> None:
     """x, y, z tracking error over the second half of the run, in mm, the last ``window``
     fraction of the samples (where steady_state_error is taken) shaded."""
+    if t.size == 0:  # a run that diverged at its first sample: nothing to zoom on
+        return
     half = t >= t[-1] / 2
     e = (s["reference"][:, :3] - s["state"][:, :3]) * 1000
     for i, (name, ls) in enumerate(zip("xyz", ("-", "--", "-."), strict=True)):

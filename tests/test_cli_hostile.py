@@ -362,10 +362,12 @@ def test_memory_estimate_names_the_numbers_and_the_remedy(tmp_path, capsys, monk
 def test_divergence_to_nan_writes_metrics_and_finite_csv(tmp_path, capsys):
     files = _toml("duration = 0.01\n[vehicle]\nmass = 5e-324\n")
     assert _run([*RUN_S[:-3], "--out", "{d}/out"], tmp_path, files) == 3  # with the plot
-    assert "diverged at t = 0.0010 s" in _one_line(capsys)
+    # The state at t = 0 is finite but its accelerations are not (1/m overflows): the
+    # engine stops there, before recording the sample, with the finite state it had.
+    assert "diverged at t = 0.0000 s" in _one_line(capsys)
     m = json.loads((tmp_path / "out" / "metrics.json").read_text())
-    assert m["outcome"] == "diverged" and m["divergence"]["time"] == pytest.approx(0.001)
-    assert m["divergence"]["state"]["x"] is None  # NaN is written as null
+    assert m["outcome"] == "diverged" and m["divergence"]["time"] == 0.0
+    assert m["divergence"]["state"]["x"] == 0.0
     df = pd.read_csv(tmp_path / "out" / "timeseries.csv")
     assert np.isfinite(df.to_numpy(dtype=float)).all()  # no row: the first one held inf
     assert "inf" not in (tmp_path / "out" / "timeseries.csv").read_text()

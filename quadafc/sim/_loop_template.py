@@ -117,6 +117,15 @@ def _run_lane(
             clipped += actuator_step(ap, as_, ucmd, ts, u, w2, vpb)
             wr = _relative_rotor_speed(w2)
         _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, d, f1)
+        bad = False
+        for i in range(6, N_STATE):  # a finite state with non-finite accelerations (a
+            bad = bad or not math.isfinite(f1[i])  # vanishing mass) is divergence here
+        if bad:
+            c[CA_STATUS] = 1.0
+            c[CA_TFAIL] = t
+            for i in range(N_STATE):
+                c[CA_BAD + i] = s[i]
+            break
         if do_metrics:
             if k % n_sub == 0:  # the controller's reference is this sample's
                 accumulate(o_met[b], ycfg[b], gcfg[b], k, s, ref, f1[6:], dt)

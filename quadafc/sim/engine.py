@@ -318,6 +318,7 @@ def _run_python(
     clip_now = np.zeros(b, dtype=np.int64)
     deriv = np.empty((b, N_STATE))
     div_now = np.zeros(b, dtype=np.bool_)
+    s_t = np.empty_like(s)
     name = controller_name(controller)
     # While every lane runs, whole-array slices stand in for the boolean mask (much faster).
     ALL = slice(None)
@@ -336,12 +337,23 @@ def _run_python(
             u = u_new if sel is ALL else np.where(active[:, None], u_new, u)
         last = k == n_steps
         save = k % save_every == 0
-        if save:  # the state at t, before the step advances it in place
+        np.copyto(s_t, s)  # the state at t, before the step advances it in place
+        if save:
             out["state"][sel, k // save_every] = s[sel]
         kernels.plant_step_batch(
             s, u, plant.vp, plant.dist, plant.nd, t, (k + 1) * dt, 0.0 if last else dt, active,
             acc, d, w, clip_now,
         )  # fmt: skip
+        bad_acc = active & ~np.isfinite(acc).all(axis=1) if not np.isfinite(acc).all() else None
+        if bad_acc is not None and bad_acc.any():  # finite state, non-finite accelerations:
+            status[bad_acc] = 1  # diverged at t, as in the compiled loop
+            t_fail[bad_acc] = t
+            bad[bad_acc] = s_t[bad_acc]
+            active &= ~bad_acc
+            s[bad_acc] = 0.0
+            sel = active
+            if not active.any():
+                break
         if k % n_sub == 0:
             clipped += clip_now if sel is ALL else np.where(active, clip_now, 0)
         if save:
@@ -415,7 +427,8 @@ def _run_ivp(
 
         y0 = np.concatenate([plant.x0[i], np.zeros(12)])
         sol = solve_ivp(rhs, (0.0, t_grid[-1]), y0, method="RK45", rtol=1e-3, t_eval=t_grid)
-        ys = sol.y.T
+        # A failed solve (a step size underflow on a diverging run) may return no samples
+        ys = np.asarray(sol.y, dtype=np.float64).reshape(y0.size, -1).T
         n_ok = ys.shape[0]
         flags = np.zeros(n_ok, dtype=np.bool_)
         kernels.diverged_batch(np.ascontiguousarray(ys[:, :N_STATE]),
@@ -423,8 +436,9 @@ def _run_ivp(
         if flags.any() or sol.status != 0:
             first = int(np.argmax(flags)) if flags.any() else n_ok
             status[i] = 1
-            t_fail[i] = t_grid[first] if first < t_grid.size else float(sol.t[-1])
-            bad[i] = ys[min(first, n_ok - 1), :N_STATE]
+            t_last = float(sol.t[-1]) if np.size(sol.t) else 0.0
+            t_fail[i] = t_grid[first] if first < t_grid.size else t_last
+            bad[i] = ys[min(first, n_ok - 1), :N_STATE] if n_ok else plant.x0[i]
             n_ok = first
         d = np.empty((1, 6))
         ref = np.empty((1, 12))
