@@ -208,7 +208,7 @@ def dependencies(roots: Iterable[types.ModuleType], packages: Iterable[str] = ()
         f = getattr(m, "__file__", None)
         if not f or m.__name__ in seen:
             continue
-        seen[m.__name__] = Path(f)
+        seen[m.__name__] = Path(f).resolve()
         for value in list(vars(m).values()):
             dep = _module_of(value)
             if dep is not None and dep.__name__.split(".")[0] in tops and dep.__name__ not in seen:

@@ -127,9 +127,38 @@ def import_reference(fn: Any) -> tuple[Any, str] | None:
     return (mod, qual) if obj is fn else None
 
 
-def bind_source(fn: Any, alias: str) -> tuple[str, list[Any], dict[str, Any]]:
-    """Source lines that bind ``fn`` as ``alias`` in a generated module, the modules that
-    source depends on, and globals to inject when it cannot be imported by name."""
+def compile_options(ctrl: Any) -> dict[str, Any] | None:
+    """The Numba options a controller's step is compiled with inside the loop: the
+    engine's own (:data:`quadafc._jit.KERNEL`: fastmath without nnan/ninf, no
+    divide-by-zero checks, no Numba runtime, hence no allocation and no reference counting
+    of array views, which otherwise cost several times the arithmetic), updated with the
+    controller's optional ``compile_options`` dict. None for steps the package generated
+    (already compiled with them)."""
+    fn = step_function(ctrl)
+    if (getattr(fn.py_func, "__module__", None) or "").split(".")[0] in (
+        "quadafc",
+        "quadafc_generated",
+    ):
+        return None
+    extra = getattr(ctrl, "compile_options", None) or {}
+    if not isinstance(extra, dict):
+        raise ConfigError("controller.compile_options", extra, "a dict of Numba options")
+    return {**KERNEL, **extra}
+
+
+def bind_source(
+    fn: Any, alias: str, options: dict[str, Any] | None = None
+) -> tuple[str, list[Any], dict[str, Any]]:
+    """Source lines that bind ``fn`` as ``alias`` in a generated module (compiled again
+    from its Python source with ``options`` when given), the modules that source depends
+    on, and globals to inject when it cannot be imported by name."""
+    line, roots, injected = _bind(fn, alias)
+    if options is not None:
+        line += f"{alias} = numba.njit({options_source(options)})({alias}.py_func)\n"
+    return line, roots, injected
+
+
+def _bind(fn: Any, alias: str) -> tuple[str, list[Any], dict[str, Any]]:
     ref = import_reference(fn)
     if ref is None:
         return f"{alias} = _INJECTED[{alias!r}]\n", [sys.modules["__main__"]], {alias: fn}
@@ -162,7 +191,7 @@ def step_batch(P, X, MEAS, REF, U):
 def batch_step(ctrl: Any) -> Any:
     """A compiled ``step_batch(P, X, MEAS, REF, U)`` over a batch, for the Python engine."""
     fn = step_function(ctrl)
-    bind, roots, injected = bind_source(fn, "ctl_step")
+    bind, roots, injected = bind_source(fn, "ctl_step", compile_options(ctrl))
     source = _BATCH.format(name=controller_name(ctrl), bind=bind, opts=options_source(KERNEL))
     mod = load_module("batch_" + _safe(controller_name(ctrl)), source, roots, injected=injected)
     return mod.step_batch

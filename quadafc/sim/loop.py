@@ -26,7 +26,12 @@ import numpy as np
 from quadafc._jit import is_compiled, load_module
 from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
 from quadafc.analysis.online import init_accumulators
-from quadafc.control.protocol import bind_source, controller_name, step_function
+from quadafc.control.protocol import (
+    bind_source,
+    compile_options,
+    controller_name,
+    step_function,
+)
 from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError
 from quadafc.signals.disturbances import pack as pack_disturbances
@@ -47,7 +52,7 @@ def _template_text() -> str:
 def loop_source(controller: Any) -> tuple[str, list[Any], dict[str, Any]]:
     """The generated loop's text for ``controller``, its root modules and injected globals."""
     fn = step_function(controller)
-    bind, roots, injected = bind_source(fn, "ctl_step")
+    bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
     needs_accel = bool(getattr(controller, "needs_accel", True))
     sensor = "ideal_sensors" if needs_accel else "ideal_sensors_no_accel"
     header = [
