@@ -92,15 +92,18 @@ def _announce(mod: Any, name: str) -> None:
             return
         _ANNOUNCED.add(key)
     if not is_compiled(mod, "run_batch"):
-        # A note, not a warning: through the quadafc logger where logging is set up (the
-        # CLI: shown by default, silenced by --quiet), else straight to stderr, so a long
-        # first compile never looks like a hang.
-        log = logging.getLogger(__name__)
-        msg = f"compiling kernels for {name} (first run only)"
-        if log.hasHandlers():
-            log.info(msg)
-        else:
-            print(f"quadafc: {msg}", file=sys.stderr)
+        _note(f"compiling kernels for {name} (first run only)")
+
+
+def _note(msg: str) -> None:
+    """A note, not a warning: through the quadafc logger where logging is set up (the CLI:
+    shown by default, silenced by --quiet), else straight to stderr, so a long first
+    compile never looks like a hang."""
+    log = logging.getLogger(__name__)
+    if log.hasHandlers():
+        log.info(msg)
+    else:
+        print(f"quadafc: {msg}", file=sys.stderr)
 
 
 def threads() -> int:
@@ -171,12 +174,8 @@ def precompile(pairs: list[tuple[Any, Any]]) -> None:
         return
     k = min(n, len(todo))
     names = ", ".join(controller_name(c) for c, _ in todo)
-    msg = f"compiling kernels for {names} in {k} processes (first run only)"
+    _note(f"compiling kernels for {names} in {k} processes (first run only)")
     log = logging.getLogger(__name__)
-    if log.hasHandlers():
-        log.info(msg)
-    else:
-        print(f"quadafc: {msg}", file=sys.stderr)
     with _LOCK:
         _ANNOUNCED.update(loop_module(c).__name__ for c, _ in pairs)
     env = {**os.environ, "QUADAFC_COMPILE_WORKER": "1", "QUADAFC_NUM_THREADS": "1",
