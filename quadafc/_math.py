@@ -1,7 +1,7 @@
 """A branch-free sin/cos pair for the compiled loop.
 
 The pip build of llvmlite has no vector math library, so each libm ``sin``/``cos`` is an
-opaque call and the plant needs about thirty of them per step (PERFORMANCE-NOTES.md).
+opaque call and the plant needs about thirty of them per step (docs/performance.md).
 ``sincos`` does one Cody-Waite range reduction by pi/2 and the fdlibm minimax kernels on
 [-pi/4, pi/4] (Sun Microsystems' fdlibm ``__kernel_sin``/``__kernel_cos`` coefficients), then
 selects the quadrant without branches. tests/test_math.py checks it against NumPy.

@@ -68,7 +68,7 @@ def _x_loop_poles(derivative: str) -> np.ndarray:
 
 
 def test_table4_cascade_is_stable_only_with_derivative_of_error():
-    """NOTES.md: with Table 4 gains the x/y cascade is stable when the attitude loop
+    """With Table 4 gains the x/y cascade is stable when the attitude loop
     differentiates the error, unstable when it differentiates the measurement."""
     assert np.all(_x_loop_poles("error").real < 0)
     assert np.any(_x_loop_poles("measurement").real > 0)

@@ -1,4 +1,4 @@
-"""Disturbance sources (Simulink semantics, NOTES.md) and references."""
+"""Disturbance sources (Simulink semantics) and references."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from quadafc.signals.references import evaluate as ref
 
 
 def test_paper_pulse_is_on_from_1_to_1_6_every_2_s():
-    """NOTES.md: amplitude 1, period 2 s, width 30 %, delay 1 s is 1 on [1, 1.6), [3, 3.6),
+    """Simulink's Pulse Generator: amplitude 1, period 2 s, width 30 %, delay 1 s is 1 on [1, 1.6), [3, 3.6),
     ... and 0 elsewhere, 0 before t = 1 s."""
     t = np.arange(0, 20001) * 1e-3
     d = dist([Pulse(1.0, 2.0, 30.0, 1.0, ("z",))], t)[:, 2]
