@@ -243,6 +243,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="record every N-th plant step (default 1); for long runs or small --dt",
     )
+    r.add_argument(
+        "--metrics-from",
+        type=_number("--metrics-from", positive=False),
+        metavar="T",
+        help="also compute the error and jerk metrics from T s on (metrics.window = [T, end "
+        "of the scenario's window or of the run]): the after-transient figures, printed and "
+        "in metrics.json under 'window'",
+    )
     r.add_argument("--no-plot", action="store_true", help="skip response.png")
 
     st = sub.add_parser(
@@ -340,6 +348,19 @@ def _scenario(args: argparse.Namespace):
             changes[key] = v
     if args.control_dt is not None:
         changes["control_dt"] = args.control_dt
+    if getattr(args, "metrics_from", None) is not None:
+        import dataclasses
+
+        from quadafc.errors import ConfigError
+
+        if args.metrics_from < 0:
+            raise ConfigError("--metrics-from", args.metrics_from, "a time >= 0 in s")
+        end = scn.metrics.window[1] if scn.metrics.window is not None else math.inf
+        if not args.metrics_from < end:
+            raise ConfigError("--metrics-from", args.metrics_from,
+                              f"a time before the window's end ({end:g} s)")  # fmt: skip
+        window = (args.metrics_from, end)
+        changes["metrics"] = dataclasses.replace(scn.metrics, window=window)
     if args.disturbance is not None:
         axes = args.axes or ("z", "phi", "theta")
         changes["disturbances"] = paper_disturbance(args.disturbance, axes, args.frequency_unit)
@@ -366,16 +387,26 @@ def metrics_table(metrics: dict) -> str:
     from quadafc.analysis.metrics import METRIC_NAMES, metric_unit
 
     axes = metrics["axes"]
-    head = ["axis", *METRIC_NAMES]
-    units = ["", *(f"[{metric_unit(k)}]" for k in METRIC_NAMES)]
-    rows = [[a] + [_fmt(axes[a].get(k)) for k in METRIC_NAMES] for a in axes]
-    table = [head, units, *rows]
-    widths = [max(len(r[i]) for r in table) for i in range(len(head))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in table]
+    lines = _table(axes, METRIC_NAMES, metric_unit)
+    window = metrics.get("window")
+    if window is not None and window["axes"] is not None:
+        from quadafc.analysis.metrics import WINDOW_METRICS
+
+        lines.append(f"from {window['start']:g} s to {window['end']:g} s (metrics window):")
+        lines += _table(window["axes"], WINDOW_METRICS, metric_unit)
     angles = [a for a in axes if a in ("phi", "theta", "psi")]
     if angles:
         lines.append(f"({', '.join(angles)}: rad in place of m; '-' never reached)")
     return "\n".join(lines)
+
+
+def _table(axes: dict, names, unit) -> list[str]:
+    head = ["axis", *names]
+    units = ["", *(f"[{unit(k)}]" for k in names)]
+    rows = [[a] + [_fmt(axes[a].get(k)) for k in names] for a in axes]
+    table = [head, units, *rows]
+    widths = [max(len(r[i]) for r in table) for i in range(len(head))]
+    return ["  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in table]
 
 
 def _size(n: float) -> str:
@@ -409,13 +440,16 @@ def _check_recording(scn, args: argparse.Namespace) -> None:
     """Refuse, before running, a recording that cannot fit in memory (``--dt 1e-9`` asks
     for 2e10 samples), naming the number and the remedy."""
     from quadafc.errors import ConfigError
+    from quadafc.sim.engine import records_full_rate
 
-    samples = scn.n_steps // args.save_every + 1
+    # The metrics need every step in memory where the loop cannot accumulate them.
+    full = records_full_rate(scn, args.engine)
+    samples = scn.n_steps // (1 if full else args.save_every) + 1
     need = samples * BYTES_PER_SAMPLE
     have = available_memory()
     if have is None or need <= have:
         return
-    every = math.ceil(scn.n_steps / max(have // BYTES_PER_SAMPLE - 1, 1))
+    need_every = math.ceil(scn.n_steps / max(have // BYTES_PER_SAMPLE - 1, 1))
     field, value = ("--dt", args.dt) if args.dt else ("--duration", args.duration)
     if value is None:
         field, value = "duration", scn.duration
@@ -423,8 +457,13 @@ def _check_recording(scn, args: argparse.Namespace) -> None:
     allowed = (
         f"a run whose recording fits in memory: {scn.duration:g} s / {scn.dt:g} s gives "
         f"{n} samples x {BYTES_PER_SAMPLE} B = {_size(need)} needed, "
-        f"{_size(have)} available; record every N-th step with --save-every N "
-        f"(N >= {every}), or use a larger dt or a shorter duration"
+        f"{_size(have)} available; "
+        + (
+            f"record every N-th step with --save-every N (N >= {need_every}), or "
+            if not full
+            else "the metric settings or --engine need every step recorded (docs/metrics.md); "
+        )
+        + "use a larger dt or a shorter duration"
     )
     raise ConfigError(field, value, allowed)
 
@@ -532,7 +571,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
             written += save_figure(response_figure(result, 0), out / "response", _formats(args))
     print(f"{scn.name}: scheme {scn.scheme}, {scn.duration:g} s at dt = {scn.dt:g} s "
-          f"({args.engine}); outcome: {metrics['outcome']}")  # fmt: skip
+          f"({args.engine}); outcome: {metrics['outcome']}; clipped rotor samples: "
+          f"{metrics['clipped_rotor_samples']} (omega^2 < 0 set to 0)")  # fmt: skip
     if metrics["axes"] is not None:
         print(metrics_table(metrics))
     if divergence is not None:  # the one line on stderr says where the partial results are

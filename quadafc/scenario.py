@@ -145,6 +145,11 @@ class Scenario:
             raise ConfigError("duration", dur, f"an integer multiple of dt ({dt:g} s)")
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "duration", dur)
+        if self.metrics.window is not None and not self.metrics.window[0] < dur:
+            raise ConfigError(
+                "metrics.window", list(self.metrics.window),
+                f"a window starting before the end of the run (duration {dur:g} s)",
+            )  # fmt: skip
         if self.control_dt is not None:
             cdt = require_number("control_dt", self.control_dt, positive=True)
             ratio = cdt / dt

@@ -90,6 +90,25 @@ def check(actual: np.ndarray, ref: np.ndarray, key: str) -> None:
         )  # fmt: skip
 
 
+def with_settling_rule(ref: np.ndarray, scenarios: list) -> np.ndarray:
+    """The stored metrics under today's settling rule (quadafc.analysis.metrics: settled
+    only if inside the band over the whole steady-state window, the last 10 % of the run).
+
+    The file predates the rule; it is a metric definition, not engine behaviour, so the
+    stored numbers stay the proof of the engine and the rule is applied to them here: a
+    stored settling time whose sample lies inside the steady-state window becomes NaN.
+    """
+    out = ref.copy()
+    cols = [j for j, k in enumerate(ref_mod.METRIC_KEYS) if k.endswith(".settling_time")]
+    for b, scn in enumerate(scenarios):
+        n = scn.n_steps + 1
+        tail_start = n - max(1, round(scn.metrics.steady_state_window * n))
+        for j in cols:
+            if np.isfinite(out[b, j]) and round(out[b, j] / scn.dt) > tail_start:
+                out[b, j] = np.nan
+    return out
+
+
 @pytest.fixture(scope="module")
 def study() -> dict[str, np.ndarray]:
     return ref_mod.study_arrays()
@@ -109,12 +128,18 @@ def test_reference_holds_every_array(study, sweep):
 
 @pytest.mark.parametrize("key", STUDY_KEYS)
 def test_study(key, study):
-    check(study[key], REF[key], key)
+    ref = REF[key]
+    if key == "study_metrics":
+        ref = with_settling_rule(ref, ref_mod.study_scenarios()[0])
+    check(study[key], ref, key)
 
 
 @pytest.mark.parametrize("key", SWEEP_KEYS)
 def test_sweep(key, sweep):
-    check(sweep[key], REF[key], key)
+    ref = REF[key]
+    if key == "sweep_online_metrics":
+        ref = with_settling_rule(ref, ref_mod.sweep_scenarios(REF["sweep_parameters"]))
+    check(sweep[key], ref, key)
 
 
 def test_labels():

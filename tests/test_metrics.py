@@ -41,6 +41,10 @@ def test_step_info_equals_python_control(sys, final):
     theirs = control.step_info(y, T=t, yfinal=yf)
     for k, ck in KEYS.items():
         assert ours[k] == pytest.approx(theirs[ck], rel=1e-12, abs=1e-12), k
+    # Our settling rule (settled over the whole last 10 %, as axis_metrics applies it) changes
+    # none of these: each settles well before t = 36 s.
+    ruled = step_info(t, y, y_final=yf, settled_tail=0.1)
+    assert ruled == ours
 
 
 def test_step_info_matches_matlab_documentation_example():

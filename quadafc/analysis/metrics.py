@@ -5,6 +5,15 @@ settling time is the first time after which |y - y_final| stays within
 ``settling_threshold * |y_final - y0|``; rise time from 10 % to 90 % of the change; peak time
 where |y| is largest; overshoot in percent of the change. Tests check these against
 python-control and against MATLAB's documentation example.
+
+One rule is ours: a response counts as settled only if it is inside the band over the whole
+steady-state window (the last ``steady_state_window`` of the run, 10 % by default). A run
+still outside the band there, or that enters it for good only there, has no settling time
+(NaN, None in metrics.json): stepinfo would report a settling time a few samples before the
+end of a run that merely happened to stop inside the band.
+
+Error and jerk metrics can also be taken over a time window (:class:`MetricsConfig`,
+``window``): the "after the transient" figures the paper's claims rest on.
 """
 
 from __future__ import annotations
@@ -19,8 +28,9 @@ import numpy as np
 from quadafc.analysis.jerk import JERK_METHODS, jerk, rms
 from quadafc.errors import ConfigError, require_choice, require_number
 
-__all__ = ["METRIC_NAMES", "METRIC_UNITS", "MetricsConfig", "axis_metrics", "metric_unit",
-           "step_info"]  # fmt: skip
+__all__ = ["METRIC_NAMES", "METRIC_UNITS", "WINDOW_METRICS", "WINDOW_SUFFIX", "MetricsConfig",
+           "axis_metrics", "metric_unit", "step_info", "tail_samples", "window_metrics",
+           "window_samples"]  # fmt: skip
 
 METRIC_NAMES = (
     "settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
@@ -35,12 +45,20 @@ METRIC_UNITS = {
     "rms_jerk": "m/s^3",
 }  # fmt: skip
 
+#: The metrics also taken over ``MetricsConfig.window``: the error and jerk figures. Step
+#: metrics (settling, rise, peak time, overshoot) describe the step from the run's start and
+#: are whole-run only.
+WINDOW_METRICS = ("steady_state_error", "rms_error", "iae", "ise", "rms_jerk")
+#: Suffix of a windowed metric in flat tables (sweeps, ``metrics_frame``): ``rms_error_window``.
+WINDOW_SUFFIX = "_window"
+
 
 def metric_unit(name: str, axis: str = "x") -> str:
     """Unit of metric ``name`` on ``axis``; ``name`` may be a sweep column ``"z.rms_jerk"``
     (its axis then wins). Empty for a name outside :data:`METRIC_UNITS`."""
     if "." in name:
         axis, name = name.split(".", 1)
+    name = name.removesuffix(WINDOW_SUFFIX)
     unit = METRIC_UNITS.get(name, "")
     return unit.replace("m", "rad", 1) if axis in ("phi", "theta", "psi") else unit
 
@@ -61,9 +79,25 @@ class MetricsConfig:
         on data).
     steady_state_window : float
         Fraction of the run at its end over which steady-state error, mean |r - y|, is taken.
+        It is also the settling proof: a response not inside the settling band over this
+        whole window has no settling time (module docstring).
     jerk_method : {"backward", "central", "savgol"}
     jerk_filter_hz : float or None
     savgol_window : int
+    window : (float, float) or None, s
+        ``(t0, t1)``: also compute the error and jerk metrics (:data:`WINDOW_METRICS`) over
+        the samples with t0 <= t <= t1 (``t1 = inf``: to the end of the run; TOML
+        ``window = [5, inf]``, CLI ``--metrics-from 5``). Inside the window, ``rms_error``,
+        ``iae``, ``ise`` are taken over its samples (iae, ise by the trapezoid rule from its
+        first to its last sample), ``steady_state_error`` over the last
+        ``steady_state_window`` of its samples, ``rms_jerk`` over the jerk at its samples
+        (the jerk is that of the whole run, so its first window sample differences against
+        the sample before t0). Step metrics are not windowed. They are reported beside the
+        whole-run figures (``metrics()["window"]``, flat columns ``<metric>_window``), which
+        stay as they are.
+
+    Metrics are computed at the full simulation rate (every plant step ``dt``), whatever
+    ``save_every`` the run is recorded with.
     """
 
     settling_threshold: float = 0.02
@@ -73,6 +107,7 @@ class MetricsConfig:
     jerk_method: str = "backward"
     jerk_filter_hz: float | None = None
     savgol_window: int = 21
+    window: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         th = require_number("metrics.settling_threshold", self.settling_threshold, positive=True)
@@ -89,6 +124,15 @@ class MetricsConfig:
         if self.jerk_filter_hz is not None:
             require_number("metrics.jerk_filter_hz", self.jerk_filter_hz, positive=True)
         object.__setattr__(self, "rise_limits", (float(lo), float(hi)))
+        if self.window is not None:
+            w = self.window
+            if isinstance(w, (str, bytes)) or not hasattr(w, "__len__") or len(w) != 2:
+                raise ConfigError("metrics.window", w, "two times [t0, t1] in s (t1 = inf: end)")
+            t0 = require_number("metrics.window[0]", w[0], nonneg=True)
+            t1 = require_number("metrics.window[1]", w[1], finite=False)
+            if not t1 > t0:
+                raise ConfigError("metrics.window", w, "0 <= t0 < t1 (t1 = inf: to the end)")
+            object.__setattr__(self, "window", (t0, t1))
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MetricsConfig:
@@ -99,8 +143,9 @@ class MetricsConfig:
             if k not in names:
                 raise ConfigError(f"metrics.{k}", data[k], "one of " + ", ".join(names))
         data = dict(data)
-        if "rise_limits" in data:
-            data["rise_limits"] = tuple(data["rise_limits"])
+        for key in ("rise_limits", "window"):
+            if isinstance(data.get(key), list):
+                data[key] = tuple(data[key])
         return cls(**data)
 
 
@@ -111,6 +156,7 @@ def step_info(
     y0: float | None = None,
     settling_threshold: float = 0.02,
     rise_limits: tuple[float, float] = (0.1, 0.9),
+    settled_tail: float = 0.0,
 ) -> dict[str, float]:
     """Step-response characteristics of sampled data (MATLAB ``stepinfo`` definitions).
 
@@ -123,6 +169,10 @@ def step_info(
     y0 : float, optional
         Initial value; 0 when None (as stepinfo and python-control assume).
     settling_threshold, rise_limits : see :class:`MetricsConfig`.
+    settled_tail : float
+        Fraction of the samples at the end over which the response must be inside the band
+        to count as settled (settling time NaN otherwise); 0 (default) is stepinfo's rule,
+        :func:`axis_metrics` passes ``steady_state_window``.
 
     Returns
     -------
@@ -155,13 +205,37 @@ def step_info(
         out["settling_max"] = float(max(tail.max(), yf))
     outside = np.nonzero(np.abs(y - yf) >= settling_threshold * abs(change))[0]
     settled = 0 if outside.size == 0 else int(outside[-1]) + 1
-    if settled < t.size:
+    if settled <= t.size - tail_samples(t.size, settled_tail):
         out["settling_time"] = float(t[settled] - t[0])
     over = float(rel.max()) - abs(change)
     out["overshoot"] = 100.0 * over / abs(change) if over > 0 else 0.0
     under = float(rel.min())
     out["undershoot"] = -100.0 * under / abs(change) if under < 0 else 0.0
     return out
+
+
+def tail_samples(n: int, fraction: float) -> int:
+    """Samples in the last ``fraction`` of ``n`` (at least 1): the steady-state window."""
+    return max(1, round(fraction * n))
+
+
+def window_samples(t: np.ndarray, window: tuple[float, float]) -> np.ndarray:
+    """Boolean mask of the samples of ``t`` [s] with t0 <= t <= t1 (a relative tolerance
+    of 1e-9 of the spacing, so a bound on the grid is inside)."""
+    h = float(t[1] - t[0]) if t.size > 1 else 1.0
+    return (t >= window[0] - 1e-9 * h) & (t <= window[1] + 1e-9 * h)
+
+
+def _error_metrics(t: np.ndarray, e: np.ndarray, tail: float) -> dict[str, float]:
+    if e.size == 0:
+        return dict.fromkeys(("steady_state_error", "rms_error", "iae", "ise"), math.nan)
+    n_tail = tail_samples(e.size, tail)
+    return {
+        "steady_state_error": float(np.mean(np.abs(e[-n_tail:]))),
+        "rms_error": float(rms(e)),
+        "iae": float(np.trapezoid(np.abs(e), t)),
+        "ise": float(np.trapezoid(e * e, t)),
+    }
 
 
 def axis_metrics(
@@ -186,21 +260,40 @@ def axis_metrics(
     """
     cfg = config or MetricsConfig()
     y_final = float(r[-1]) if cfg.final_value == "reference" else float(y[-1])
-    si = step_info(t, y, y_final, y0, cfg.settling_threshold, cfg.rise_limits)
-    e = r - y
-    n_tail = max(1, round(cfg.steady_state_window * t.size))
-    h = float(t[1] - t[0])
+    si = step_info(t, y, y_final, y0, cfg.settling_threshold, cfg.rise_limits,
+                   cfg.steady_state_window)  # fmt: skip
     out = {
         "settling_time": si["settling_time"],
         "peak_time": si["peak_time"],
         "overshoot": si["overshoot"],
         "rise_time": si["rise_time"],
-        "steady_state_error": float(np.mean(np.abs(e[-n_tail:]))),
-        "rms_error": float(rms(e)),
-        "iae": float(np.trapezoid(np.abs(e), t)),
-        "ise": float(np.trapezoid(e * e, t)),
+        **_error_metrics(t, r - y, cfg.steady_state_window),
     }
     if accel is not None:
-        j = jerk(accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window)
-        out["rms_jerk"] = float(rms(j))
+        out["rms_jerk"] = float(rms(_jerk_of(accel, t, cfg)))
+    return out
+
+
+def _jerk_of(accel: np.ndarray, t: np.ndarray, cfg: MetricsConfig) -> np.ndarray:
+    h = float(t[1] - t[0])
+    return jerk(accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window)
+
+
+def window_metrics(
+    t: np.ndarray,
+    y: np.ndarray,
+    r: np.ndarray,
+    accel: np.ndarray | None,
+    config: MetricsConfig,
+) -> dict[str, float] | None:
+    """The error and jerk metrics (:data:`WINDOW_METRICS`) over ``config.window``; None
+    without a window. Arguments as :func:`axis_metrics`; the window's meaning is in
+    :class:`MetricsConfig`. NaN for a window that holds no sample."""
+    if config.window is None:
+        return None
+    sel = window_samples(t, config.window)
+    out = _error_metrics(t[sel], (r - y)[sel], config.steady_state_window)
+    if accel is not None:
+        j = _jerk_of(accel, t, config)[sel]
+        out["rms_jerk"] = float(rms(j)) if j.size else math.nan
     return out

@@ -1,10 +1,13 @@
-"""Metrics accumulated inside the compiled loop, so a sweep needs no recorded time series.
+"""Metrics accumulated inside the compiled loop, at every plant step.
 
 Each of the axes x, y, z, psi keeps a handful of running sums and indices that give exactly
-the offline metrics of :func:`quadafc.analysis.metrics.axis_metrics` (stepinfo definitions,
-y_final = the final reference, backward-difference jerk); tests/test_online_metrics.py
-checks the two agree. Other metric settings (y_final = "last", another jerk method, a jerk
-filter) need the recorded series: :func:`supports` says which.
+the offline metrics of :func:`quadafc.analysis.metrics.axis_metrics` and, over the metrics
+window, of :func:`~quadafc.analysis.metrics.window_metrics` (stepinfo definitions with the
+settling rule of that module, y_final = the final reference, backward-difference jerk);
+tests/test_online_metrics.py checks the two agree. Because they see every plant step, the
+metrics do not depend on how often the run is recorded. Other metric settings
+(y_final = "last", another jerk method, a jerk filter) need a recorded series:
+:func:`supports` says which.
 """
 
 from __future__ import annotations
@@ -14,14 +17,22 @@ import math
 import numpy as np
 
 from quadafc._jit import kernel
+from quadafc.analysis.metrics import WINDOW_METRICS, tail_samples
 
-__all__ = ["N_ACC", "finalize", "init_accumulators", "supports"]
+__all__ = ["N_ACC", "N_CFG", "finalize", "finalize_window", "init_accumulators", "run_config",
+           "supports"]  # fmt: skip
 
+# Whole run, then the same sums over the metrics window (W_*).
 (LAST_OUT, RISE_LO, RISE_HI, MAXREL, MINREL, PEAK_ABS, PEAK_IDX, SUM_E2, SUM_ABS, TAIL_ABS,
- SUM_J2, A_PREV, E_FIRST, E_LAST) = range(14)  # fmt: skip
-N_ACC = 14
-# Per-run settings: y0 and y_final per axis (4 x 2), then threshold, rise limits, tail start.
-G_TH, G_LO, G_HI, G_TAIL = range(4)
+ SUM_J2, A_PREV, E_FIRST, E_LAST,
+ W_SUM_E2, W_SUM_ABS, W_TAIL_ABS, W_SUM_J2, W_E_FIRST, W_E_LAST) = range(20)  # fmt: skip
+N_ACC = 20
+# Per-run settings (``g``): threshold, rise limits, tail start (whole run), then the window's
+# first and last step and its tail start (no window: first = -1, last = -2; a window that
+# holds no sample: first > last >= 0). y0 and y_final per axis
+# are in ``ycfg`` (4, 2).
+G_TH, G_LO, G_HI, G_TAIL, G_W0, G_W1, G_WTAIL = range(7)
+N_CFG = 7
 AXIS_STATE = (0, 1, 2, 5)  # x, y, z, psi in the state vector
 AXIS_ACCEL = (0, 1, 2, 5)  # ... in the acceleration vector
 
@@ -43,10 +54,31 @@ def init_accumulators(batch: int) -> np.ndarray:
     return acc
 
 
+def run_config(metrics, n_steps: int, dt: float) -> np.ndarray:
+    """The per-run settings ``g`` (N_CFG,) of a run of ``n_steps`` steps of ``dt`` [s] from a
+    :class:`~quadafc.analysis.metrics.MetricsConfig`: the same sample selection as the
+    offline :func:`~quadafc.analysis.metrics.window_samples` on the grid k dt."""
+    n = n_steps + 1
+    g = np.zeros(N_CFG)
+    g[G_TH] = metrics.settling_threshold
+    g[G_LO], g[G_HI] = metrics.rise_limits
+    g[G_TAIL] = n - tail_samples(n, metrics.steady_state_window)
+    g[G_W0], g[G_W1] = -1, -2
+    if metrics.window is not None:
+        t0, t1 = metrics.window
+        k0 = max(0, math.ceil(t0 / dt - 1e-9))
+        k1 = n_steps if t1 == math.inf else min(n_steps, math.floor(t1 / dt + 1e-9))
+        g[G_W0], g[G_W1] = (k0, k1) if k0 <= k1 else (1, 0)
+        g[G_WTAIL] = k1 + 1 - tail_samples(max(k1 - k0 + 1, 1), metrics.steady_state_window)
+    return g
+
+
 @kernel
 def accumulate(acc, ycfg, g, k, s, ref, accel, dt):
     """Fold sample ``k`` (state ``s``, reference ``ref`` (4,), accelerations ``accel`` (6,))
-    into the accumulators ``acc`` (4, N_ACC) of one run; ``ycfg`` (4, 2) holds y0, y_final."""
+    into the accumulators ``acc`` (4, N_ACC) of one run; ``ycfg`` (4, 2) holds y0, y_final,
+    ``g`` (N_CFG,) the run's settings (:func:`run_config`)."""
+    in_window = k >= g[G_W0] and k <= g[G_W1]
     for a in range(4):
         y = s[AXIS_STATE[a]]
         r = ref[a]
@@ -74,17 +106,29 @@ def accumulate(acc, ycfg, g, k, s, ref, accel, dt):
         acc[a, SUM_ABS] += ae
         if k >= g[G_TAIL]:
             acc[a, TAIL_ABS] += ae
+        j2 = 0.0
         if k == 0:
             acc[a, E_FIRST] = ae
         else:
             j = (av - acc[a, A_PREV]) / dt
-            acc[a, SUM_J2] += j * j
+            j2 = j * j
+            acc[a, SUM_J2] += j2
         acc[a, E_LAST] = ae
         acc[a, A_PREV] = av
+        if in_window:
+            acc[a, W_SUM_E2] += e * e
+            acc[a, W_SUM_ABS] += ae
+            acc[a, W_SUM_J2] += j2
+            if k >= g[G_WTAIL]:
+                acc[a, W_TAIL_ABS] += ae
+            if k == g[G_W0]:
+                acc[a, W_E_FIRST] = ae
+            acc[a, W_E_LAST] = ae
 
 
 def finalize(acc: np.ndarray, ycfg: np.ndarray, g: np.ndarray, n: int, dt: float) -> dict:
-    """Metrics of one completed run from its accumulators (same keys as axis_metrics)."""
+    """Whole-run metrics of one completed run from its accumulators (same keys as
+    axis_metrics), per axis."""
     out = {}
     for a, name in enumerate(("x", "y", "z", "psi")):
         ac = acc[a]
@@ -93,7 +137,7 @@ def finalize(acc: np.ndarray, ycfg: np.ndarray, g: np.ndarray, n: int, dt: float
              "overshoot": math.nan, "rise_time": math.nan}  # fmt: skip
         if change != 0:
             settled = int(ac[LAST_OUT]) + 1
-            if settled < n:
+            if settled <= g[G_TAIL]:  # inside the band over the whole steady-state window
                 m["settling_time"] = settled * dt
             if ac[RISE_LO] >= 0 and ac[RISE_HI] >= 0:
                 m["rise_time"] = ac[RISE_HI] * dt - ac[RISE_LO] * dt
@@ -106,4 +150,27 @@ def finalize(acc: np.ndarray, ycfg: np.ndarray, g: np.ndarray, n: int, dt: float
         m["ise"] = float(dt * (ac[SUM_E2] - 0.5 * (ac[E_FIRST] ** 2 + ac[E_LAST] ** 2)))
         m["rms_jerk"] = float(math.sqrt(ac[SUM_J2] / n))
         out[name] = m
+    return out
+
+
+def finalize_window(acc: np.ndarray, g: np.ndarray, dt: float) -> dict | None:
+    """Metrics over the window of one completed run (same keys as window_metrics), per
+    axis; None when the run has no window, NaN for a window that holds no sample."""
+    k0, k1 = int(g[G_W0]), int(g[G_W1])
+    if k0 < 0:
+        return None
+    if k0 > k1:
+        return {a: dict.fromkeys(WINDOW_METRICS, math.nan) for a in ("x", "y", "z", "psi")}
+    n = k1 - k0 + 1
+    n_tail = k1 + 1 - int(g[G_WTAIL])
+    out = {}
+    for a, name in enumerate(("x", "y", "z", "psi")):
+        ac = acc[a]
+        out[name] = {
+            "steady_state_error": float(ac[W_TAIL_ABS] / n_tail),
+            "rms_error": float(math.sqrt(ac[W_SUM_E2] / n)),
+            "iae": float(dt * (ac[W_SUM_ABS] - 0.5 * (ac[W_E_FIRST] + ac[W_E_LAST]))),
+            "ise": float(dt * (ac[W_SUM_E2] - 0.5 * (ac[W_E_FIRST] ** 2 + ac[W_E_LAST] ** 2))),
+            "rms_jerk": float(math.sqrt(ac[W_SUM_J2] / n)),
+        }
     return out

@@ -4,14 +4,13 @@ paper's ode45 setting) for validation."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from typing import Any, Literal
 
 import numpy as np
 
 from quadafc._layout import N_STATE
-from quadafc.analysis.online import finalize, supports
+from quadafc.analysis.online import N_CFG, finalize, finalize_window, run_config, supports
 from quadafc.control.base import Controller, Observation
 from quadafc.control.protocol import CompiledAdapter, controller_name, is_compiled_controller
 from quadafc.control.registry import make_controller
@@ -22,9 +21,9 @@ from quadafc.scenario import Scenario
 from quadafc.signals.references import evaluate as reference_at
 from quadafc.sim import kernels
 from quadafc.sim.loop import Plant, Simulation, loop_module
-from quadafc.sim.result import Divergence, Outcome, SimulationResult
+from quadafc.sim.result import Divergence, Outcome, SimulationResult, metrics_entries
 
-__all__ = ["controller_for", "simulate", "simulate_metrics"]
+__all__ = ["controller_for", "records_full_rate", "simulate", "simulate_metrics"]
 
 Engine = Literal["compiled", "python", "ivp"]
 _PROBES_IN = tuple(f"IN_{c}" for c in ("x", "y", "z", "phi", "theta", "psi"))
@@ -85,7 +84,13 @@ def simulate(
         controller. ``"ivp"``: ``scipy.integrate.solve_ivp(method="RK45", rtol=1e-3)`` on
         the continuous-time closed loop of scheme ``pid`` -- for validation.
     save_every : int
-        Record every n-th plant step (>= 1).
+        Record every n-th plant step (>= 1). Metrics do not depend on it: they are computed
+        at every plant step (docs/metrics.md). The compiled engine accumulates them in its
+        loop; the Python and ivp engines, and metric settings the accumulators do not cover
+        (:func:`~quadafc.analysis.online.supports`: ``final_value = "last"``, a jerk method
+        other than ``"backward"``, a jerk filter), record every step, compute the metrics
+        from that and keep every n-th sample (memory while running as with
+        ``save_every = 1``; :func:`records_full_rate` says when).
     raise_on_divergence : bool
         Raise :class:`~quadafc.errors.SimulationDiverged` instead of returning a result
         whose outcome says ``diverged``.
@@ -117,17 +122,31 @@ def simulate(
             "docs/controllers.md)",
         )  # fmt: skip
     plant = Plant(scenarios)
-    if engine == "compiled":
+    if engine == "compiled" and not records_full_rate(scenarios, engine):
         result = _run_compiled(plant, scenarios, ctrls, save_every)
-    elif engine == "python":
-        result = _run_python(plant, scenarios, ctrls, save_every)
-    else:
-        result = _run_ivp(plant, scenarios, ctrls, save_every)
+    else:  # metrics from a full-rate recording, then every save_every-th sample kept
+        run = {"compiled": _run_compiled, "python": _run_python, "ivp": _run_ivp}[engine]
+        result = run(plant, scenarios, ctrls, 1)
+        online = result.run_metrics
+        result.run_metrics = [
+            None if d is not None else online[b] if online[b] is not None
+            else result._series_metrics(b)
+            for b, d in enumerate(result.divergences)
+        ]  # fmt: skip
+        result = result.thinned(save_every)
     if raise_on_divergence:
         for i, d in enumerate(result.divergences):
             if d is not None:
                 raise SimulationDiverged(f"{scenarios[i].name}: {d}")
     return result
+
+
+def records_full_rate(scenarios: Scenario | Sequence[Scenario], engine: str = "compiled") -> bool:
+    """Whether :func:`simulate` records every plant step whatever ``save_every`` (to compute
+    the metrics from the series, then thin it): the Python and ivp engines, and metric
+    settings the online accumulators do not cover. For memory estimates."""
+    scns = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    return engine != "compiled" or not all(supports(s) for s in scns)
 
 
 def _groups(ctrls: list[Any]) -> list[tuple[Any, np.ndarray]]:
@@ -181,9 +200,14 @@ def _run_compiled(
     bad = np.zeros((b, N_STATE))
     clipped = np.zeros(b, dtype=np.int64)
     names: list[tuple[str, ...]] = [()] * b
+    metrics: list[dict | None] = [None] * b
     for ctrl, idx in groups:
-        sim = Simulation([scenarios[i] for i in idx], ctrl, plant=plant.take(idx))
+        sub = [scenarios[i] for i in idx]
+        sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx))
+        _configure_metrics(sim, sub)
         out = sim.advance(None, save_every)
+        for j, i in enumerate(idx):
+            metrics[i] = _online_metrics(sim, j) if supports(scenarios[i]) else None
         for key in ("state", "reference", "u", "rotor_speed", "accel", "disturbance"):
             arrays[key][idx] = out[key]
         k = out["probes"].shape[2]
@@ -199,24 +223,36 @@ def _run_compiled(
             names[i] = sim.probe_names
     outcomes, divs = _outcomes(status, t_fail, bad)
     return SimulationResult(t, arrays, n_valid, outcomes, divs, scenarios, "compiled", clipped,
-                            names)  # fmt: skip
+                            names, metrics)  # fmt: skip
 
 
-def _metric_config(scenarios: list[Scenario], n_steps: int, dt: float):
-    """y0 and y_final per axis, and (threshold, rise limits, tail start) per scenario."""
+def _configure_metrics(sim: Simulation, scenarios: list[Scenario]) -> None:
+    """The online accumulators' per-run settings: y0 and y_final per axis (``ycfg``), and
+    :func:`~quadafc.analysis.online.run_config` (``gcfg``)."""
+    p = sim.plant
     b = len(scenarios)
-    n = n_steps + 1
     ycfg = np.zeros((b, 4, 2))
-    g = np.zeros((b, 4))
-    t_end = n_steps * dt
+    g = np.zeros((b, N_CFG))
+    t_end = p.n_steps * p.dt
     for i, s in enumerate(scenarios):
         x0 = s.initial_state
         start = [x0[0], x0[1], x0[2], x0[5]]
         ycfg[i, :, 0] = start
         ycfg[i, :, 1] = reference_at(s.reference, np.array([t_end]), start)[0]
-        m = s.metrics
-        g[i] = (m.settling_threshold, *m.rise_limits, n - max(1, round(m.steady_state_window * n)))
-    return ycfg, g
+        g[i] = run_config(s.metrics, p.n_steps, p.dt)
+    sim.ycfg = ycfg
+    sim.gcfg = g
+
+
+def _online_metrics(sim: Simulation, j: int) -> dict | None:
+    """Lane ``j``'s metrics from its accumulators (None if it diverged)."""
+    if sim.status[j]:
+        return None
+    p = sim.plant
+    return {
+        "axes": finalize(sim.acc[j], sim.ycfg[j], sim.gcfg[j], p.n_steps + 1, p.dt),
+        "window": finalize_window(sim.acc[j], sim.gcfg[j], p.dt),
+    }
 
 
 def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> list[dict]:
@@ -241,7 +277,7 @@ def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> l
     for ctrl, idx in _groups(ctrls):
         sub = [scenarios[i] for i in idx]
         sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx))
-        sim.ycfg[...], sim.gcfg[...] = _metric_config(sub, plant.n_steps, plant.dt)
+        _configure_metrics(sim, sub)
         sim.advance(None, 0)
         status, t_fail, clipped = sim.status, sim.failure_time, sim.clipped
         for j, i in enumerate(idx):
@@ -253,9 +289,8 @@ def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> l
                 m["divergence"] = {"time": float(t_fail[j])}
                 m["axes"] = None
             else:
-                axes = finalize(sim.acc[j], sim.ycfg[j], sim.gcfg[j], plant.n_steps + 1, plant.dt)
-                m["axes"] = {a: {k: (None if math.isnan(v) else v) for k, v in d.items()}
-                             for a, d in axes.items()}  # fmt: skip
+                vals = _online_metrics(sim, j)
+                m.update(metrics_entries(s, vals))
             out[i] = m
     return out  # type: ignore[return-value]
 

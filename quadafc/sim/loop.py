@@ -21,7 +21,7 @@ import numpy as np
 
 from quadafc._jit import is_compiled, load_module
 from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
-from quadafc.analysis.online import init_accumulators
+from quadafc.analysis.online import N_CFG, init_accumulators
 from quadafc.control.protocol import bind_source, controller_name, step_function
 from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError
@@ -204,7 +204,7 @@ class Simulation:
         self.do_metrics = metrics
         self.acc = init_accumulators(b)
         self.ycfg = np.zeros((b, 4, 2))
-        self.gcfg = np.zeros((b, 4))
+        self.gcfg = np.zeros((b, N_CFG))
 
     @property
     def n_steps(self) -> int:

@@ -11,14 +11,21 @@ import numpy as np
 
 from quadafc._layout import CHANNELS, STATE_NAMES
 from quadafc.analysis.jerk import jerk as _jerk
-from quadafc.analysis.metrics import axis_metrics
+from quadafc.analysis.metrics import (
+    METRIC_NAMES,
+    WINDOW_METRICS,
+    WINDOW_SUFFIX,
+    axis_metrics,
+    window_metrics,
+)
+from quadafc.errors import ConfigError
 
 if TYPE_CHECKING:
     import pandas as pd
 
     from quadafc.scenario import Scenario
 
-__all__ = ["COLUMNS", "Divergence", "Outcome", "SimulationResult"]
+__all__ = ["COLUMNS", "Divergence", "Outcome", "SimulationResult", "metrics_entries"]
 
 #: Stable CSV columns (docs/architecture.md); more may follow in later versions.
 COLUMNS: tuple[str, ...] = (
@@ -61,6 +68,14 @@ class SimulationResult:
     are valid; later rows are zero padding (never NaN) and :meth:`to_dataframe`,
     :meth:`metrics` and :meth:`series` drop them. ``outcomes[b]`` says how each run ended.
 
+    ``len(result)`` is B; ``result[i]`` is run i as a one-run result (views of the arrays);
+    :meth:`metrics_frame` holds every run's metrics in one table. Methods that read one run
+    take its index ``b``; on a batch they refuse to guess it (:class:`ConfigError` naming
+    ``b``), except :meth:`to_dataframe`, which then returns every run.
+
+    Metrics come from the engine, computed at every plant step whatever ``save_every``
+    (docs/metrics.md); :meth:`series_metrics` recomputes them from the recorded series.
+
     Attributes
     ----------
     t : (n,) s
@@ -88,6 +103,7 @@ class SimulationResult:
         engine: str,
         clipped_rotors: np.ndarray,
         probe_names: list[tuple[str, ...]] | None = None,
+        metrics: list[dict[str, Any] | None] | None = None,
     ) -> None:
         self.t = t
         self.state = arrays["state"]
@@ -106,9 +122,48 @@ class SimulationResult:
         #: Per run, the names of the controller's recorded state slots (``probes``).
         self.probe_names = probe_names or [()] * len(scenarios)
         self.probes = arrays.get("probes", np.zeros((*self.state.shape[:2], 0)))
+        #: Per run, the full-rate metrics the engine computed ({"axes", "window"}, NaN for
+        #: undefined), or None (diverged, or not computed: :meth:`metrics` then falls back
+        #: on :meth:`series_metrics`).
+        self.run_metrics: list[dict[str, Any] | None] = metrics or [None] * len(scenarios)
 
     def __len__(self) -> int:
         return self.state.shape[0]
+
+    def __getitem__(self, i: int) -> SimulationResult:
+        """Run ``i`` (negative counts from the end) as a one-run result; its arrays are views."""
+        if isinstance(i, bool) or not isinstance(i, (int, np.integer)):
+            raise TypeError(f"a SimulationResult is indexed by a run number, not {i!r}")
+        b = len(self)
+        if not -b <= i < b:
+            raise IndexError(f"run {i} of a batch of {b}")
+        i = int(i) % b
+        sl = slice(i, i + 1)
+        keys = ("state", "reference", "u", "rotor_speed", "accel", "disturbance", "inertia",
+                "probes")  # fmt: skip
+        arrays = {k: getattr(self, k)[sl] for k in keys}
+        return SimulationResult(
+            self.t, arrays, self.n_valid[sl], self.outcomes[sl], self.divergences[sl],
+            self.scenarios[sl], self.engine, self.clipped_rotors[sl], self.probe_names[sl],
+            self.run_metrics[sl],
+        )  # fmt: skip
+
+    def _run(self, b: int | None, method: str) -> int:
+        if b is None:
+            if len(self) != 1:
+                raise ConfigError(
+                    "b", None,
+                    f"a run index 0..{len(self) - 1} for {method}() on a batch of {len(self)}"
+                    " (result[i] is run i; metrics_frame() holds every run's metrics)",
+                )  # fmt: skip
+            return 0
+        if (
+            isinstance(b, bool)
+            or not isinstance(b, (int, np.integer))
+            or not (-len(self) <= b < len(self))
+        ):
+            raise ConfigError("b", b, f"a run index 0..{len(self) - 1}")
+        return int(b) % len(self)
 
     def __repr__(self) -> str:
         done = sum(o is Outcome.COMPLETED for o in self.outcomes)
@@ -126,8 +181,9 @@ class SimulationResult:
         """Boolean (B,): which runs completed."""
         return np.array([o is Outcome.COMPLETED for o in self.outcomes])
 
-    def series(self, b: int = 0) -> dict[str, np.ndarray]:
+    def series(self, b: int | None = None) -> dict[str, np.ndarray]:
         """The valid samples of run ``b`` as arrays keyed like the result attributes."""
+        b = self._run(b, "series")
         n = int(self.n_valid[b])
         return {
             "t": self.t[:n],
@@ -140,15 +196,32 @@ class SimulationResult:
             "inertia": self.inertia[b, :n],
         }
 
-    def jerk(self, b: int = 0) -> np.ndarray:
-        """Body jerk of run ``b``, eq. (22), shape (n_valid, 6), by the scenario's method."""
+    def jerk(self, b: int | None = None) -> np.ndarray:
+        """Body jerk of run ``b``, eq. (22), shape (n_valid, 6), by the scenario's method, from
+        the recorded samples (with ``save_every`` > 1: differences over the recording step)."""
+        b = self._run(b, "jerk")
         cfg = self.scenarios[b].metrics
         s = self.series(b)
         h = self.sample_time
         return _jerk(s["accel"], h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window)
 
-    def to_dataframe(self, b: int = 0) -> pd.DataFrame:
-        """Run ``b`` as a DataFrame with the stable :data:`COLUMNS`."""
+    def to_dataframe(self, b: int | None = None) -> pd.DataFrame:
+        """Run ``b`` as a DataFrame with the stable :data:`COLUMNS` (then the controller's
+        probes). Without ``b``: the one run of a single-run result; for a batch, every run
+        one after the other, led by the columns ``run`` (index) and ``scenario`` (name)."""
+        import pandas as pd
+
+        if b is None and len(self) > 1:
+            frames = []
+            for i in range(len(self)):
+                df = self._frame(i)
+                df.insert(0, "scenario", self.scenarios[i].name)
+                df.insert(0, "run", i)
+                frames.append(df)
+            return pd.concat(frames, ignore_index=True)
+        return self._frame(self._run(b, "to_dataframe"))
+
+    def _frame(self, b: int) -> pd.DataFrame:
         import pandas as pd
 
         s = self.series(b)
@@ -166,15 +239,31 @@ class SimulationResult:
             df[name] = self.probes[b, :n, i]
         return df
 
-    def metrics(self, b: int = 0) -> dict[str, Any]:
+    def metrics(self, b: int | None = None) -> dict[str, Any]:
         """Outcome and per-axis metrics (x, y, z, psi) of run ``b``.
 
-        Undefined values (a settling time never reached) are None. A diverged run carries no
-        axis metrics, only where it stopped.
+        ``axes`` holds the whole-run metrics; with a metrics window
+        (``MetricsConfig.window``), ``window`` holds ``start``, ``end`` [s] and the windowed
+        error and jerk metrics per axis. All are computed at the full simulation rate, not
+        from the recorded samples. Undefined values (a settling time never reached) are
+        None. A diverged run carries no axis metrics, only where it stopped.
         """
+        b = self._run(b, "metrics")
+        return self._report(b, lambda: self.run_metrics[b] or self._series_metrics(b))
+
+    def series_metrics(self, b: int | None = None) -> dict[str, Any]:
+        """The metrics of run ``b`` recomputed offline from its recorded series
+        (:func:`~quadafc.analysis.metrics.axis_metrics`, ``window_metrics``), in the form
+        :meth:`metrics` returns: the oracle of the engine's online metrics. Needs every plant
+        step recorded (``save_every = 1``); ConfigError naming ``save_every`` otherwise."""
+        b = self._run(b, "series_metrics")
+        return self._report(b, lambda: self._series_metrics(b))
+
+    def _report(self, b: int, values: Any) -> dict[str, Any]:
+        scn = self.scenarios[b]
         out: dict[str, Any] = {
-            "scenario": self.scenarios[b].name,
-            "scheme": self.scenarios[b].scheme,
+            "scenario": scn.name,
+            "scheme": scn.scheme,
             "outcome": self.outcomes[b].value,
             "clipped_rotor_samples": int(self.clipped_rotors[b]),
         }
@@ -186,16 +275,97 @@ class SimulationResult:
             }
             out["axes"] = None
             return out
+        out.update(metrics_entries(scn, values()))
+        return out
+
+    def _series_metrics(self, b: int) -> dict[str, Any]:
+        scn = self.scenarios[b]
+        if self.t.size > 1 and abs(self.sample_time - scn.dt) > 1e-9 * scn.dt:
+            raise ConfigError(
+                "save_every", round(self.sample_time / scn.dt),
+                "1 for metrics from the recorded series (simulate computes them at every "
+                "plant step whatever save_every)",
+            )  # fmt: skip
         s = self.series(b)
-        x0 = self.scenarios[b].initial_state
-        axes = {}
+        x0 = scn.initial_state
+        axes, win = {}, {}
         for i, name in enumerate(METRIC_AXES):
             si = STATE_NAMES.index(name)
             acc = s["accel"][:, i] if i < 3 else s["accel"][:, 5]
-            m = axis_metrics(s["t"], s["state"][:, si], s["reference"][:, i], acc, x0[si],
-                             self.scenarios[b].metrics)  # fmt: skip
-            axes[name] = {
-                k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in m.items()
-            }
-        out["axes"] = axes
-        return out
+            args = (s["t"], s["state"][:, si], s["reference"][:, i], acc)
+            axes[name] = axis_metrics(*args, x0[si], scn.metrics)
+            win[name] = window_metrics(*args, scn.metrics)
+        return {"axes": axes, "window": win if scn.metrics.window is not None else None}
+
+    def metrics_frame(self) -> pd.DataFrame:
+        """Every run's metrics as one long table: one row per run and axis (x, y, z, psi),
+        columns ``run, scenario, scheme, outcome, divergence_time, clipped_rotor_samples,
+        axis``, the metrics (:data:`~quadafc.analysis.metrics.METRIC_NAMES`), then, when any
+        run has a metrics window, ``window_start, window_end`` and the windowed metrics
+        ``<name>_window``. Units: :data:`~quadafc.analysis.metrics.METRIC_UNITS`. Undefined
+        values, and every metric of a diverged run, are NaN."""
+        import pandas as pd
+
+        windowed = any(s.metrics.window is not None for s in self.scenarios)
+        rows = []
+        for b in range(len(self)):
+            m = self.metrics(b)
+            div = m.get("divergence")
+            w = m.get("window")
+            for axis in METRIC_AXES:
+                row: dict[str, Any] = {
+                    "run": b, "scenario": m["scenario"], "scheme": m["scheme"],
+                    "outcome": m["outcome"],
+                    "divergence_time": div["time"] if div else math.nan,
+                    "clipped_rotor_samples": m["clipped_rotor_samples"], "axis": axis,
+                }  # fmt: skip
+                vals = (m["axes"] or {}).get(axis) or {}
+                row.update({k: _nan(vals.get(k)) for k in METRIC_NAMES})
+                if windowed:
+                    wv = (w["axes"] or {}).get(axis, {}) if w and m["axes"] else {}
+                    row["window_start"] = w["start"] if w else math.nan
+                    row["window_end"] = w["end"] if w else math.nan
+                    row.update({k + WINDOW_SUFFIX: _nan(wv.get(k)) for k in WINDOW_METRICS})
+                rows.append(row)
+        return pd.DataFrame(rows)
+
+    def thinned(self, every: int) -> SimulationResult:
+        """Every ``every``-th sample of this result (a full-rate recording), with the
+        metrics it carries: what the engines return for ``save_every = every``."""
+        if every == 1:
+            return self
+        dt = self.sample_time
+        n = (self.t.size - 1) // every + 1
+        t = np.arange(n, dtype=np.float64) * (every * dt)
+        keys = ("state", "reference", "u", "rotor_speed", "accel", "disturbance", "inertia",
+                "probes")  # fmt: skip
+        arrays = {k: np.ascontiguousarray(getattr(self, k)[:, ::every]) for k in keys}
+        n_valid = -(-self.n_valid // every)
+        return SimulationResult(t, arrays, n_valid, self.outcomes, self.divergences,
+                                self.scenarios, self.engine, self.clipped_rotors,
+                                self.probe_names, self.run_metrics)  # fmt: skip
+
+
+def metrics_entries(scenario: Scenario, values: dict[str, Any]) -> dict[str, Any]:
+    """The ``axes`` (and, with a metrics window, ``window``) entries of a completed run's
+    metrics from its values ``{"axes", "window"}``."""
+    out: dict[str, Any] = {"axes": _nones(values["axes"])}
+    if scenario.metrics.window is not None:
+        t0, t1 = scenario.metrics.window
+        out["window"] = {"start": t0, "end": min(t1, scenario.n_steps * scenario.dt),
+                         "axes": _nones(values["window"])}  # fmt: skip
+    return out
+
+
+def _nan(v: Any) -> float:
+    return math.nan if v is None else v
+
+
+def _nones(axes: dict[str, dict[str, float]] | None) -> dict[str, dict[str, Any]] | None:
+    """NaN (an event that never happened) as None, for JSON."""
+    if axes is None:
+        return None
+    return {
+        a: {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in m.items()}
+        for a, m in axes.items()
+    }
