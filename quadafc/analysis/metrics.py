@@ -28,9 +28,9 @@ import numpy as np
 from quadafc.analysis.jerk import JERK_METHODS, jerk, rms
 from quadafc.errors import ConfigError, require_choice, require_number
 
-__all__ = ["METRIC_NAMES", "METRIC_UNITS", "WINDOW_METRICS", "WINDOW_SUFFIX", "MetricsConfig",
-           "axis_metrics", "metric_unit", "step_info", "tail_samples", "window_metrics",
-           "window_samples"]  # fmt: skip
+__all__ = ["AFTER_TRANSIENT", "METRIC_NAMES", "METRIC_UNITS", "WINDOW_METRICS", "WINDOW_SUFFIX",
+           "MetricsConfig", "axis_metrics", "metric_unit", "step_info", "tail_samples",
+           "window_metrics", "window_samples"]  # fmt: skip
 
 METRIC_NAMES = (
     "settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
@@ -49,6 +49,8 @@ METRIC_UNITS = {
 #: metrics (settling, rise, peak time, overshoot) describe the step from the run's start and
 #: are whole-run only.
 WINDOW_METRICS = ("steady_state_error", "rms_error", "iae", "ise", "rms_jerk")
+#: s; the start of the "after the transient" window the study and sweeps use by default.
+AFTER_TRANSIENT = 5.0
 #: Suffix of a windowed metric in flat tables (sweeps, ``metrics_frame``): ``rms_error_window``.
 WINDOW_SUFFIX = "_window"
 
@@ -86,7 +88,7 @@ class MetricsConfig:
     savgol_window : int
     window : (float, float) or None, s
         ``(t0, t1)``: also compute the error and jerk metrics (:data:`WINDOW_METRICS`) over
-        the samples with t0 <= t <= t1 (``t1 = inf``: to the end of the run; TOML
+        the samples with t0 <= t <= t1 (``t1 = inf`` or None: to the end of the run; TOML
         ``window = [5, inf]``, CLI ``--metrics-from 5``). Inside the window, ``rms_error``,
         ``iae``, ``ise`` are taken over its samples (iae, ise by the trapezoid rule from its
         first to its last sample), ``steady_state_error`` over the last
@@ -129,7 +131,9 @@ class MetricsConfig:
             if isinstance(w, (str, bytes)) or not hasattr(w, "__len__") or len(w) != 2:
                 raise ConfigError("metrics.window", w, "two times [t0, t1] in s (t1 = inf: end)")
             t0 = require_number("metrics.window[0]", w[0], nonneg=True)
-            t1 = require_number("metrics.window[1]", w[1], finite=False)
+            # None: the end, as JSON writes inf (metrics.json's scenario reads back).
+            t1 = math.inf if w[1] is None else require_number("metrics.window[1]", w[1],
+                                                                finite=False)  # fmt: skip
             if not t1 > t0:
                 raise ConfigError("metrics.window", w, "0 <= t0 < t1 (t1 = inf: to the end)")
             object.__setattr__(self, "window", (t0, t1))

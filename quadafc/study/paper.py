@@ -7,6 +7,7 @@ All runs of one study go through the compiled engine as one batch.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -14,6 +15,7 @@ import numpy as np
 import pandas as pd
 
 from quadafc.analysis.jerk import jerk, rms
+from quadafc.analysis.metrics import AFTER_TRANSIENT
 from quadafc.control.registry import SCHEMES
 from quadafc.errors import ConfigError, require_choice
 from quadafc.scenario import Scenario, paper_disturbance
@@ -39,7 +41,7 @@ PAPER_TABLE6 = {
 #: Improvement percentages the paper's text quotes (x, y, z).
 PAPER_IMPROVEMENT = {"sine": (59.0, 60.0, 17.0), "pulse": (63.0, 65.0, 18.0)}
 AXES = ("x", "y", "z", "psi")
-TRANSIENT = 5.0  # s; "after the transient" metrics start here
+TRANSIENT = AFTER_TRANSIENT  # s; "after the transient" metrics start here (metrics.window)
 
 
 @dataclass(frozen=True)
@@ -73,7 +75,9 @@ class StudyConfig:
     def base(self) -> Scenario:
         scn = Scenario(duration=self.duration)
         pid = dataclasses.replace(scn.pid, filter_coefficient=self.filter_coefficient)
-        metrics = dataclasses.replace(scn.metrics, jerk_method=self.jerk_method)
+        # The after-transient figures are the metrics window's: at every plant step.
+        window = (TRANSIENT, math.inf) if self.duration > TRANSIENT else None
+        metrics = dataclasses.replace(scn.metrics, jerk_method=self.jerk_method, window=window)
         scn = scn.replace(pid=pid, metrics=metrics)
         if self.reference == "min_jerk":
             scn = scn.replace(reference=MinimumJerk(duration=5.0))
@@ -140,12 +144,7 @@ def _characteristics(r: SimulationResult, names: list[str]) -> pd.DataFrame:
             continue
         for axis in AXES:
             a = m["axes"][axis]
-            si = ("x", "y", "z", "phi", "theta", "psi").index(axis)
-            ri = AXES.index(axis)
-            sel = r.t[: r.n_valid[b]] >= TRANSIENT
-            late = rms(
-                r.reference[b, : r.n_valid[b]][sel, ri] - r.state[b, : r.n_valid[b]][sel, si]
-            )
+            late = (m.get("window") or {}).get("axes", {}).get(axis, {}).get("rms_error")
             rows.append(
                 {
                     "run": name,
@@ -158,7 +157,7 @@ def _characteristics(r: SimulationResult, names: list[str]) -> pd.DataFrame:
                     "steady_state_error": a["steady_state_error"],
                     "overshoot": a["overshoot"],
                     "rms_error": a["rms_error"],
-                    "rms_error_after_5s": float(late),
+                    "rms_error_after_5s": np.nan if late is None else float(late),
                     "rms_jerk": a["rms_jerk"],
                 }
             )

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from quadafc.analysis.metrics import metric_unit
+from quadafc.analysis.metrics import WINDOW_SUFFIX, metric_unit
 from quadafc.io import atomic_write, write_csv
 
 __all__ = ["describe_metric", "summarize", "sweep_figures", "write_sweep_report"]
@@ -48,7 +48,11 @@ def describe_metric(column: str) -> str:
     """An axis label for a sweep column: ``"z.rms_jerk"`` -> ``"z RMS jerk [m/s^3]"``."""
     axis, _, name = column.partition(".")
     unit = metric_unit(column)
-    text = f"{axis} {METRIC_TITLES.get(name, name)}" if name else column
+    base = name.removesuffix(WINDOW_SUFFIX)
+    title = METRIC_TITLES.get(base, base)
+    if base != name:
+        title = title.replace(", end of run", ", end of window") + " in the metrics window"
+    text = f"{axis} {title}" if name else column
     return f"{text} [{unit}]" if unit else text
 
 
@@ -70,9 +74,11 @@ def _log_scale(values: Sequence[np.ndarray]) -> bool:
 
 
 def summarize(df: pd.DataFrame) -> pd.DataFrame:
-    """Per scheme and metric: count, mean, median, 5th and 95th percentile, over completed
-    runs; and each scheme's divergence rate, over the runs that ran (samples skipped as
-    invalid under ``on_invalid = "skip"`` are not runs)."""
+    """Per scheme and metric: count ``n``, mean, median, 5th and 95th percentile, over the
+    completed runs with a value; ``n_undefined``, the completed runs without one (for
+    ``settling_time``: the runs that never settled, docs/metrics.md), which the statistics
+    leave out; and each scheme's divergence rate, over the runs that ran (samples skipped
+    as invalid under ``on_invalid = "skip"`` are not runs)."""
     metrics = [c for c in df.columns if c.split(".", 1)[0] in ("x", "y", "z", "psi")]
     rows = []
     for scheme, g in df.groupby("scheme", sort=False):
@@ -87,6 +93,7 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
                     "metric": m,
                     "unit": metric_unit(m),
                     "n": int(v.size),
+                    "n_undefined": int(len(ok) - v.size),
                     "mean": float(v.mean()) if v.size else None,
                     "median": float(np.median(v)) if v.size else None,
                     "p5": float(np.percentile(v, 5)) if v.size else None,
@@ -106,8 +113,14 @@ def _md(df: pd.DataFrame) -> str:
     return "\n".join(lines)
 
 
-#: Metrics summary.md and the figures show unless asked for others.
-KEY_METRICS = ("z.rms_error", "x.rms_error", "z.rms_jerk", "z.settling_time")
+#: Metrics summary.md and the figures show unless asked for others (a column the table
+#: lacks is skipped): whole run, then after the transient (the metrics window).
+KEY_METRICS = ("z.rms_error", "x.rms_error", "z.rms_jerk", "z.settling_time",
+               "z.rms_error_window", "z.rms_jerk_window")  # fmt: skip
+
+
+def _never(metric: str) -> str:
+    return "never settled" if metric.endswith("settling_time") else "without a value"
 
 
 def sweep_figures(df: pd.DataFrame, metrics: Sequence[str] | None = None) -> dict[str, object]:
@@ -153,17 +166,30 @@ def sweep_figures(df: pd.DataFrame, metrics: Sequence[str] | None = None) -> dic
         ax.grid(alpha=0.3, which="both" if log else "major")
         figs[f"box_{m}"] = fig
         fig, ax = plt.subplots(figsize=(7, 4.4), constrained_layout=True)
+        undefined = 0
         for s, v in zip(schemes, data, strict=True):
+            # Over every completed run: one without a value (never settled) never counts as
+            # <= any value, so the curve plateaus below 1 by the fraction that never did.
+            total = int((ok.scheme == s).sum())
             if v.size:
                 x = np.sort(v)
-                c, name = SCHEME_COLORS.get(s, "C0"), f"{s.upper()} (n = {v.size})"
-                ax.step(x, np.arange(1, x.size + 1) / x.size, where="post", color=c, label=name)
+                c = SCHEME_COLORS.get(s, "C0")
+                name = f"{s.upper()} ({v.size} of {total}" + (
+                    f"; {total - v.size} {_never(m)})" if v.size < total else ")"
+                )
+                ax.step(np.r_[x, x[-1]], np.r_[np.arange(1, x.size + 1), x.size] / total,
+                        where="post", color=c, label=name)  # fmt: skip
+            undefined += total - v.size
         if log:
             ax.set_xscale("log")
         ax.set_xlabel(label)
-        ax.set_ylabel("fraction of the n runs <= value")
+        ax.set_ylabel("fraction of completed runs <= value")
+        if undefined:
+            ax.axhline(1.0, color="0.6", lw=0.8, ls=":")
         ax.set_ylim(0, 1.02)
-        ax.set_title(f"Empirical CDF of {label} per scheme{scale}", fontsize=10)
+        ax.set_title(f"Empirical CDF of {label} per scheme{scale}"
+                     + (f"\n{undefined} completed runs {_never(m)}: the curves stop below 1"
+                        if undefined else ""), fontsize=10)  # fmt: skip
         if any(v.size for v in data):
             ax.legend(fontsize=8)
         else:
@@ -211,8 +237,10 @@ def write_sweep_report(
     md = (
         "# Sweep summary\n\n"
         + _md(summary[summary.metric.isin(key)])
-        + "\n\nCompleted runs only; `unit` applies to mean, median, p5 and p95. "
-        "All metrics: summary.csv\n"
+        + "\n\nCompleted runs with a value; `n_undefined`: completed runs without one (for "
+        "settling_time: never settled, docs/metrics.md), left out of the statistics. `unit` "
+        "applies to mean, median, p5 and p95; `_window`: over the metrics window (the "
+        "spec's `[metrics] window`, else from 5 s to the end). All metrics: summary.csv\n"
     )
     atomic_write(out / "summary.md", lambda p: p.write_text(md, encoding="utf-8"))
     for stem, fig in sweep_figures(df, key).items():

@@ -16,6 +16,7 @@ Only parts the journal lists, whose bytes, schema and samples match, are ever re
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import logging
@@ -33,6 +34,7 @@ from typing import Any
 
 import pandas as pd
 
+from quadafc.analysis.metrics import AFTER_TRANSIENT, WINDOW_METRICS, WINDOW_SUFFIX
 from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write
@@ -52,6 +54,8 @@ _SUB_BATCH = 32  # runs simulated together; bounds memory at full-rate recording
 _AXES = ("x", "y", "z", "psi")
 _METRICS = ("settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
             "rms_error", "iae", "ise", "rms_jerk")  # fmt: skip
+#: The same figures over the metrics window (docs/sweeps.md, "The table"): AXIS.NAME_window.
+_WINDOW_METRICS = tuple(k + WINDOW_SUFFIX for k in WINDOW_METRICS)
 _FORMAT = 2  # of the sweep folder; 1 had manifest.json's "done" list and no checksums
 _MANIFEST, _JOURNAL, _LOCK = "manifest.json", "journal.jsonl", ".lock"
 _CONNECT_TIMEOUT = 3.0  # s, to reach a --scheduler before anything is written
@@ -71,14 +75,25 @@ def table_columns(spec: SweepSpec) -> list[str]:
     cols += {"skip": ["invalid_reason"], "resample": ["redraws"]}.get(spec.on_invalid, [])
     cols += [f"param.{p.path}" for p in spec.parameters]
     cols += ["divergence_time"] + [f"{a}.{k}" for a in _AXES for k in _METRICS]
+    cols += [f"{a}.{k}" for a in _AXES for k in _WINDOW_METRICS]
     return cols
+
+
+def _with_window(scenario):
+    """The scenario a sweep runs: its own ``metrics.window``, else the after-transient window
+    from :data:`~quadafc.analysis.metrics.AFTER_TRANSIENT` (5 s) to the end of the run (none
+    for a run no longer than that: its ``_window`` columns are missing values)."""
+    m = scenario.metrics
+    if m.window is not None or scenario.duration <= AFTER_TRANSIENT:
+        return scenario
+    return scenario.replace(metrics=dataclasses.replace(m, window=(AFTER_TRANSIENT, math.inf)))
 
 
 def _fixed_types() -> dict[str, str]:
     """Arrow type of every column whose type does not depend on the drawn values."""
     t = {"sample": "int64", "scheme": "string", "outcome": "string"}
     t.update({"invalid_reason": "string", "redraws": "int64", "divergence_time": "double"})
-    t.update({f"{a}.{k}": "double" for a in _AXES for k in _METRICS})
+    t.update({f"{a}.{k}": "double" for a in _AXES for k in _METRICS + _WINDOW_METRICS})
     return t
 
 
@@ -99,7 +114,7 @@ def run_chunk(spec: SweepSpec, chunk: int) -> pd.DataFrame:
             row.update({f"param.{p}": _cell(v) for p, v in s.draws.items()})
             row["divergence_time"] = math.nan
             if s.invalid is None:
-                jobs.append((len(rows), s.scenarios[k]))
+                jobs.append((len(rows), _with_window(s.scenarios[k])))
             rows.append(row)
     # Group runs that can share a batch (same dt, duration, control sample time).
     groups: dict[tuple, list[int]] = {}
@@ -123,10 +138,16 @@ def run_chunk(spec: SweepSpec, chunk: int) -> pd.DataFrame:
                 row["outcome"] = m["outcome"]
                 div = m.get("divergence")
                 row["divergence_time"] = div["time"] if div is not None else math.nan
+                window = (m.get("window") or {}).get("axes") or {}
                 for axis in _AXES:
                     for key, val in ((m["axes"] or {}).get(axis) or {}).items():
                         if key not in _METRICS:  # a new metric must be added to the table
                             raise RuntimeError(f"metric {key!r} is not in sweeps' _METRICS")
+                        row[f"{axis}.{key}"] = math.nan if val is None else val
+                    for key, val in (window.get(axis) or {}).items():
+                        key += WINDOW_SUFFIX
+                        if key not in _WINDOW_METRICS:
+                            raise RuntimeError(f"metric {key!r} is not in sweeps' _WINDOW_METRICS")
                         row[f"{axis}.{key}"] = math.nan if val is None else val
     return pd.DataFrame(rows).reindex(columns=table_columns(spec))
 
