@@ -98,3 +98,16 @@ def test_metrics_do_not_depend_on_save_every(case, engine):
 def test_unsupported_settings_are_refused():
     with pytest.raises(ConfigError, match="jerk_method"):
         simulate_metrics([Scenario(metrics=MetricsConfig(jerk_method="central"))])
+
+
+def test_metrics_opt_out_records_at_save_every_and_refuses_thinned_metrics():
+    scn = Scenario(disturbances=paper_disturbance("sine"), duration=1.0)
+    full = simulate(scn, metrics=False)
+    assert full.run_metrics == [None]
+    assert full.metrics() == simulate(scn).series_metrics()  # offline from the series
+    thin = simulate(scn, save_every=10, metrics=False)
+    np.testing.assert_array_equal(thin.state[0], full.state[0, ::10])
+    with pytest.raises(ConfigError, match="save_every"):
+        thin.metrics()
+    with pytest.raises(ConfigError, match="metrics"):
+        simulate(scn, metrics="no")

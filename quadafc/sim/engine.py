@@ -66,6 +66,7 @@ def simulate(
     engine: Engine | None = None,
     save_every: int = 1,
     raise_on_divergence: bool = False,
+    metrics: bool = True,
 ) -> SimulationResult:
     """Simulate one scenario or a batch of them.
 
@@ -94,6 +95,11 @@ def simulate(
     raise_on_divergence : bool
         Raise :class:`~quadafc.errors.SimulationDiverged` instead of returning a result
         whose outcome says ``diverged``.
+    metrics : bool
+        Compute the metrics at every plant step (default). False saves their cost (about
+        5-10 % of a compiled run at B = 1, a few % in large batches: docs/metrics.md) and
+        the full-rate recording some settings need; ``result.metrics(b)`` then computes
+        them from the recorded series, which it refuses unless ``save_every = 1``.
 
     Returns
     -------
@@ -122,8 +128,13 @@ def simulate(
             "docs/controllers.md)",
         )  # fmt: skip
     plant = Plant(scenarios)
-    if engine == "compiled" and not records_full_rate(scenarios, engine):
-        result = _run_compiled(plant, scenarios, ctrls, save_every)
+    if not isinstance(metrics, bool):
+        raise ConfigError("metrics", metrics, "True or False")
+    if engine == "compiled" and not (metrics and records_full_rate(scenarios, engine)):
+        result = _run_compiled(plant, scenarios, ctrls, save_every, metrics)
+    elif not metrics:
+        run = {"python": _run_python, "ivp": _run_ivp}[engine]
+        result = run(plant, scenarios, ctrls, save_every)
     else:  # metrics from a full-rate recording, then every save_every-th sample kept
         run = {"compiled": _run_compiled, "python": _run_python, "ivp": _run_ivp}[engine]
         result = run(plant, scenarios, ctrls, 1)
@@ -177,7 +188,11 @@ def _outcomes(status, t_fail, bad) -> tuple[list[Outcome], list[Divergence | Non
 
 
 def _run_compiled(
-    plant: Plant, scenarios: list[Scenario], ctrls: list[Any], save_every: int
+    plant: Plant,
+    scenarios: list[Scenario],
+    ctrls: list[Any],
+    save_every: int,
+    with_metrics: bool = True,
 ) -> SimulationResult:
     t = _time_grid(plant, save_every)
     b = len(scenarios)
@@ -203,11 +218,13 @@ def _run_compiled(
     metrics: list[dict | None] = [None] * b
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
-        sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx))
-        _configure_metrics(sim, sub)
+        sim = Simulation(sub, ctrl, metrics=with_metrics, plant=plant.take(idx))
+        if with_metrics:
+            _configure_metrics(sim, sub)
         out = sim.advance(None, save_every)
         for j, i in enumerate(idx):
-            metrics[i] = _online_metrics(sim, j) if supports(scenarios[i]) else None
+            ok = with_metrics and supports(scenarios[i])
+            metrics[i] = _online_metrics(sim, j) if ok else None
         for key in ("state", "reference", "u", "rotor_speed", "accel", "disturbance"):
             arrays[key][idx] = out[key]
         k = out["probes"].shape[2]
