@@ -13,6 +13,10 @@ lines and notes (the files written, the kernel compile notice, sweep progress) g
 the ``quadafc`` logger to stderr. ``--quiet`` keeps only the results, warnings and errors;
 ``--verbose`` adds the resolved settings, timings and every file written with its size.
 Errors are printed directly, whatever the level.
+
+Results folders: ``run`` and ``study`` write into a temporary folder and replace ``--out`` as a
+whole when every file is written (:mod:`quadafc.results_folder`); an ``--out`` that the same
+command did not write is refused unless ``--force``.
 """
 
 from __future__ import annotations
@@ -182,8 +186,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate one scenario and write timeseries.csv, metrics.json, response.png",
         description="Simulate one scenario. Options given here override the scenario file. "
         "Writes DIR/timeseries.csv, DIR/metrics.json and DIR/response.png and prints a "
-        "metrics table (--svg, --pdf: response.svg, response.pdf too). Exit status: 0 "
-        "completed, 2 bad input, 3 the run diverged.",
+        "metrics table (--svg, --pdf: response.svg, response.pdf too). The files are written "
+        "into a temporary folder beside DIR, with DIR/manifest.json (every file's SHA-256) "
+        "last, and then replace DIR as a whole: a killed run leaves the old DIR or the new, "
+        "never a mix. An existing DIR is replaced only when 'quadafc run' wrote it; anything "
+        "else is refused unless --force. Exit status: 0 completed, 2 bad input, 3 the run "
+        "diverged.",
     )
     r.add_argument(
         "scenario",
@@ -234,7 +242,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=Path("results/run"),
         metavar="DIR",
-        help="output folder (default results/run)",
+        help="output folder (default results/run), replaced as a whole; if it exists it must "
+        "be one 'quadafc run' wrote (it has a manifest.json), or empty, or --force",
+    )
+    r.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out even when quadafc run did not write it: everything in it is deleted",
     )
     r.add_argument(
         "--save-every",
@@ -252,14 +266,21 @@ def build_parser() -> argparse.ArgumentParser:
         description="Every scheme under the sinusoidal and the pulsating disturbance, the "
         "body-jerk study (Tables 5, 6) and the paper's claims checked. Writes "
         "DIR/timeseries/*.csv, characteristics.csv, table5.csv, table6.csv, claims.csv, "
-        "figures/*.png, report.md and report.html.",
+        "figures/*.png, report.md, report.html and manifest.json, into a temporary folder "
+        "that then replaces DIR as a whole (as 'quadafc run' does; see its --help).",
     )
     st.add_argument(
         "--out",
         type=Path,
         default=Path("results"),
         metavar="DIR",
-        help="output folder (default results)",
+        help="output folder (default results), replaced as a whole; if it exists it must be "
+        "one 'quadafc study' wrote (manifest.json) holding no other results, or empty, or --force",
+    )
+    st.add_argument(
+        "--force",
+        action="store_true",
+        help="replace --out even when quadafc study did not write it: everything in it is deleted",
     )
     st.add_argument("--svg", action="store_true", help="also write every figure as SVG")
     st.add_argument(
@@ -484,6 +505,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from quadafc import __version__
     from quadafc.io import json_safe, write_csv, write_json
+    from quadafc.results_folder import check_replaceable, replacing
     from quadafc.sim.engine import simulate
 
     scn = _scenario(args)
@@ -491,6 +513,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_recording(scn, args)
     samples = scn.n_steps // args.save_every + 1
     check_output_folder(out, "--out", samples * CSV_BYTES_PER_SAMPLE)
+    check_replaceable(out, "run", force=args.force)  # before the work, as well as after it
     log.debug("%s: scheme %s, duration %g s, dt %g s, control dt %g s, %d steps, recording "
               "every %d (%d samples), engine %s", scn.name, scn.scheme, scn.duration, scn.dt,
               scn.control_sample_time, scn.n_steps, args.save_every, samples,
@@ -524,13 +547,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     # Provenance: every setting the run used, as a table Scenario.from_dict reads back.
     metrics["quadafc_version"] = __version__
     metrics["scenario"] = scn.to_dict()
-    with _writing("--out", out):
-        written = [write_csv(out / "timeseries.csv", df),
-                   write_json(out / "metrics.json", json_safe(metrics))]  # fmt: skip
+    with _writing("--out", out), replacing(out, "run", args.argv, force=args.force) as tmp:
+        written = [write_csv(tmp / "timeseries.csv", df),
+                   write_json(tmp / "metrics.json", json_safe(metrics))]  # fmt: skip
         if not args.no_plot:
             from quadafc.plots import response_figure, save_figure
 
-            written += save_figure(response_figure(result, 0), out / "response", _formats(args))
+            written += save_figure(response_figure(result, 0), tmp / "response", _formats(args))
+        written = [out / p.relative_to(tmp) for p in written]
     print(f"{scn.name}: scheme {scn.scheme}, {scn.duration:g} s at dt = {scn.dt:g} s "
           f"({args.engine}); outcome: {metrics['outcome']}")  # fmt: skip
     if metrics["axes"] is not None:
@@ -550,6 +574,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_study(args: argparse.Namespace) -> int:
     import time
 
+    from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.paper import StudyConfig, run_sensitivity, run_study
     from quadafc.study.report import write_study
 
@@ -559,11 +584,15 @@ def cmd_study(args: argparse.Namespace) -> int:
         log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
 
     check_output_folder(args.out)
+    check_replaceable(args.out, "study", force=args.force)  # before the work, as well as after it
     cfg = StudyConfig(frequency_unit=args.frequency_unit, reference=args.reference)
     res = run_study(cfg, progress=say)
     sens = run_sensitivity(progress=say) if args.sensitivity else None
-    with _writing("--out", args.out):
-        write_study(res, args.out, svg=args.svg, sensitivity=sens, progress=say)
+    with (
+        _writing("--out", args.out),
+        replacing(args.out, "study", args.argv, force=args.force) as tmp,
+    ):
+        write_study(res, tmp, svg=args.svg, sensitivity=sens, progress=say)
     print()
     for _, c in res.claims.iterrows():
         print(f"{c.verdict:>15}  {c.claim}: {c.ours}")
@@ -621,6 +650,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)  # for a results folder's manifest
     try:
         with _console(args):
             return _dispatch(parser, args)

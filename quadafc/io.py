@@ -22,7 +22,15 @@ from typing import Any
 
 from quadafc.errors import ConfigError
 
-__all__ = ["atomic_write", "json_safe", "read_text", "read_toml", "write_csv", "write_json"]
+__all__ = [
+    "atomic_write",
+    "checkpoint",
+    "json_safe",
+    "read_text",
+    "read_toml",
+    "write_csv",
+    "write_json",
+]
 
 #: Largest input file read, bytes. Scenario, sweep and .fis files are a few kB; this bounds
 #: what a mistaken path (a log, a disk image) can cost before it is refused.
@@ -86,6 +94,17 @@ def json_safe(data: Any) -> Any:
     return data
 
 
+def checkpoint(point: str) -> None:
+    """A place a test can stop a writer: with ``QUADAFC_TEST_HOOK_FD`` set to an open file
+    descriptor (a socket the test holds), write ``point`` and a newline to it and wait for
+    one byte back, so the test can SIGKILL the process at exactly that point
+    (tests/test_atomic_output.py). Unset, as in every ordinary run, it does nothing."""
+    fd = os.environ.get("QUADAFC_TEST_HOOK_FD")
+    if fd:
+        os.write(int(fd), f"{point}\n".encode())
+        os.read(int(fd), 1)
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp_path)`` then rename the temporary file onto ``path``.
 
@@ -105,6 +124,7 @@ def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+    checkpoint(f"wrote {path.name}")
     return path
 
 

@@ -327,7 +327,7 @@ def test_too_little_free_space_is_refused_before_running(tmp_path, capsys, monke
 
 @pytest.mark.parametrize("which", ["csv", "json"])
 def test_full_disk_while_writing(tmp_path, capsys, monkeypatch, which):
-    """ENOSPC from the writer: one line, no partial or temporary file left."""
+    """ENOSPC from the writer: one line, no partial or temporary file or folder left."""
     import pyarrow.csv
 
     def full(*args, **kwargs):
@@ -341,8 +341,8 @@ def test_full_disk_while_writing(tmp_path, capsys, monkeypatch, which):
     assert main(["run", *SHORT, "--out", str(out)]) == 2
     line = _one_line(capsys)
     assert "--out" in line and "No space left on device" in line
-    assert not (out / "metrics.json").exists()
-    assert [p.name for p in out.iterdir() if p.name.startswith(".")] == []
+    assert not out.exists()  # the run writes into a temporary folder, removed on failure
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
 def test_memory_estimate_names_the_numbers_and_the_remedy(tmp_path, capsys, monkeypatch):
