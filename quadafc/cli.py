@@ -240,10 +240,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--out",
         type=Path,
-        default=Path("results/run"),
+        default=Path("results-run"),
         metavar="DIR",
-        help="output folder (default results/run), replaced as a whole; if it exists it must "
-        "be one 'quadafc run' wrote (it has a manifest.json), or empty, or --force",
+        help="output folder (default results-run, beside the study's results), replaced as "
+        "a whole; if it exists it must be one 'quadafc run' wrote (it has a manifest.json), "
+        "or empty, or --force",
     )
     r.add_argument(
         "--force",
