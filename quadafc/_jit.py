@@ -173,8 +173,17 @@ def cache_root() -> Path:
     return Path(base)
 
 
+def _stamp(mod: types.ModuleType) -> tuple[str, int]:
+    f = getattr(mod, "__file__", None) or ""
+    try:
+        return f, os.stat(f).st_mtime_ns
+    except OSError:
+        return f, 0
+
+
 def _kernels_dir() -> Path | None:
-    for base in (cache_root(), Path(tempfile.gettempdir()) / f"quadafc-{os.getuid()}"):
+    user = getattr(os, "getuid", lambda: "user")()
+    for base in (cache_root(), Path(tempfile.gettempdir()) / f"quadafc-{user}"):
         path = base / "kernels"
         try:
             path.mkdir(parents=True, exist_ok=True)
@@ -195,25 +204,52 @@ def _module_of(value: Any) -> types.ModuleType | None:
     return sys.modules.get(name) if isinstance(name, str) else None
 
 
+@functools.cache
+def _installed_dirs() -> tuple[Path, ...]:
+    """The standard library's and site-packages' folders: code there is not the user's
+    (its version is in the key through the toolchain versions instead)."""
+    import sysconfig
+
+    out = set()
+    for key in ("stdlib", "platstdlib", "purelib", "platlib"):
+        p = sysconfig.get_paths().get(key)
+        if p:
+            out.add(Path(p).resolve())
+    return tuple(out)
+
+
+def _followed(mod: types.ModuleType) -> bool:
+    f = getattr(mod, "__file__", None)
+    if not f or not f.endswith(".py"):
+        return False
+    if mod.__name__.split(".")[0] in ("quadafc", "quadafc_generated"):
+        return True
+    p = Path(f).resolve()
+    return not any(p.is_relative_to(d) for d in _installed_dirs())
+
+
 def dependencies(roots: Iterable[types.ModuleType], packages: Iterable[str] = ()) -> list[Path]:
-    """Source files of ``roots`` and of every module reachable from their globals whose
-    top-level package is quadafc, a root's own package, or one of ``packages``."""
-    roots = list(roots)
-    tops = {"quadafc", *packages}
-    tops |= {m.__name__.split(".")[0] for m in roots if m.__name__ != "__main__"}
+    """Source files of ``roots`` and of every module reachable from their globals: through
+    each function, class or dispatcher bound there (its defining module) and each plain
+    module bound there, transitively, among quadafc's modules and any not installed in the
+    standard library or site-packages (a user's own modules, wherever they live). A package
+    bound as a module (``import quadafc as qa``) is not followed: its globals list whatever
+    submodules happen to be imported, which would make the key depend on import order."""
+    del packages  # kept for callers; every non-installed module is followed now
     seen: dict[str, Path] = {}
     stack = list(roots)
     while stack:
         m = stack.pop()
-        f = getattr(m, "__file__", None)
-        if not f or m.__name__ in seen:
+        if m.__name__ in seen or not _followed(m):
             continue
-        seen[m.__name__] = Path(f).resolve()
+        seen[m.__name__] = Path(m.__file__).resolve()
         for value in list(vars(m).values()):
+            if isinstance(value, types.ModuleType) and hasattr(value, "__path__"):
+                continue  # a package object (see the docstring)
             dep = _module_of(value)
-            if dep is not None and dep.__name__.split(".")[0] in tops and dep.__name__ not in seen:
+            if dep is not None and dep.__name__ not in seen:
                 stack.append(dep)
-    return sorted(p for p in seen.values() if p.suffix == ".py")
+    return sorted(seen.values())
 
 
 _IMPORT = re.compile(r"^(?:from\s+([\w.]+)\s+import|import\s+([\w.]+))", re.M)
@@ -234,7 +270,12 @@ def module_key(source: str, files: Iterable[Path]) -> str:
     import numba
 
     h = hashlib.sha256(source.encode())
-    h.update(f"{sys.version}|{numba.__version__}".encode())
+    import llvmlite
+    import numpy
+
+    h.update(
+        f"{sys.version}|{numba.__version__}|{llvmlite.__version__}|{numpy.__version__}".encode()
+    )
     for p in sorted(set(files)):
         h.update(str(p).encode())
         try:
@@ -254,7 +295,10 @@ def load_module(
     """Write (once) and import the generated module ``source``; ``roots`` are the modules
     its code comes from (for the cache key). ``injected`` globals (functions that cannot
     be imported by name) make it an in-memory module, compiled in each process."""
-    memo = (stem, source, tuple(id(v) for v in (injected or {}).values()))
+    # Memo of this process's generated modules; a root's file stamp is part of it so that
+    # a module edited and reloaded in this process is hashed again.
+    stamps = tuple(_stamp(m) for m in roots)
+    memo = (stem, source, tuple(id(v) for v in (injected or {}).values()), stamps)
     if memo in _BY_SOURCE:  # this process generated it already: skip hashing the sources
         return _BY_SOURCE[memo]
     roots = list(roots) + _imported_modules(source)

@@ -4,6 +4,7 @@ schemes, segments, the disk cache, a light import."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import textwrap
@@ -209,13 +210,14 @@ def test_user_scheme_on_a_dask_cluster_equals_in_process(installed_plugin, tmp_p
 
 _STALE_PKG = {
     "stalepkg/__init__.py": "",
-    "stalepkg/helper.py": "import numba\n\n\n@numba.njit\ndef thrust():\n    return {value}\n",
+    # a sibling top-level module, not part of the controller's package: still hashed
+    "stalehelper.py": "import numba\n\n\n@numba.njit\ndef thrust():\n    return {value}\n",
     "stalepkg/ctl.py": textwrap.dedent("""\
         import numba
         import numpy as np
 
         import quadafc as qa
-        from stalepkg.helper import thrust
+        from stalehelper import thrust
 
 
         @numba.njit
@@ -230,8 +232,11 @@ _STALE_PKG = {
         """),
 }
 _PROBE = textwrap.dedent("""\
+    import sys
     import quadafc as qa
     from quadafc.sim.loop import loop_module
+    if len(sys.argv) > 1:
+        import quadafc.cli  # more of quadafc imported: the key must not change
     from stalepkg.ctl import Const
     r = qa.simulate(qa.Scenario(duration=0.01), controller=Const())
     stats = loop_module(Const()).run_batch.stats
@@ -239,10 +244,10 @@ _PROBE = textwrap.dedent("""\
     """)
 
 
-def _probe(pkg_root: Path, cache: Path) -> tuple[list[str], str]:
+def _probe(pkg_root: Path, cache: Path, *extra: str) -> tuple[list[str], str]:
     env = {**os.environ, "QUADAFC_CACHE_DIR": str(cache), "PYTHONPATH": str(pkg_root)}
-    p = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, env=env,
-                       check=True)  # fmt: skip
+    p = subprocess.run([sys.executable, "-c", _PROBE, *extra], capture_output=True, text=True,
+                       env=env, check=True)  # fmt: skip
     return p.stdout.split(), p.stderr
 
 
@@ -256,9 +261,9 @@ def test_cache_is_reused_across_processes_and_never_stale(tmp_path):
     cache = tmp_path / "cache"
     out1, err1 = _probe(tmp_path, cache)
     assert out1[0] == "1.5" and int(out1[2]) > 0 and "compiling kernels for Const" in err1
-    out2, err2 = _probe(tmp_path, cache)
+    out2, err2 = _probe(tmp_path, cache, "with-cli")
     assert out2 == ["1.5", out2[1], "0"] and int(out2[1]) > 0 and "compiling" not in err2
-    (tmp_path / "stalepkg/helper.py").write_text(_STALE_PKG["stalepkg/helper.py"].format(value=2.5))
+    (tmp_path / "stalehelper.py").write_text(_STALE_PKG["stalehelper.py"].format(value=2.5))
     out3, _ = _probe(tmp_path, cache)
     assert out3[0] == "2.5"
 
@@ -269,3 +274,68 @@ def test_import_is_light_and_versioned():
             "print(quadafc.__version__ == m.version('quadafc'))\n")  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False", "False", "True"], out.stderr
+
+
+class _OnlyThrust:
+    """A compiled controller that writes only U1 and allocates nothing."""
+
+    needs_accel = False
+
+    def params(self, scenario):
+        return np.array([scenario.vehicle.mass * scenario.vehicle.gravity])
+
+    def init_state(self, scenario):
+        return np.zeros(0)
+
+
+def test_outputs_left_unwritten_are_zero_and_engines_agree():
+    import numba
+
+    @numba.njit
+    def step(p, x, meas, ref, u):
+        u[0] = p[0]
+
+    ctrl = _OnlyThrust()
+    ctrl.step = step
+    scn = Scenario(duration=0.5, initial_state=(0.0, 0.0, 1.0) + (0.0,) * 9)
+    a = simulate(scn, controller=ctrl)
+    b = simulate(scn, controller=ctrl, engine="python")
+    assert np.array_equal(a.u, b.u) and np.all(a.u[0, :, 1:] == 0.0)
+    assert a.outcomes[0] == "completed"
+
+
+def test_broken_compiled_steps_are_refused_in_one_line():
+    import numba
+
+    @numba.njit
+    def allocating(p, x, meas, ref, u):
+        tmp = np.zeros(4)
+        u[:] = tmp
+
+    @numba.njit
+    def three(p, x, u):
+        u[0] = 0.0
+
+    for step, needle in ((allocating, "allocating no array"), (three, "step(p, x, meas, ref, u)")):
+        ctrl = _OnlyThrust()
+        ctrl.step = step
+        with pytest.raises(ConfigError, match=re.escape(needle)) as e:
+            simulate(Scenario(duration=0.01), controller=ctrl)
+        assert "\n" not in str(e.value)
+
+
+def test_a_registered_scheme_with_per_scenario_options_is_one_batch(user_pd):
+    register_scheme("pd-opts", user_pd.CascadedPD, overwrite=True)
+    try:
+        scns = [Scenario(scheme="pd-opts", controller={"kp": kp}, duration=1.0, name=str(kp))
+                for kp in (3.0, 4.0, 5.0)]  # fmt: skip
+        from quadafc.sim import engine
+
+        ctrls = [engine.controller_for(s) for s in scns]
+        assert len(engine._groups(ctrls)) == 1  # one compiled call, three parameter rows
+        batch = simulate(scns)
+        for i, s in enumerate(scns):
+            assert np.array_equal(batch.state[i], simulate(s).state[0]), s.name
+        assert not np.array_equal(batch.state[0], batch.state[2])
+    finally:
+        unregister_scheme("pd-opts")

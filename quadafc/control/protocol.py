@@ -93,6 +93,19 @@ def step_function(ctrl: Any) -> Any:
     return st
 
 
+def check_step(ctrl: Any) -> None:
+    """Refuse, naming the field, a step whose signature cannot be the protocol's."""
+    fn = step_function(ctrl)
+    try:
+        n = len(inspect.signature(fn.py_func).parameters)
+    except (TypeError, ValueError):
+        return
+    if n != 5:
+        raise ConfigError(
+            f"{controller_name(ctrl)}.step", f"{n} arguments", "step(p, x, meas, ref, u)"
+        )
+
+
 def is_compiled_controller(obj: Any) -> bool:
     """True for objects following the compiled-controller protocol."""
     try:
@@ -174,7 +187,7 @@ def _bind(fn: Any, alias: str) -> tuple[str, list[Any], dict[str, Any]]:
     return line, [mod], {}
 
 
-_BATCH = '''"""Generated batch step for {name}; do not edit."""
+_BATCH = """# Generated batch step for {name}; do not edit.
 import inspect as _inspect
 import numba
 {bind}
@@ -185,14 +198,15 @@ _CACHE = globals().get("_CACHE", True)
 def step_batch(P, X, MEAS, REF, U):
     for b in range(P.shape[0]):
         ctl_step(P[b], X[b], MEAS[b], REF[b], U[b])
-'''
+"""
 
 
 def batch_step(ctrl: Any) -> Any:
     """A compiled ``step_batch(P, X, MEAS, REF, U)`` over a batch, for the Python engine."""
     fn = step_function(ctrl)
     bind, roots, injected = bind_source(fn, "ctl_step", compile_options(ctrl))
-    source = _BATCH.format(name=controller_name(ctrl), bind=bind, opts=options_source(KERNEL))
+    source = _BATCH.format(name=repr(controller_name(ctrl)), bind=bind,
+                           opts=options_source(KERNEL))  # fmt: skip
     mod = load_module("batch_" + _safe(controller_name(ctrl)), source, roots, injected=injected)
     return mod.step_batch
 
@@ -208,14 +222,16 @@ class CompiledAdapter:
     ``scenario`` gives the parameters: one scenario for any batch size, or a list with one
     scenario per lane."""
 
-    def __init__(self, controller: Any, scenario: Any) -> None:
+    def __init__(self, controller: Any, scenario: Any, controllers: list | None = None) -> None:
         self.controller = controller
         scns = list(scenario) if isinstance(scenario, (list, tuple)) else [scenario]
+        per_lane = controllers if controllers is not None else [controller] * len(scns)
         self.scenario = scns[0]
         self.control_dt = scns[0].control_sample_time
-        self._p = np.array([np.asarray(controller.params(s), dtype=np.float64) for s in scns])
-        self._x0 = np.array([np.asarray(controller.init_state(s), dtype=np.float64)
-                             for s in scns])  # fmt: skip
+        self._p = np.array([np.asarray(c.params(s), dtype=np.float64)
+                            for c, s in zip(per_lane, scns, strict=True)])  # fmt: skip
+        self._x0 = np.array([np.asarray(c.init_state(s), dtype=np.float64)
+                             for c, s in zip(per_lane, scns, strict=True)])  # fmt: skip
         self._step = batch_step(controller)
 
     def init(self, batch: int) -> np.ndarray:

@@ -175,11 +175,11 @@ class CascadeScheme:
         text = text[:a] + "# <composition>\n" + "\n".join(lines) + "\n" + text[b:]
         text = text.replace("@kernel\n", f"@numba.njit(cache=_CACHE, {options_source(KERNEL)})\n")
         text = re.sub(r"^from quadafc\._jit import kernel\n", "", text, flags=re.M)
-        return f'"""Generated scheme {self.name}; do not edit."""\n' + text
+        return f"# Generated scheme {self.name!r}; do not edit.\n" + text
 
     def module(self) -> Any:
         if self._module is None:
-            stem = "scheme_" + "".join(c if c.isalnum() else "_" for c in self.name)
+            stem = "scheme_" + "".join(c if c.isalnum() else "_" for c in self.name)[:40]
             self._module = load_module(stem, self.source(), [])
         return self._module
 

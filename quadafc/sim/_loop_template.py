@@ -86,6 +86,8 @@ def _run_lane(
     ref = buf[o : o + N_REF]
     o += N_REF
     ucmd = buf[o : o + 4]
+    for i in range(_SCRATCH):  # nothing of another lane (or of np.empty) reaches the stages
+        buf[i] = 0.0
     s = c[CA_S : CA_S + N_STATE]
     u = c[CA_U : CA_U + 4]
     w2 = c[CA_W2 : CA_W2 + 4]
@@ -113,6 +115,8 @@ def _run_lane(
         if k % n_sub == 0:
             sensor_step(sp, ss, t, ts, s, u, wr, vpb, d, meas, tmp)
             _reference_full(segb, nsb, t, ref)
+            for i in range(4):  # an output the step leaves unwritten is zero, as in NumPy
+                ucmd[i] = 0.0
             ctl_step(p, x, meas, ref, ucmd)
             clipped += actuator_step(ap, as_, ucmd, ts, u, w2, vpb)
             wr = _relative_rotor_speed(w2)

@@ -12,7 +12,13 @@ import numpy as np
 from quadafc._layout import N_STATE
 from quadafc.analysis.online import N_CFG, finalize, finalize_window, run_config, supports
 from quadafc.control.base import Controller, Observation
-from quadafc.control.protocol import CompiledAdapter, controller_name, is_compiled_controller
+from quadafc.control.protocol import (
+    CompiledAdapter,
+    compile_options,
+    controller_name,
+    is_compiled_controller,
+    step_function,
+)
 from quadafc.control.registry import make_controller
 from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError, SimulationDiverged
@@ -53,10 +59,16 @@ def _scenarios(scenarios: Any) -> list[Scenario]:
 
 
 def _group_key(ctrl: Any) -> Any:
-    """Lanes whose controllers share one compiled loop run together."""
+    """Lanes whose controllers share one compiled loop run together: the same composition
+    for the built-in schemes; for others the same step function compiled the same way (so
+    a registered scheme built once per scenario, with other options, is still one batch)."""
     if isinstance(ctrl, CascadeScheme):
         return ("cascade", ctrl.gains, ctrl.afc, ctrl.inertia)
-    return ("user", id(ctrl))
+    if not is_compiled_controller(ctrl):
+        return ("python", id(ctrl))
+    probes = tuple((getattr(ctrl, "probes", {}) or {}).items())
+    return ("user", id(step_function(ctrl)), bool(getattr(ctrl, "needs_accel", True)),
+            repr(compile_options(ctrl)), probes, type(ctrl))  # fmt: skip
 
 
 def simulate(
@@ -220,7 +232,8 @@ def _run_compiled(
     metrics: list[dict | None] = [None] * b
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
-        sim = Simulation(sub, ctrl, metrics=with_metrics, plant=plant.take(idx))
+        sim = Simulation(sub, ctrl, metrics=with_metrics, plant=plant.take(idx),
+                         controllers=[ctrls[i] for i in idx])  # fmt: skip
         if with_metrics:
             _configure_metrics(sim, sub)
         out = sim.advance(None, save_every)
@@ -298,7 +311,8 @@ def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> l
         precompile([(ctrl, scenarios[idx[0]]) for ctrl, idx in groups])
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
-        sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx))
+        sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx),
+                         controllers=[ctrls[i] for i in idx])  # fmt: skip
         _configure_metrics(sim, sub)
         sim.advance(None, 0)
         status, t_fail, clipped = sim.status, sim.failure_time, sim.clipped
@@ -319,16 +333,16 @@ def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> l
 
 def _python_controller(ctrls: list[Any], scenarios: list[Scenario]) -> Any:
     first = ctrls[0]
-    if any(c is not first for c in ctrls) and not all(
-        isinstance(c, CascadeScheme) and _group_key(c) == _group_key(first) for c in ctrls
-    ):
+    if any(_group_key(c) != _group_key(first) for c in ctrls):
         raise ConfigError(
             "scenarios", [s.scheme for s in scenarios],
             "one controller for the whole batch with engine='python'",
         )  # fmt: skip
     if is_compiled_controller(first):
-        return CompiledAdapter(first, scenarios)
+        return CompiledAdapter(first, scenarios, controllers=ctrls)
     if not isinstance(first, Controller):
+        if callable(getattr(first, "params", None)):  # meant as compiled: say what is wrong
+            step_function(first)
         raise ConfigError("controller", first, "an object with init(batch) and step(state, obs)")
     return first
 

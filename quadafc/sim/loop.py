@@ -16,6 +16,7 @@ import math
 import os
 import pickle
 import sys
+import tempfile
 import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -28,6 +29,7 @@ from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
 from quadafc.analysis.online import N_CFG, init_accumulators
 from quadafc.control.protocol import (
     bind_source,
+    check_step,
     compile_options,
     controller_name,
     step_function,
@@ -72,7 +74,7 @@ def loop_source(controller: Any) -> tuple[str, list[Any], dict[str, Any]]:
     text = (
         text[:a] + "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n" + text[b:]
     )
-    text = f'"""Generated loop for {controller_name(controller)}; do not edit."""\n' + text
+    text = f"# Generated loop for {controller_name(controller)!r}; do not edit.\n" + text
     return text, roots, injected
 
 
@@ -120,20 +122,33 @@ def threads() -> int:
 
 
 _POOL: ThreadPoolExecutor | None = None
+_POOL_KEY: tuple[int, int] = (0, 0)  # (threads, pid) the pool was made for
+
+
+def _forget_pool() -> None:  # in a forked child the parent's threads do not exist
+    global _POOL, _POOL_KEY
+    _POOL, _POOL_KEY = None, (0, 0)
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def _run_threaded(run: Any, batch: int, args: tuple) -> None:
     """Run ``run(lo, hi, *args)`` over chunks of lanes on a thread pool (the kernel
     releases the GIL). Lanes are independent, so the split changes no result; four chunks
     per thread even out lanes that stop early."""
-    global _POOL
+    global _POOL, _POOL_KEY
     n = threads()
     if n == 1 or batch < 2:
         run(0, batch, *args)
         return
     with _LOCK:
-        if _POOL is None or _POOL._max_workers != n:
+        if _POOL is None or _POOL_KEY != (n, os.getpid()):
+            if _POOL is not None and _POOL_KEY[1] == os.getpid():
+                _POOL.shutdown(wait=False)
             _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix="quadafc")
+            _POOL_KEY = (n, os.getpid())
         pool = _POOL
     chunks = min(batch, 4 * n)
     edges = [batch * i // chunks for i in range(chunks + 1)]
@@ -159,7 +174,9 @@ def precompile(pairs: list[tuple[Any, Any]]) -> None:
     import subprocess
 
     n = threads()
-    if n < 2 or os.environ.get("QUADAFC_COMPILE_WORKER"):
+    if n < 2 or os.environ.get("QUADAFC_COMPILE_WORKER") or getattr(sys, "frozen", False):
+        return  # (a frozen app's executable is the app itself, not a Python)
+    if not sys.executable or not os.path.isfile(sys.executable):
         return
     todo = []
     for ctrl, scn in pairs:
@@ -182,17 +199,37 @@ def precompile(pairs: list[tuple[Any, Any]]) -> None:
            "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}  # fmt: skip
     code = "from quadafc.sim.loop import _compile_main; _compile_main()"
     procs = []
-    for i in range(k):
-        share = todo[i::k]
-        proc = subprocess.Popen(
-            [sys.executable, "-c", code],
-            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env,
-        )  # fmt: skip
-        procs.append((proc, pickle.dumps(share)))
-    for proc, payload in procs:
-        _, err = proc.communicate(payload)
-        if proc.returncode != 0:  # the loops compile in this process instead: slower, not wrong
-            log.debug("compile worker failed: %s", err.decode(errors="replace")[-500:])
+    try:
+        for i in range(k):  # start every worker and hand it its share before waiting on any
+            err = tempfile.TemporaryFile()
+            proc = subprocess.Popen(
+                [sys.executable, "-c", code],
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=err, env=env,
+            )  # fmt: skip
+            procs.append((proc, err))
+            assert proc.stdin is not None
+            proc.stdin.write(pickle.dumps(todo[i::k]))
+            proc.stdin.close()
+        for proc, err in procs:
+            if proc.wait(timeout=1800) != 0:  # those loops compile here: slower, not wrong
+                err.seek(0)
+                log.debug("compile worker failed: %s", err.read().decode(errors="replace")[-500:])
+    except (OSError, subprocess.SubprocessError) as e:
+        log.debug("compile workers unavailable (%s); compiling here", e)
+        for proc, _ in procs:
+            proc.kill()
+    finally:
+        for _, err in procs:
+            err.close()
+
+
+def _numba_reason(e: Exception) -> str:
+    """The informative line of a Numba typing or lowering error."""
+    for line in str(e).splitlines():
+        line = line.strip()
+        if line and not line.startswith(("Failed in", "During:", "File ", "^", "raised from")):
+            return line[:200]
+    return type(e).__name__
 
 
 def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:
@@ -257,9 +294,13 @@ class Simulation:
     scenarios : list of Scenario
         Same ``dt``, ``duration`` and ``control_dt``.
     controller : compiled controller
-        Its ``params(scenario)`` must have one length for the whole batch.
+        Its ``params(scenario)`` and ``init_state(scenario)`` must have one length each for
+        the whole batch.
     metrics : bool
         Accumulate the online step metrics (:mod:`quadafc.analysis.online`) as it runs.
+    controllers : list of compiled controllers, optional
+        One per lane, sharing ``controller``'s step (instances with other options, e.g.
+        from a scenario's ``[controller]`` table): each lane's numbers come from its own.
     """
 
     def __init__(
@@ -268,23 +309,26 @@ class Simulation:
         controller: Any,
         metrics: bool = False,
         plant: Plant | None = None,
+        controllers: list[Any] | None = None,
     ) -> None:
         self.scenarios = list(scenarios)
         self.controller = controller
         self.plant = plant or Plant(self.scenarios)
         b = len(self.scenarios)
-        params = [
-            np.asarray(controller.params(s), dtype=np.float64).ravel() for s in self.scenarios
-        ]
-        states = [np.asarray(controller.init_state(s), dtype=np.float64).ravel()
-                  for s in self.scenarios]  # fmt: skip
+        per_lane = controllers if controllers is not None else [controller] * b
+        check_step(controller)
+        params = [np.asarray(c.params(s), dtype=np.float64).ravel()
+                  for c, s in zip(per_lane, self.scenarios, strict=True)]  # fmt: skip
+        states = [np.asarray(c.init_state(s), dtype=np.float64).ravel()
+                  for c, s in zip(per_lane, self.scenarios, strict=True)]  # fmt: skip
         name = controller_name(controller)
         for i in range(1, b):
-            if params[i].shape != params[0].shape or states[i].shape != states[0].shape:
-                raise ConfigError(
-                    f"scenarios[{i}]", self.scenarios[i].name,
-                    f"the parameter and state sizes of scenarios[0] for controller {name}",
-                )  # fmt: skip
+            for what, v in (("params", params), ("init_state", states)):
+                if v[i].shape != v[0].shape:
+                    raise ConfigError(
+                        f"{name}.{what}", f"length {v[i].size} for scenarios[{i}]",
+                        f"one length for the whole batch ({v[0].size} for scenarios[0])",
+                    )  # fmt: skip
         self.P = np.ascontiguousarray(np.array(params).reshape(b, -1))
         self.X = np.ascontiguousarray(np.array(states).reshape(b, -1))
         empty = np.zeros((b, 0))
@@ -350,7 +394,17 @@ class Simulation:
             out["disturbance"], out["probes"], self.probe_idx, n_valid, self.do_metrics,
             self.ycfg, self.gcfg, self.acc,
         )  # fmt: skip
-        _run_threaded(self.module.run_batch, b, args)
+        try:
+            _run_threaded(self.module.run_batch, b, args)
+        except Exception as e:
+            if type(e).__module__.split(".")[0] != "numba":
+                raise
+            raise ConfigError(
+                f"{self.name}.step",
+                _numba_reason(e),
+                "code Numba compiles in nopython mode, allocating no array (declare "
+                "scratch as state slots) and writing U1..U4 into u",
+            ) from None
         self.k = k1
         if nrec == 0:
             out = {k: v[:, :0] for k, v in out.items()}
