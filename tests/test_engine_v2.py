@@ -339,3 +339,34 @@ def test_a_registered_scheme_with_per_scenario_options_is_one_batch(user_pd):
         assert not np.array_equal(batch.state[0], batch.state[2])
     finally:
         unregister_scheme("pd-opts")
+
+
+def test_precompile_workers_fill_the_cache(tmp_path):
+    """The worker interpreters really compile (their failures are only logged, so this
+    checks the cache afterwards), also for scenarios with a metrics window."""
+    (tmp_path / "twoctl.py").write_text(
+        textwrap.dedent("""\
+        from user_pd import CascadedPD
+
+
+        class WithAccel(CascadedPD):
+            needs_accel = True  # another loop (the sensor stage computes alpha')
+        """)
+    )
+    code = textwrap.dedent("""\
+        import quadafc as qa
+        from quadafc._jit import is_compiled
+        from quadafc.analysis.metrics import MetricsConfig
+        from quadafc.sim.loop import loop_module, precompile
+        from twoctl import CascadedPD, WithAccel
+        scn = qa.Scenario(duration=2.0, metrics=MetricsConfig(window=(1.0, 2.0)))
+        pairs = [(CascadedPD(), scn), (WithAccel(), scn)]
+        precompile(pairs)
+        print(*[is_compiled(loop_module(c), "run_batch") for c, _ in pairs])
+        """)
+    env = {**os.environ, "QUADAFC_CACHE_DIR": str(tmp_path / "cache"), "QUADAFC_NUM_THREADS": "2",
+           "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT / "examples")])}  # fmt: skip
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                         check=True)  # fmt: skip
+    assert out.stdout.split() == ["True", "True"], out.stderr
+    assert "in 2 processes" in out.stderr

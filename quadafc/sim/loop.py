@@ -26,6 +26,7 @@ import numpy as np
 
 from quadafc._jit import is_compiled, load_module
 from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
+from quadafc.analysis.metrics import MetricsConfig
 from quadafc.analysis.online import N_CFG, init_accumulators
 from quadafc.control.protocol import (
     bind_source,
@@ -161,7 +162,10 @@ def _compile_main() -> None:
     """Entry of a compile worker (``python -c``): compile, and so cache on disk, the loops
     of the pickled ``[(controller, scenario), ...]`` on stdin."""
     for ctrl, scenario in pickle.loads(sys.stdin.buffer.read()):
-        Simulation([scenario.replace(duration=scenario.dt)], ctrl).advance(1, save_every=0)
+        # one control sample is enough to compile; default metrics (a window would lie
+        # beyond so short a run)
+        tiny = scenario.replace(duration=scenario.control_sample_time, metrics=MetricsConfig())
+        Simulation([tiny], ctrl).advance(1, save_every=0)
 
 
 def precompile(pairs: list[tuple[Any, Any]]) -> None:
