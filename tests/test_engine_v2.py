@@ -370,3 +370,22 @@ def test_precompile_workers_fill_the_cache(tmp_path):
                          check=True)  # fmt: skip
     assert out.stdout.split() == ["True", "True"], out.stderr
     assert "in 2 processes" in out.stderr
+
+
+def test_sweep_refuses_bad_controller_options_before_writing(tmp_path, user_pd):
+    spec = SweepSpec.from_dict({
+        "samples": 2, "seed": 1, "schemes": ["user_pd:CascadedPD"],
+        "base": {"duration": 0.5, "controller": {"gain": 1.0}},
+        "parameters": {"vehicle.mass": {"dist": "uniform", "low": 0.5, "high": 0.8}},
+    })  # fmt: skip
+    with pytest.raises(ConfigError) as e:
+        run_sweep(spec, tmp_path / "out")
+    assert e.value.field == "controller" and not (tmp_path / "out").exists()
+
+
+def test_segments_recorded_differently_are_refused():
+    ctrl = make_controller("pid")
+    sim = Simulation([Scenario(duration=0.1)], ctrl)
+    segs = [sim.advance(30, save_every=1), sim.advance(None, save_every=10)]
+    with pytest.raises(ConfigError, match="segments"):
+        sim.result(segs)

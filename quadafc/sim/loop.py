@@ -419,6 +419,12 @@ class Simulation:
     def result(self, segments: list[dict[str, Any]], save_every: int = 1) -> SimulationResult:
         """A :class:`SimulationResult` from the segments :meth:`advance` returned (in order,
         from step 0, with the same ``save_every``)."""
+        steps = np.concatenate([s["steps"] for s in segments]) if segments else np.zeros(0)
+        if steps.size and not np.array_equal(steps, np.arange(steps.size) * save_every):
+            raise ConfigError(
+                "segments", f"steps {steps[:3].tolist()}...",
+                f"the segments of one run from step 0, recorded with save_every={save_every}",
+            )  # fmt: skip
         keys = ("state", "reference", "u", "rotor_speed", "accel", "disturbance", "probes")
         arrays = {k: np.concatenate([s[k] for s in segments], axis=1) for k in keys}
         n = arrays["state"].shape[1]

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc.control.registry import get_scheme
+from quadafc.control.registry import get_scheme, make_controller
 from quadafc.errors import ConfigError, require_number
 from quadafc.io import read_toml
 from quadafc.scenario import Scenario, check_table, load_table
@@ -283,6 +283,12 @@ class SweepSpec:
             redrawn += s.redraws > 0
         if skipped == self.samples:
             raise ConfigError("on_invalid", self.on_invalid, f"some valid samples ({first})")
+        for i in range(self.samples):  # each scheme's controller takes its options
+            s = self.sample(i)
+            if s.invalid is None:
+                for scn in s.scenarios:
+                    make_controller(scn.scheme, scn.controller).params(scn)
+                break
         return {"skipped": skipped, "redrawn": redrawn}
 
     def dask_security(self):
