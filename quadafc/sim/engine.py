@@ -27,7 +27,13 @@ from quadafc.scenario import Scenario
 from quadafc.signals.references import evaluate as reference_at
 from quadafc.sim import kernels
 from quadafc.sim.loop import Plant, Simulation, loop_module, precompile
-from quadafc.sim.result import Divergence, Outcome, SimulationResult, metrics_entries
+from quadafc.sim.result import (
+    Divergence,
+    Outcome,
+    SimulationResult,
+    empty_series,
+    metrics_entries,
+)
 
 __all__ = ["controller_for", "records_full_rate", "simulate", "simulate_metrics"]
 
@@ -211,16 +217,7 @@ def _run_compiled(
     n = t.size
     groups = _groups(ctrls)
     n_probe = max(len(getattr(c, "probes", {}) or {}) for c, _ in groups)
-    arrays = {
-        "state": np.zeros((b, n, N_STATE)),
-        "reference": np.zeros((b, n, 4)),
-        "u": np.zeros((b, n, 4)),
-        "rotor_speed": np.zeros((b, n, 4)),
-        "accel": np.zeros((b, n, 6)),
-        "disturbance": np.zeros((b, n, 6)),
-        "inertia": np.zeros((b, n, 6)),
-        "probes": np.zeros((b, n, n_probe)),
-    }
+    arrays = empty_series(b, n, n_probe)
     n_valid = np.zeros(b, dtype=np.int64)
     status = np.zeros(b, dtype=np.int64)
     t_fail = np.zeros(b)
@@ -354,18 +351,9 @@ def _run_python(
     t_grid = _time_grid(plant, save_every)
     b = len(scenarios)
     n = t_grid.size
-    out = {
-        "state": np.zeros((b, n, N_STATE)),
-        "reference": np.zeros((b, n, 4)),
-        "u": np.zeros((b, n, 4)),
-        "rotor_speed": np.zeros((b, n, 4)),
-        "accel": np.zeros((b, n, 6)),
-        "disturbance": np.zeros((b, n, 6)),
-        "inertia": np.zeros((b, n, 6)),
-    }
     probes = dict(getattr(getattr(controller, "controller", None), "probes", {}) or {})
     probe_idx = np.array(list(probes.values()), dtype=np.int64)
-    out["probes"] = np.zeros((b, n, probe_idx.size))
+    out = empty_series(b, n, probe_idx.size)
     dt, n_steps, n_sub = plant.dt, plant.n_steps, plant.n_sub
     ts = dt * n_sub
     s = plant.x0.copy()
@@ -470,8 +458,7 @@ def _run_ivp(
     t_grid = _time_grid(plant, save_every)
     b = len(scenarios)
     n = t_grid.size
-    out = {k: np.zeros((b, n, w)) for k, w in (("state", N_STATE), ("reference", 4), ("u", 4),
-           ("rotor_speed", 4), ("accel", 6), ("disturbance", 6), ("inertia", 6))}  # fmt: skip
+    out = empty_series(b, n)
     status = np.zeros(b, dtype=np.int64)
     n_valid = np.zeros(b, dtype=np.int64)
     t_fail = np.zeros(b)

@@ -38,7 +38,7 @@ from quadafc.control.protocol import (
 from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError
 from quadafc.signals.disturbances import pack as pack_disturbances
-from quadafc.sim.result import Divergence, Outcome, SimulationResult
+from quadafc.sim.result import Divergence, Outcome, SimulationResult, empty_series
 
 __all__ = ["Simulation", "loop_module"]
 
@@ -380,15 +380,8 @@ class Simulation:
         else:
             j0, nrec = 0, 0
         alloc = max(nrec, 1)
-        out = {
-            "state": np.zeros((b, alloc, N_STATE)),
-            "reference": np.zeros((b, alloc, 4)),
-            "u": np.zeros((b, alloc, 4)),
-            "rotor_speed": np.zeros((b, alloc, 4)),
-            "accel": np.zeros((b, alloc, 6)),
-            "disturbance": np.zeros((b, alloc, 6)),
-            "probes": np.zeros((b, alloc, self.probe_idx.size)),
-        }
+        out = empty_series(b, alloc, self.probe_idx.size)
+        del out["inertia"]  # derived from the probes by whoever assembles a result
         n_valid = np.zeros(b, dtype=np.int64)
         _announce(self.module, self.name)
         args = (

@@ -41,6 +41,17 @@ COLUMNS: tuple[str, ...] = (
 
 METRIC_AXES = ("x", "y", "z", "psi")
 
+#: Width of each recorded series (the last axis of ``SimulationResult``'s arrays).
+SERIES_WIDTHS = {"state": 12, "reference": 4, "u": 4, "rotor_speed": 4, "accel": 6,
+                 "disturbance": 6, "inertia": 6}  # fmt: skip
+
+
+def empty_series(batch: int, samples: int, probes: int = 0) -> dict[str, np.ndarray]:
+    """Zeroed recording arrays (batch, samples, width) for every series and the probes."""
+    out = {k: np.zeros((batch, samples, w)) for k, w in SERIES_WIDTHS.items()}
+    out["probes"] = np.zeros((batch, samples, probes))
+    return out
+
 
 class Outcome(enum.StrEnum):
     """How a run ended."""
