@@ -217,7 +217,9 @@ def _run_compiled(
     n = t.size
     groups = _groups(ctrls)
     n_probe = max(len(getattr(c, "probes", {}) or {}) for c, _ in groups)
-    arrays = empty_series(b, n, n_probe)
+    # filled group by group (a single group's own arrays are kept as they are)
+    arrays = empty_series(b, n if len(groups) > 1 else 0, n_probe)
+    arrays["inertia"] = np.zeros((b, n, 6))
     n_valid = np.zeros(b, dtype=np.int64)
     status = np.zeros(b, dtype=np.int64)
     t_fail = np.zeros(b)
@@ -237,10 +239,12 @@ def _run_compiled(
         for j, i in enumerate(idx):
             ok = with_metrics and supports(scenarios[i])
             metrics[i] = _online_metrics(sim, j) if ok else None
-        for key in ("state", "reference", "u", "rotor_speed", "accel", "disturbance"):
-            arrays[key][idx] = out[key]
-        k = out["probes"].shape[2]
-        arrays["probes"][idx, :, :k] = out["probes"]
+        whole = len(groups) == 1  # one group holds every lane in order: keep its arrays
+        for key in ("state", "reference", "u", "rotor_speed", "accel", "disturbance", "probes"):
+            if whole:
+                arrays[key] = out[key]
+            else:
+                arrays[key][idx, :, : out[key].shape[2]] = out[key]
         if sim.probe_names[:6] == _PROBES_IN:
             arrays["inertia"][idx] = out["probes"][:, :, :6]
         n_valid[idx] = out["n_valid"]
