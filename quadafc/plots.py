@@ -103,7 +103,9 @@ def response_figure(result: SimulationResult, b: int = 0, title: str | None = No
     div = result.divergences[b]
     how = result.outcomes[b].value + ("" if div is None else f" at t = {div.time:.4g} s")
     what = f"{scn.name} ({how}{'' if disturbed else ', no disturbance'})"
-    fig.suptitle(title or f"{scn.scheme.upper()} response: {what}")
+    # the paper's scheme names in capitals (PID-AFC); a user's import path as written
+    label = scn.scheme if ":" in scn.scheme else scn.scheme.upper()
+    fig.suptitle(title or f"{label} response: {what}")
     return fig
 
 
