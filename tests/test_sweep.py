@@ -586,3 +586,58 @@ security = { tls_ca_file = "ca.pem", tls_client_cert = "client.pem", tls_client_
 
 def _toml_spec_digest(folder: Path) -> str:
     return load_spec(_toml(folder / "plain.toml", "samples = 1\n[base]\nduration = 1.0\n")).digest()
+
+
+def test_a_port_that_is_not_dask_is_refused_within_seconds(tmp_path, capsys):
+    """A listening socket that never answers as Dask (here: one that accepts and stays
+    silent) must not hang the sweep: one line naming --scheduler, nothing written."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    port = server.getsockname()[1]
+    conns = []
+    stop = threading.Event()
+
+    def accept():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                conns.append(server.accept()[0])
+            except OSError:
+                continue
+
+    th = threading.Thread(target=accept, daemon=True)
+    th.start()
+    try:
+        spec_file = _toml(tmp_path / "s.toml", "samples = 1\n[base]\nduration = 1.0\n")
+        out = tmp_path / "never"
+        code = main(["sweep", str(spec_file), "--out", str(out), "--scheduler",
+                     f"tcp://127.0.0.1:{port}"])  # fmt: skip
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 2 and len(err) == 1 and "--scheduler" in err[0], err
+        assert not out.exists()
+    finally:
+        stop.set()
+        th.join()
+        server.close()
+        for c in conns:
+            c.close()
+
+
+@pytest.mark.parametrize(
+    "change,field",
+    [
+        ({"samples": 10**15}, "samples"),
+        ({"base": {"duration": 1e9}}, "base.duration"),
+        ({"base": {"duration": 2e5, "metrics": {"jerk_method": "central"}}}, "base.metrics"),
+        ({"base": {"password": "hunter2"}}, "base.password"),
+    ],
+)  # fmt: skip
+def test_oversized_or_broken_bases_are_refused_up_front(change, field):
+    with pytest.raises(ConfigError) as e:
+        _spec(**change)
+    assert e.value.field == field, str(e.value)
+    assert "sample 0's draw" not in str(e.value)  # the base's fault, not a draw's

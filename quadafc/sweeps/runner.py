@@ -26,6 +26,7 @@ import re
 import socket
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterable
 from contextlib import contextmanager
@@ -39,7 +40,7 @@ from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write
 from quadafc.sim.engine import simulate, simulate_metrics
-from quadafc.sweeps.spec import SweepSpec
+from quadafc.sweeps.spec import _SUB_BATCH, SweepSpec
 
 _log = logging.getLogger(__name__)
 
@@ -50,7 +51,6 @@ except ImportError:  # not POSIX: the exclusive manifest creation alone guards t
 
 __all__ = ["read_sweep", "run_chunk", "run_sweep", "table_columns"]
 
-_SUB_BATCH = 32  # runs simulated together; bounds memory at full-rate recording (~7 MB each)
 _AXES = ("x", "y", "z", "psi")
 _METRICS = ("settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
             "rms_error", "iae", "ise", "rms_jerk")  # fmt: skip
@@ -451,6 +451,39 @@ def _check_flags(spec: SweepSpec, workers: Any, scheduler: Any) -> None:
     except OSError as e:
         why = e.strerror or f"no answer within {_CONNECT_TIMEOUT:g} s"
         raise ConfigError("--scheduler", scheduler, f"a reachable Dask scheduler ({why})") from None
+    from dask.distributed import Client
+
+    _connect(Client, scheduler, spec.dask_security()).close()  # it answers as Dask
+
+
+def _connect(client_cls: Any, scheduler: str, security: Any) -> Any:
+    """A Client of ``scheduler``, or a one-line ConfigError. Dask's own timeout does not
+    cover a port that accepts the connection but does not speak Dask (it waited forever
+    on a web server), so the connection is made on a thread with a deadline."""
+    result: dict[str, Any] = {}
+
+    def connect() -> None:
+        try:
+            result["client"] = client_cls(
+                scheduler, timeout=f"{_CONNECT_TIMEOUT}s", security=security
+            )
+        except BaseException as e:  # reported below, in this thread's caller
+            result["error"] = e
+
+    th = threading.Thread(target=connect, daemon=True, name="quadafc-dask-connect")
+    th.start()
+    th.join(3 * _CONNECT_TIMEOUT)
+    if th.is_alive():
+        raise ConfigError(
+            "--scheduler", scheduler,
+            f"a Dask scheduler answering within {3 * _CONNECT_TIMEOUT:g} s (this port "
+            "accepted the connection but did not answer as Dask)",
+        )  # fmt: skip
+    if "error" in result:
+        e = result["error"]
+        why = type(e).__name__ if isinstance(e, MemoryError) else str(e)[:200]
+        raise ConfigError("--scheduler", scheduler, f"a reachable Dask scheduler ({why})")
+    return result["client"]
 
 
 @contextmanager
@@ -458,13 +491,7 @@ def _dask_client(spec: SweepSpec, workers: int | None, scheduler: str | None):
     from dask.distributed import Client, LocalCluster
 
     if scheduler is not None:
-        try:
-            sec = spec.dask_security()
-            client = Client(scheduler, timeout=f"{_CONNECT_TIMEOUT}s", security=sec)
-        except (OSError, TimeoutError) as e:
-            raise ConfigError(
-                "--scheduler", scheduler, f"a reachable Dask scheduler ({e})"
-            ) from None
+        client = _connect(Client, scheduler, spec.dask_security())
         cluster = None
     else:
         cluster = LocalCluster(

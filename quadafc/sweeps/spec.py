@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 from dataclasses import field as _field
 from pathlib import Path
@@ -30,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from quadafc.analysis.online import supports
 from quadafc.control.registry import get_scheme, make_controller
 from quadafc.errors import ConfigError, require_number
 from quadafc.io import read_toml
@@ -129,6 +131,38 @@ def _set_path(d: dict, path: str, value: Any) -> None:
             node = nxt
 
 
+_SUB_BATCH = 32  # runs simulated together; bounds memory at full-rate recording (~7 MB each)
+#: Largest sweep accepted: drawing and checking cost ~1 ms per sample before any run.
+MAX_SAMPLES = 10_000_000
+#: Plant steps one run of a sweep may take (2e9: a day of wall time per run or more).
+MAX_STEPS = 2_000_000_000
+
+
+def _check_size(scn: Scenario) -> None:
+    """Refuse a base whose single run would take forbiddingly long, or (with metric
+    settings the in-loop accumulators do not cover, so every run records every step) more
+    memory than the machine has, naming the field and the numbers."""
+    steps = scn.n_steps
+    if steps > MAX_STEPS:
+        raise ConfigError("base.duration", scn.duration,
+                          f"at most {MAX_STEPS:,} steps of dt = {scn.dt:g} s per run "
+                          f"(this is {steps:.3g})")  # fmt: skip
+    if not supports(scn):
+        need = 2048 * (steps + 1) * _SUB_BATCH  # bytes per recorded sample, measured for run
+        try:
+            avail = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_AVPHYS_PAGES")
+        except (ValueError, OSError, AttributeError):
+            return
+        if need > avail:
+            raise ConfigError(
+                "base.metrics", scn.metrics.jerk_method,
+                f"settings the in-loop metrics support (backward jerk, final value = "
+                f"reference, no jerk filter) for runs this long: recording {_SUB_BATCH} runs "
+                f"of {steps + 1:.3g} samples needs {need / 1e9:.3g} GB, {avail / 1e9:.3g} GB "
+                "available",
+            )  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Sample:
     """One resolved sample: its draws and scenarios (one per scheme), or why it is invalid.
@@ -174,6 +208,8 @@ class SweepSpec:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(key, v, "an integer >= 1")
+        if self.samples > MAX_SAMPLES:  # drawing and checking alone would take days
+            raise ConfigError("samples", self.samples, f"at most {MAX_SAMPLES:,} (split it)")
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
             raise ConfigError("seed", self.seed, "an integer >= 0")
         if not self.schemes:
@@ -185,8 +221,16 @@ class SweepSpec:
             raise ConfigError(
                 "samples", self.samples, f"a multiple of the grid size {int(np.prod(grid))}"
             )
-        # Fail now, not in a worker: the base and one draw must make valid scenarios
-        # (check() builds every sample's before a sweep runs).
+        # Fail now, not in a worker: the base alone (its errors are the base's, not a
+        # draw's), then the base and one draw must make valid scenarios (check() builds
+        # every sample's before a sweep runs).
+        try:
+            base = self._build(0, copy.deepcopy(self.base))
+        except ConfigError as e:
+            raise ConfigError(
+                f"base.{e.field}", e.value, f"{e.allowed} (in [base] or its base_file)"
+            ) from None
+        _check_size(base[0])
         self.sample(0)
 
     @property
