@@ -29,6 +29,7 @@ import os
 import re
 import shutil
 import sys
+import warnings
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
@@ -685,6 +686,13 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings as one line on stderr (``quadafc: warning: ...``), not Python's
+    file:line format with a source excerpt."""
+    text = " ".join(str(message).split())
+    print(f"quadafc: warning: {text}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``quadafc`` command (see the module docstring for exit codes)."""
     from quadafc.errors import ConfigError
@@ -693,7 +701,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # for a results folder's manifest
     try:
-        with _console(args):
+        with _console(args), warnings.catch_warnings():
+            warnings.showwarning = _one_line_warning  # the CLI's one-line style
             return _dispatch(parser, args)
     except ConfigError as e:
         print(f"quadafc: error: {e}", file=sys.stderr)

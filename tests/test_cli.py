@@ -152,3 +152,32 @@ def test_every_scheme_runs_from_the_cli(tmp_path, scheme):
     assert np.isfinite(df.to_numpy()).all()
     if scheme != "st-fpid":
         assert "IN_z" in df.columns
+
+
+def test_warnings_are_one_line(tmp_path, capsys):
+    f = tmp_path / "s.toml"
+    f.write_text("duration = 0.05\n[reference]\npsi = 0.6\n")
+    assert main(["run", str(f), "--out", str(tmp_path / "o"), "--no-plot", "-q"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("quadafc: warning: ") and "psi" in err[0], err
+
+
+def test_the_documented_csv_columns_are_the_columns():
+    """docs/architecture.md lists the stable CSV columns; the code's COLUMNS must be them,
+    in that order (a rename in either place fails here)."""
+    import re
+    from pathlib import Path
+
+    from quadafc import COLUMNS
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "architecture.md").read_text()
+    para = doc[doc.index("CSV columns are stable:") : doc.index("(disturbance channels")]
+    names = []
+    for chunk in re.findall(r"`([^`]*)`", para):
+        for name in (n.strip() for n in chunk.split(",")):
+            m = re.fullmatch(r"(\w+?)(\d)\.\.(\w+?)(\d)", name)  # omega1..omega4
+            if m:
+                names += [f"{m.group(1)}{i}" for i in range(int(m.group(2)), int(m.group(4)) + 1)]
+            elif name:
+                names.append(name)
+    assert tuple(names) == COLUMNS
