@@ -19,7 +19,6 @@ __all__ = ["PIDGains", "pid_eval"]
 # Parameter slots of one loop.
 P_KP, P_KI, P_KD, P_N, P_DMEAS, P_UMIN, P_UMAX, P_AW = range(8)
 P_PER_LOOP = 8
-N_STATE_LOOP = 2  # integrator output I, derivative filter state f
 
 
 @dataclass(frozen=True)

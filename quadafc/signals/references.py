@@ -208,12 +208,20 @@ def reference_from_dict(data: dict[str, Any]) -> Reference:
 
 
 @kernel
-def _reference_at(segs, n, t, out):
-    """Reference (x, y, z, psi) at time ``t`` [s] into ``out`` (4,)."""
+def _segment(segs, n, t):
+    """Index of the segment in force at ``t`` [s] (the last that has started), -1 before
+    the first."""
     j = -1
     for i in range(n):
         if segs[i, R_T0] <= t + 1e-12:
             j = i
+    return j
+
+
+@kernel
+def _reference_at(segs, n, t, out):
+    """Reference (x, y, z, psi) at time ``t`` [s] into ``out`` (4,)."""
+    j = _segment(segs, n, t)
     if j < 0:
         for a in range(4):
             out[a] = segs[0, R_P0 + a]
@@ -243,10 +251,7 @@ def _reference_full(segs, n, t, out):
     _reference_at(segs, n, t, out)
     for a in range(4, 12):
         out[a] = 0.0
-    j = -1
-    for i in range(n):
-        if segs[i, R_T0] <= t + 1e-12:
-            j = i
+    j = _segment(segs, n, t)
     if j < 0:
         return
     tf = segs[j, R_TAU]

@@ -130,17 +130,17 @@ def _run_lane(
             for i in range(N_STATE):
                 c[CA_BAD + i] = s[i]
             break
+        rec = save_every > 0 and k % save_every == 0
+        if k % n_sub != 0 and (do_metrics or rec):
+            # between control samples only the positions are wanted, once for both uses
+            # (the controller reads ref only at its samples, where the stage refills it)
+            _reference_at(segb, nsb, t, ref)
         if do_metrics:
-            if k % n_sub == 0:  # the controller's reference is this sample's
-                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, ref, f1[6:], dt)
-            else:
-                _reference_at(segb, nsb, t, tmp)
-                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, tmp, f1[6:], dt)
-        if save_every > 0 and k % save_every == 0:
+            accumulate(o_met[b], ycfg[b], gcfg[b], k, s, ref, f1[6:], dt)
+        if rec:
             jj = k // save_every - j0
-            _reference_at(segb, nsb, t, tmp)
             for i in range(4):
-                o_ref[b, jj, i] = tmp[i]
+                o_ref[b, jj, i] = ref[i]
             for i in range(N_STATE):
                 o_x[b, jj, i] = s[i]
             for i in range(4):

@@ -28,17 +28,16 @@ from quadafc.signals.references import evaluate as reference_at
 from quadafc.sim import kernels
 from quadafc.sim.loop import Plant, Simulation, loop_module, precompile
 from quadafc.sim.result import (
-    Divergence,
-    Outcome,
+    INERTIA_PROBES,
     SimulationResult,
     empty_series,
     metrics_entries,
+    outcomes_from,
 )
 
 __all__ = ["controller_for", "records_full_rate", "simulate", "simulate_metrics"]
 
 Engine = Literal["compiled", "python", "ivp"]
-_PROBES_IN = tuple(f"IN_{c}" for c in ("x", "y", "z", "phi", "theta", "psi"))
 
 
 def controller_for(scenario: Scenario) -> Any:
@@ -193,18 +192,6 @@ def _time_grid(plant: Plant, save_every: int) -> np.ndarray:
     return np.arange(n, dtype=np.float64) * (save_every * plant.dt)
 
 
-def _outcomes(status, t_fail, bad) -> tuple[list[Outcome], list[Divergence | None]]:
-    outcomes, divs = [], []
-    for i in range(len(status)):
-        if status[i] != 0:
-            outcomes.append(Outcome.DIVERGED)
-            divs.append(Divergence(float(t_fail[i]), tuple(float(v) for v in bad[i])))
-        else:
-            outcomes.append(Outcome.COMPLETED)
-            divs.append(None)
-    return outcomes, divs
-
-
 def _run_compiled(
     plant: Plant,
     scenarios: list[Scenario],
@@ -245,7 +232,7 @@ def _run_compiled(
                 arrays[key] = out[key]
             else:
                 arrays[key][idx, :, : out[key].shape[2]] = out[key]
-        if sim.probe_names[:6] == _PROBES_IN:
+        if sim.probe_names[:6] == INERTIA_PROBES:
             arrays["inertia"][idx] = out["probes"][:, :, :6]
         n_valid[idx] = out["n_valid"]
         status[idx] = sim.status
@@ -254,7 +241,7 @@ def _run_compiled(
         clipped[idx] = sim.clipped
         for i in idx:
             names[i] = sim.probe_names
-    outcomes, divs = _outcomes(status, t_fail, bad)
+    outcomes, divs = outcomes_from(status, t_fail, bad)
     return SimulationResult(t, arrays, n_valid, outcomes, divs, scenarios, "compiled", clipped,
                             names, metrics)  # fmt: skip
 
@@ -438,9 +425,9 @@ def _run_python(
         if not active.any():
             break
     names = [tuple(probes)] * b
-    if tuple(probes)[:6] == _PROBES_IN:
+    if tuple(probes)[:6] == INERTIA_PROBES:
         out["inertia"] = out["probes"][:, :, :6].copy()
-    outcomes, divs = _outcomes(status, t_fail, bad)
+    outcomes, divs = outcomes_from(status, t_fail, bad)
     return SimulationResult(t_grid, out, n_valid, outcomes, divs, scenarios, "python", clipped,
                             names)  # fmt: skip
 
@@ -512,5 +499,5 @@ def _run_ivp(
         if n_ok:
             out["rotor_speed"][i, :n_ok] = rotor_speeds(out["u"][i, :n_ok], scenarios[i].vehicle)
         n_valid[i] = n_ok
-    outcomes, divs = _outcomes(status, t_fail, bad)
+    outcomes, divs = outcomes_from(status, t_fail, bad)
     return SimulationResult(t_grid, out, n_valid, outcomes, divs, scenarios, "ivp", clipped)

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from quadafc._jit import is_compiled, load_module
-from quadafc._layout import LOOPS, N_DIST_FIELDS, N_STATE
+from quadafc._layout import N_DIST_FIELDS, N_STATE
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.analysis.online import N_CFG, init_accumulators
 from quadafc.control.protocol import (
@@ -38,7 +38,7 @@ from quadafc.control.protocol import (
 from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError
 from quadafc.signals.disturbances import pack as pack_disturbances
-from quadafc.sim.result import Divergence, Outcome, SimulationResult, empty_series
+from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
 
 __all__ = ["Simulation", "loop_module"]
 
@@ -236,14 +236,6 @@ def _numba_reason(e: Exception) -> str:
     return type(e).__name__
 
 
-def _rows(arrays: list[np.ndarray], width: int | None = None) -> np.ndarray:
-    n = max([a.shape[0] for a in arrays] + [0]) if width is None else width
-    out = np.zeros((len(arrays), n))
-    for i, a in enumerate(arrays):
-        out[i, : a.shape[0]] = a
-    return out
-
-
 class Plant:
     """The plant-side arrays of a batch: initial state, vehicle, disturbances, reference,
     divergence bounds (leading batch axis), and the shared timing."""
@@ -422,19 +414,11 @@ class Simulation:
         arrays = {k: np.concatenate([s[k] for s in segments], axis=1) for k in keys}
         n = arrays["state"].shape[1]
         arrays["inertia"] = np.zeros((*arrays["state"].shape[:2], 6))
-        if self.probe_names[:6] == tuple(f"IN_{c}" for c in LOOPS):
+        if self.probe_names[:6] == INERTIA_PROBES:
             arrays["inertia"] = arrays["probes"][:, :, :6].copy()
         n_valid = np.sum([s["n_valid"] for s in segments], axis=0).astype(np.int64)
         t = np.arange(n, dtype=np.float64) * (save_every * self.plant.dt)
-        outcomes, divs = [], []
-        for i in range(len(self.scenarios)):
-            if self.status[i]:
-                outcomes.append(Outcome.DIVERGED)
-                divs.append(Divergence(float(self.failure_time[i]),
-                                       tuple(float(v) for v in self.failure_state[i])))  # fmt: skip
-            else:
-                outcomes.append(Outcome.COMPLETED)
-                divs.append(None)
+        outcomes, divs = outcomes_from(self.status, self.failure_time, self.failure_state)
         return SimulationResult(t, arrays, n_valid, outcomes, divs, self.scenarios, "compiled",
                                 self.clipped, [self.probe_names] * len(self.scenarios))  # fmt: skip
 

@@ -72,6 +72,25 @@ class Divergence:
         return f"diverged at t = {self.time:.4f} s: {vals}"
 
 
+#: Probe names of the built-in AFC schemes' estimated inertia, recorded as ``inertia``.
+INERTIA_PROBES = tuple(f"IN_{c}" for c in CHANNELS)
+
+
+def outcomes_from(status, t_fail, bad) -> tuple[list[Outcome], list[Divergence | None]]:
+    """Per-run outcomes and divergences from the engines' status codes (0 running or
+    completed, else diverged), failure times [s] and failing states (B, 12)."""
+    outcomes: list[Outcome] = []
+    divs: list[Divergence | None] = []
+    for i in range(len(status)):
+        if status[i] != 0:
+            outcomes.append(Outcome.DIVERGED)
+            divs.append(Divergence(float(t_fail[i]), tuple(float(v) for v in bad[i])))
+        else:
+            outcomes.append(Outcome.COMPLETED)
+            divs.append(None)
+    return outcomes, divs
+
+
 class SimulationResult:
     """Time series of a batch of B runs sampled at ``t`` (n samples).
 
