@@ -27,7 +27,7 @@ from quadafc.records import N_MEAS, N_REF
 from quadafc.scenario import Scenario
 from quadafc.signals.references import evaluate as reference_at
 from quadafc.sim import kernels
-from quadafc.sim.loop import Plant, Simulation, loop_module, precompile
+from quadafc.sim.loop import KERNELS, Plant, Simulation, loop_module, precompile
 from quadafc.sim.result import (
     INERTIA_PROBES,
     SimulationResult,
@@ -86,6 +86,7 @@ def simulate(
     save_every: int = 1,
     raise_on_divergence: bool = False,
     metrics: bool = True,
+    kernel: str | None = None,
 ) -> SimulationResult:
     """Simulate one scenario or a batch of them.
 
@@ -119,6 +120,13 @@ def simulate(
         5-10 % of a compiled run at B = 1, a few % in large batches: docs/metrics.md) and
         the full-rate recording some settings need; ``result.metrics(b)`` then computes
         them from the recorded series, which it refuses unless ``save_every = 1``.
+    kernel : {"auto", "scalar", "lanes"}, optional
+        The compiled engine's loop (:class:`~quadafc.sim.loop.Simulation`): ``"auto"``
+        (default, or ``$QUADAFC_KERNEL``) runs groups of at least
+        :data:`~quadafc.sim.loop.LANE_MIN_BATCH` lanes with the paper's ideal stages in the
+        lane kernel (the plant vectorised across chunks of scenarios) and the rest in the
+        scalar loop; the two agree to roundoff, not to the bit (docs/performance.md), so
+        ``"scalar"`` gives results independent of the batch's size and makeup.
 
     Returns
     -------
@@ -155,17 +163,24 @@ def simulate(
                         f"the paper's ideal {part} with engine={engine!r} (the realistic "
                         "stages run in the compiled engine only)",
                     )  # fmt: skip
+    if kernel is not None and kernel not in KERNELS:
+        raise ConfigError("kernel", kernel, "one of " + ", ".join(KERNELS))
+    if engine != "compiled" and kernel not in (None, "auto"):
+        raise ConfigError("kernel", kernel, f"'auto' (or none) with engine={engine!r}: the "
+                          "kernels are the compiled engine's")  # fmt: skip
     plant = Plant(scenarios)
     if not isinstance(metrics, bool):
         raise ConfigError("metrics", metrics, "True or False")
     if engine == "compiled" and not (metrics and records_full_rate(scenarios, engine)):
-        result = _run_compiled(plant, scenarios, ctrls, save_every, metrics)
+        result = _run_compiled(plant, scenarios, ctrls, save_every, metrics, kernel)
     elif not metrics:
         run = {"python": _run_python, "ivp": _run_ivp}[engine]
         result = run(plant, scenarios, ctrls, save_every)
     else:  # metrics from a full-rate recording, then every save_every-th sample kept
-        run = {"compiled": _run_compiled, "python": _run_python, "ivp": _run_ivp}[engine]
-        result = run(plant, scenarios, ctrls, 1)
+        if engine == "compiled":
+            result = _run_compiled(plant, scenarios, ctrls, 1, True, kernel)
+        else:
+            result = {"python": _run_python, "ivp": _run_ivp}[engine](plant, scenarios, ctrls, 1)
         online = result.run_metrics
         result.run_metrics = [
             None if d is not None else online[b] if online[b] is not None
@@ -210,6 +225,7 @@ def _run_compiled(
     ctrls: list[Any],
     save_every: int,
     with_metrics: bool = True,
+    kernel: str | None = None,
 ) -> SimulationResult:
     t = _time_grid(plant, save_every)
     b = len(scenarios)
@@ -234,7 +250,7 @@ def _run_compiled(
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
         sim = Simulation(sub, ctrl, metrics=with_metrics, plant=plant.take(idx),
-                         controllers=[ctrls[i] for i in idx])  # fmt: skip
+                         controllers=[ctrls[i] for i in idx], kernel=kernel)  # fmt: skip
         if with_metrics:
             _configure_metrics(sim, sub)
         out = sim.advance(None, save_every)

@@ -42,16 +42,24 @@ from quadafc.signals.disturbances import pack as pack_disturbances
 from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
 from quadafc.sim.stages import Stages, pack_stages, stages_for
 
-__all__ = ["Simulation", "loop_module"]
+__all__ = ["KERNELS", "LANE_MIN_BATCH", "LANE_WIDTH", "Simulation", "lane_module", "loop_module"]
 
 _TEMPLATE = Path(__file__).with_name("_loop_template.py")
+_LANE_TEMPLATE = Path(__file__).with_name("_lane_template.py")
+
+#: Lanes per chunk of the lane kernel (measured in benchmarks/bench_engine.py: 4, 8, 16).
+LANE_WIDTH = 8
+#: Smallest batch of one controller (ideal stages) the lane kernel runs; smaller batches
+#: run the scalar loop (docs/performance.md has the measurement behind it).
+LANE_MIN_BATCH = 16
+KERNELS = ("auto", "scalar", "lanes")
 _ANNOUNCED: set[str] = set()
 _LOCK = threading.Lock()
 
 
 @functools.cache
-def _template_text() -> str:
-    return _TEMPLATE.read_text()
+def _template_text(path: Path = _TEMPLATE) -> str:
+    return path.read_text()
 
 
 def loop_source(
@@ -91,6 +99,59 @@ def loop_module(controller: Any, stages: Stages | None = None) -> Any:
     text, roots, injected = loop_source(controller, stages)
     stem = "loop_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
     return load_module(stem + (stages.tag if stages else ""), text, roots, injected=injected)
+
+
+_LANE_OPTS = (
+    'cache=_CACHE, nogil=True, error_model="numpy", '
+    'fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False'
+)
+
+
+def lane_source(controller: Any, width: int = LANE_WIDTH) -> tuple[str, list[Any], dict[str, Any]]:
+    """The generated lane kernel's text for ``controller`` (the paper's ideal stages), its
+    root modules and injected globals."""
+    from quadafc.model import dynamics
+    from quadafc.sim._lanify import lane_source as lanify
+
+    fn = step_function(controller)
+    bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
+    deriv, imports = lanify(dynamics._derivative, "derivative_lanes", ("s", "vp", "d", "out"))
+    header = [
+        bind.rstrip("\n"),
+        "from quadafc.sim.stages import ideal_actuators as actuator_step",
+        '_CACHE = globals().get("_CACHE", True)',
+        f"NEEDS_ACCEL = {bool(getattr(controller, 'needs_accel', True))}",
+        f"W = {int(width)}",
+        *imports,
+        "",
+        f"@numba.njit({_LANE_OPTS})",
+        deriv,
+    ]
+    text = _template_text(_LANE_TEMPLATE)
+    a = text.index("# <stages>")
+    b = text.index("# </stages>")
+    text = (
+        text[:a] + "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n" + text[b:]
+    )
+    text = f"# Generated lane kernel for {controller_name(controller)!r}; do not edit.\n" + text
+    return text, [*roots, dynamics], injected
+
+
+def lane_module(controller: Any, width: int = LANE_WIDTH) -> Any:
+    """The generated, cached lane kernel for ``controller`` (the paper's ideal stages)."""
+    if isinstance(controller, CascadeScheme):
+        controller.module()
+    text, roots, injected = lane_source(controller, width)
+    stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
+    return load_module(f"{stem}_w{int(width)}", text, roots, injected=injected)
+
+
+def kernel_choice() -> str:
+    """``$QUADAFC_KERNEL`` (auto, scalar or lanes), default auto."""
+    v = os.environ.get("QUADAFC_KERNEL", "auto").strip().lower() or "auto"
+    if v not in KERNELS:
+        raise ConfigError("QUADAFC_KERNEL", v, "one of " + ", ".join(KERNELS))
+    return v
 
 
 def _announce(mod: Any, name: str) -> None:
@@ -140,10 +201,11 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_pool)
 
 
-def _run_threaded(run: Any, batch: int, args: tuple) -> None:
+def _run_threaded(run: Any, batch: int, args: tuple, align: int = 1) -> None:
     """Run ``run(lo, hi, *args)`` over chunks of lanes on a thread pool (the kernel
     releases the GIL). Lanes are independent, so the split changes no result; four chunks
-    per thread even out lanes that stop early."""
+    per thread even out lanes that stop early. Chunk edges are multiples of ``align`` (the
+    lane kernel's width, so no chunk but the last is padded)."""
     global _POOL, _POOL_KEY
     n = threads()
     if n == 1 or batch < 2:
@@ -156,8 +218,9 @@ def _run_threaded(run: Any, batch: int, args: tuple) -> None:
             _POOL = ThreadPoolExecutor(max_workers=n, thread_name_prefix="quadafc")
             _POOL_KEY = (n, os.getpid())
         pool = _POOL
-    chunks = min(batch, 4 * n)
-    edges = [batch * i // chunks for i in range(chunks + 1)]
+    blocks = -(-batch // align)
+    chunks = min(blocks, 4 * n)
+    edges = [min(batch, align * (blocks * i // chunks)) for i in range(chunks + 1)]
     futures = [pool.submit(run, lo, hi, *args) for lo, hi in itertools.pairwise(edges) if hi > lo]
     for f in futures:
         f.result()
@@ -302,6 +365,12 @@ class Simulation:
     controllers : list of compiled controllers, optional
         One per lane, sharing ``controller``'s step (instances with other options, e.g.
         from a scenario's ``[controller]`` table): each lane's numbers come from its own.
+    kernel : {"auto", "scalar", "lanes"}, optional
+        The loop that runs the batch: the scalar loop (one lane after the other), the lane
+        kernel (chunks of ``LANE_WIDTH`` lanes with the plant vectorised across them; the
+        paper's ideal stages only), or ``"auto"``: lanes from ``LANE_MIN_BATCH`` lanes with
+        the ideal stages. Default ``$QUADAFC_KERNEL``, else auto. The two agree to
+        roundoff, not to the bit (docs/performance.md).
     """
 
     def __init__(
@@ -311,7 +380,13 @@ class Simulation:
         metrics: bool = False,
         plant: Plant | None = None,
         controllers: list[Any] | None = None,
+        kernel: str | None = None,
     ) -> None:
+        kernel = kernel_choice() if kernel is None else kernel
+        if kernel not in KERNELS:
+            raise ConfigError("kernel", kernel, "one of " + ", ".join(KERNELS))
+        self.kernel = kernel
+        self._lanes: Any = None
         self.scenarios = list(scenarios)
         self.controller = controller
         self.plant = plant or Plant(self.scenarios)
@@ -349,6 +424,11 @@ class Simulation:
         if self.probe_idx.size and (self.probe_idx.min() < 0 or
                                     self.probe_idx.max() >= self.X.shape[1]):  # fmt: skip
             raise ConfigError("controller.probes", probes, f"state indices < {self.X.shape[1]}")
+        if kernel == "lanes" and not self.stages.ideal:
+            raise ConfigError(
+                "kernel", kernel, "'auto' or 'scalar' for realistic stages"
+                f"{self.stages.label} (the lane kernel runs the paper's ideal stages)",
+            )  # fmt: skip
         self.module = loop_module(controller, self.stages)
         self.name = name
         self.k = 0
@@ -366,6 +446,13 @@ class Simulation:
         self.acc = init_accumulators(b)
         self.ycfg = np.zeros((b, 4, 2))
         self.gcfg = np.zeros((b, N_CFG))
+
+    @property
+    def uses_lanes(self) -> bool:
+        """Whether :meth:`advance` runs the lane kernel (see ``kernel``)."""
+        if self.kernel == "auto":
+            return self.stages.ideal and self.P.shape[0] >= LANE_MIN_BATCH
+        return self.kernel == "lanes"
 
     @property
     def n_steps(self) -> int:
@@ -395,7 +482,12 @@ class Simulation:
         out = empty_series(b, alloc, self.probe_idx.size, len(self.aux_names))
         del out["inertia"]  # derived from the probes by whoever assembles a result
         n_valid = np.zeros(b, dtype=np.int64)
-        _announce(self.module, self.name + self.stages.label)
+        mod, align = self.module, 1
+        if self.uses_lanes:
+            if self._lanes is None:
+                self._lanes = lane_module(self.controller)
+            mod, align = self._lanes, self._lanes.W
+        _announce(mod, self.name + self.stages.label)
         args = (
             self.P, self.X, self.SP, self.SS, self.AP, self.AS, self.WP, self.WS, self.AUX,
             p.vp, p.dist, p.nd, p.segs, p.nseg, p.bounds, p.dt, p.n_steps, p.n_sub, save_every,
@@ -404,7 +496,7 @@ class Simulation:
             n_valid, self.do_metrics, self.ycfg, self.gcfg, self.acc,
         )  # fmt: skip
         try:
-            _run_threaded(self.module.run_batch, b, args)
+            _run_threaded(mod.run_batch, b, args, align)
         except Exception as e:
             if type(e).__module__.split(".")[0] != "numba":
                 raise

@@ -1,0 +1,367 @@
+"""The lane kernel (template): the loop of :mod:`quadafc.sim._loop_template` for chunks of
+``W`` scenarios in lock-step, with the plant vectorised across them.
+
+:mod:`quadafc.sim.loop` writes a copy per controller with the block between the ``stages``
+markers replaced (the controller's step, the lane version of the plant's derivative that
+:mod:`quadafc.sim._lanify` writes from :func:`quadafc.model.dynamics._derivative`). It is
+used for the paper's (ideal) stages and a batch of at least ``LANE_MIN_BATCH`` lanes.
+
+Layout: a chunk's plant-side quantities live in one structure-of-arrays buffer ``Z``, row
+``r`` of lane ``l`` at ``Z[r * W + l]`` (the ``Z_*`` rows below), so every loop over ``l``
+(the RK4 stages, the derivative, the disturbances, the divergence test) is one LLVM
+vectorises. The controller is called per lane through the compiled-controller protocol,
+reading its own parameter and state rows (``P[b]``, ``X[b]``) as in the scalar loop, so any
+controller runs here unchanged; the reference, the online metrics and the recording are
+per lane too. Lanes that diverge are written back at once and then masked: their slot keeps
+computing (harmlessly, on inf/NaN) but is never read again. The carry, controller state and
+outputs are those of the scalar loop, so a run may switch kernels between segments.
+
+It reproduces the scalar loop to roundoff, not to the bit: the disturbances' sine here is
+the package's polynomial ``sincos`` (libm's ``sin`` in the scalar loop cannot vectorise), and
+LLVM may contract the vector code differently; tests/test_lane_kernel.py measures the
+difference for every scheme.
+"""
+
+# ruff: noqa: I001
+import math
+
+import numba
+import numpy as np
+
+from quadafc._layout import (
+    D_AMP, D_BIAS, D_CHANNEL, D_DELAY, D_KIND, D_OMEGA, D_PERIOD, D_PHASE, D_WIDTH,
+    KIND_PULSE, KIND_SINE, KIND_STEP, N_DIST_FIELDS, N_STATE, N_VEHICLE, B_POS, B_RATE, B_TILT,
+)  # fmt: skip
+from quadafc._math import sincos
+from quadafc.analysis.online import accumulate
+from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV, N_MEAS, N_REF
+from quadafc.model.dynamics import _relative_rotor_speed
+from quadafc.signals.disturbances import _EDGE
+from quadafc.signals.references import _reference_at, _reference_full
+from quadafc.sim._loop_template import (
+    CA_BAD, CA_CLIP, CA_D, CA_S, CA_STATUS, CA_TFAIL, CA_U, CA_W2, CA_WR,
+)  # fmt: skip
+
+# <stages>
+from quadafc.control._cascade_step import step as ctl_step
+from quadafc.sim.stages import ideal_actuators as actuator_step
+
+_CACHE = False
+NEEDS_ACCEL = True
+W = 8
+
+
+def derivative_lanes(Z, o_s, o_u1, o_u2, o_u3, o_u4, o_omega_r, o_vp, o_d, o_out):
+    pass
+
+
+# </stages>
+
+# Rows of the chunk buffer Z (each W wide).
+Z_S = 0  # plant state (12)
+Z_K1 = 12  # RK4 stages (4 x 12); K2 also holds the sensors' derivative
+Z_K2 = 24
+Z_K3 = 36
+Z_K4 = 48
+Z_TMP = 60  # the RK4 stage's state (12)
+Z_U = 72  # input applied to the plant (4)
+Z_U1, Z_U2, Z_U3 = 73, 74, 75  # (literal offsets: Numba then specialises on them)
+Z_W2 = 76  # squared rotor speeds (4)
+Z_WR = 80  # omega_r
+Z_D = 81  # disturbance at the current step (6)
+Z_VP = 87  # vehicle (24)
+Z_BOUND = 111  # divergence bounds (3)
+Z_LIVE = 114  # 1 running, 0 masked (diverged, finished before, or padding)
+Z_FLAG = 115  # set this step when the lane diverges
+Z_CLIP = 116  # clipped rotor-samples in this call
+Z_DIST = 117  # disturbance components: N_DIST_FIELDS rows, then 6 channel weights, each
+Z_PER_DIST = N_DIST_FIELDS + 6
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _disturbance_lanes(Z, ndmax, t, o_out):
+    """The disturbance of every lane at ``t`` into rows ``o_out`` (6): the scalar loop's
+    ``_disturbance_at`` without branches (each component's value selected by its kind,
+    added to a channel through a 0/1 weight), with ``sincos`` for the sine."""
+    for i in range(6):
+        for l in range(W):
+            Z[(o_out + i) * W + l] = 0.0
+    for j in range(ndmax):
+        o = Z_DIST + j * Z_PER_DIST
+        for l in range(W):
+            kind = Z[(o + D_KIND) * W + l]
+            amp = Z[(o + D_AMP) * W + l]
+            sv, _ = sincos(Z[(o + D_OMEGA) * W + l] * t + Z[(o + D_PHASE) * W + l])
+            v_sine = amp * sv + Z[(o + D_BIAS) * W + l]
+            delay = Z[(o + D_DELAY) * W + l]
+            tau = (t - delay) / Z[(o + D_PERIOD) * W + l]
+            kk = math.floor(tau + _EDGE)
+            on = kk >= 0.0 and tau - kk < Z[(o + D_WIDTH) * W + l] - _EDGE
+            v_pulse = amp if on else 0.0
+            v_step = amp if t >= delay - _EDGE else 0.0
+            v = v_sine if kind == KIND_SINE else 0.0
+            v = v_pulse if kind == KIND_PULSE else v
+            v = v_step if kind == KIND_STEP else v
+            for c in range(6):
+                Z[(o_out + c) * W + l] += v * Z[(o + N_DIST_FIELDS + c) * W + l]
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _nonfinite_accel(Z):
+    """Z_FLAG: a non-finite acceleration in K1 (the scalar loop's first divergence test)."""
+    for l in range(W):
+        bad = 0.0
+        for i in range(6, N_STATE):
+            x = Z[(Z_K1 + i) * W + l]
+            bad = 1.0 if not math.isfinite(x) else bad
+        Z[Z_FLAG * W + l] = bad
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _diverged_lanes(Z):
+    """Z_FLAG: the scalar loop's ``_diverged`` test of the state, per lane."""
+    for l in range(W):
+        bad = 0.0
+        for i in range(N_STATE):
+            bad = 1.0 if not math.isfinite(Z[(Z_S + i) * W + l]) else bad
+        tilt = Z[(Z_BOUND + B_TILT) * W + l]
+        bad = 1.0 if abs(Z[(Z_S + 3) * W + l]) > tilt else bad
+        bad = 1.0 if abs(Z[(Z_S + 4) * W + l]) > tilt else bad
+        for i in range(3):
+            bad = 1.0 if abs(Z[(Z_S + i) * W + l]) > Z[(Z_BOUND + B_POS) * W + l] else bad
+            bad = 1.0 if abs(Z[(Z_S + 9 + i) * W + l]) > Z[(Z_BOUND + B_RATE) * W + l] else bad
+        Z[Z_FLAG * W + l] = bad
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _rk4_lanes(Z, ndmax, t, t1, dt):
+    """One RK4 step of every lane (the scalar ``_rk4_step``'s arithmetic); K1 holds f(t, s)
+    on entry; leaves Z_D the disturbance at ``t1``."""
+    h2 = 0.5 * dt
+    for i in range(N_STATE):
+        for l in range(W):
+            Z[(Z_TMP + i) * W + l] = Z[(Z_S + i) * W + l] + h2 * Z[(Z_K1 + i) * W + l]
+    _disturbance_lanes(Z, ndmax, t + h2, Z_D)
+    derivative_lanes(Z, Z_TMP, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K2)
+    for i in range(N_STATE):
+        for l in range(W):
+            Z[(Z_TMP + i) * W + l] = Z[(Z_S + i) * W + l] + h2 * Z[(Z_K2 + i) * W + l]
+    derivative_lanes(Z, Z_TMP, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K3)
+    for i in range(N_STATE):
+        for l in range(W):
+            Z[(Z_TMP + i) * W + l] = Z[(Z_S + i) * W + l] + dt * Z[(Z_K3 + i) * W + l]
+    _disturbance_lanes(Z, ndmax, t1, Z_D)
+    derivative_lanes(Z, Z_TMP, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K4)
+    h6 = dt / 6.0
+    for i in range(N_STATE):
+        for l in range(W):
+            Z[(Z_S + i) * W + l] += h6 * (
+                Z[(Z_K1 + i) * W + l] + 2.0 * Z[(Z_K2 + i) * W + l]
+                + 2.0 * Z[(Z_K3 + i) * W + l] + Z[(Z_K4 + i) * W + l]
+            )  # fmt: skip
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _write_back(Z, l, c):
+    """Lane ``l``'s plant-side state into its carry row ``c``."""
+    for i in range(N_STATE):
+        c[CA_S + i] = Z[(Z_S + i) * W + l]
+    for i in range(4):
+        c[CA_U + i] = Z[(Z_U + i) * W + l]
+        c[CA_W2 + i] = Z[(Z_W2 + i) * W + l]
+    for i in range(6):
+        c[CA_D + i] = Z[(Z_D + i) * W + l]
+    c[CA_WR] = Z[Z_WR * W + l]
+    c[CA_CLIP] += Z[Z_CLIP * W + l]
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _run_chunk(
+    lanes, nl, P, X, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+    k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid, do_metrics,
+    ycfg, gcfg, o_met, Z, MEAS, REF, UC, UL, W2L, SL, AL, empty,
+):  # fmt: skip
+    ndmax = dist.shape[1]
+    nlive = 0
+    for l in range(W):  # gather (padding lanes repeat lanes[0], masked)
+        b = lanes[l]
+        c = carry[b]
+        live = l < nl and c[CA_STATUS] == 0.0
+        if l < nl and not live:
+            n_valid[b] = 0
+        nlive += 1 if live else 0
+        Z[Z_LIVE * W + l] = 1.0 if live else 0.0
+        Z[Z_CLIP * W + l] = 0.0
+        for i in range(N_STATE):
+            Z[(Z_S + i) * W + l] = c[CA_S + i]
+        for i in range(4):
+            Z[(Z_U + i) * W + l] = c[CA_U + i]
+            Z[(Z_W2 + i) * W + l] = c[CA_W2 + i]
+        for i in range(6):
+            Z[(Z_D + i) * W + l] = c[CA_D + i]
+        Z[Z_WR * W + l] = c[CA_WR]
+        for i in range(N_VEHICLE):
+            Z[(Z_VP + i) * W + l] = vp[b, i]
+        for i in range(3):
+            Z[(Z_BOUND + i) * W + l] = bounds[b, i]
+        for j in range(ndmax):
+            o = Z_DIST + j * Z_PER_DIST
+            use = j < nd[b]
+            for f in range(N_DIST_FIELDS):
+                Z[(o + f) * W + l] = dist[b, j, f] if use else 0.0
+            mask = int(dist[b, j, D_CHANNEL]) if use else 0
+            for ch in range(6):
+                Z[(o + N_DIST_FIELDS + ch) * W + l] = 1.0 if mask & (1 << ch) else 0.0
+    if nlive == 0:
+        return
+    ts = dt * n_sub
+    j0 = (k0 + save_every - 1) // save_every if save_every > 0 else 0
+    j = 0
+    for k in range(k0, min(k1, n_steps + 1)):
+        t = k * dt
+        if k == 0:
+            _disturbance_lanes(Z, ndmax, t, Z_D)  # later steps reuse d(t) from the RK4 stage
+        if k % n_sub == 0:
+            if NEEDS_ACCEL:  # the ideal sensors' alpha': the previous input still applied
+                derivative_lanes(Z, Z_S, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K2)
+            for l in range(nl):
+                if Z[Z_LIVE * W + l] == 0.0:
+                    continue
+                b = lanes[l]
+                meas = MEAS[l]
+                meas[M_T] = t
+                meas[M_TS] = ts
+                for i in range(N_STATE):
+                    meas[M_STATE + i] = Z[(Z_S + i) * W + l]
+                if NEEDS_ACCEL:
+                    for i in range(6):
+                        meas[M_ACC + i] = Z[(Z_K2 + 6 + i) * W + l]
+                for i in range(4):
+                    meas[M_UPREV + i] = Z[(Z_U + i) * W + l]
+                ref = REF[l]
+                _reference_full(segs[b], nseg[b], t, ref)
+                uc = UC[l]
+                for i in range(4):
+                    uc[i] = 0.0
+                ctl_step(P[b], X[b], meas, ref, uc)
+                u = UL[l]
+                w2 = W2L[l]
+                Z[Z_CLIP * W + l] += actuator_step(AP[b], AS[b], uc, ts, u, w2, vp[b], empty)
+                for i in range(4):
+                    Z[(Z_U + i) * W + l] = u[i]
+                    Z[(Z_W2 + i) * W + l] = w2[i]
+                Z[Z_WR * W + l] = _relative_rotor_speed(w2)
+        derivative_lanes(Z, Z_S, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K1)
+        _nonfinite_accel(Z)
+        for l in range(nl):
+            if Z[Z_LIVE * W + l] != 0.0 and Z[Z_FLAG * W + l] != 0.0:
+                b = lanes[l]
+                c = carry[b]
+                _write_back(Z, l, c)
+                c[CA_STATUS] = 1.0
+                c[CA_TFAIL] = t
+                for i in range(N_STATE):
+                    c[CA_BAD + i] = Z[(Z_S + i) * W + l]
+                n_valid[b] = j
+                Z[Z_LIVE * W + l] = 0.0
+                nlive -= 1
+        if nlive == 0:
+            return
+        rec = save_every > 0 and k % save_every == 0
+        if k % n_sub != 0 and (do_metrics or rec):
+            for l in range(nl):
+                if Z[Z_LIVE * W + l] != 0.0:
+                    b = lanes[l]
+                    _reference_at(segs[b], nseg[b], t, REF[l])
+        if do_metrics:
+            for l in range(nl):
+                if Z[Z_LIVE * W + l] == 0.0:
+                    continue
+                b = lanes[l]
+                s = SL[l]
+                a = AL[l]
+                for i in range(N_STATE):
+                    s[i] = Z[(Z_S + i) * W + l]
+                for i in range(6):
+                    a[i] = Z[(Z_K1 + 6 + i) * W + l]
+                accumulate(o_met[b], ycfg[b], gcfg[b], k, s, REF[l], a, dt)
+        if rec:
+            jj = k // save_every - j0
+            for l in range(nl):
+                if Z[Z_LIVE * W + l] == 0.0:
+                    continue
+                b = lanes[l]
+                for i in range(4):
+                    o_ref[b, jj, i] = REF[l, i]
+                for i in range(N_STATE):
+                    o_x[b, jj, i] = Z[(Z_S + i) * W + l]
+                for i in range(4):
+                    o_u[b, jj, i] = Z[(Z_U + i) * W + l]
+                    o_w[b, jj, i] = math.sqrt(Z[(Z_W2 + i) * W + l])
+                for i in range(6):
+                    o_acc[b, jj, i] = Z[(Z_K1 + 6 + i) * W + l]
+                    o_d[b, jj, i] = Z[(Z_D + i) * W + l]
+                x = X[b]
+                for i in range(probe_idx.shape[0]):
+                    o_probe[b, jj, i] = x[probe_idx[i]]
+            j = jj + 1
+        if k == n_steps:
+            break
+        _rk4_lanes(Z, ndmax, t, (k + 1) * dt, dt)
+        _diverged_lanes(Z)
+        for l in range(nl):
+            if Z[Z_LIVE * W + l] != 0.0 and Z[Z_FLAG * W + l] != 0.0:
+                b = lanes[l]
+                c = carry[b]
+                _write_back(Z, l, c)
+                c[CA_STATUS] = 1.0
+                c[CA_TFAIL] = (k + 1) * dt
+                for i in range(N_STATE):
+                    c[CA_BAD + i] = Z[(Z_S + i) * W + l]
+                n_valid[b] = j
+                Z[Z_LIVE * W + l] = 0.0
+                nlive -= 1
+        if nlive == 0:
+            return
+    for l in range(nl):
+        if Z[Z_LIVE * W + l] != 0.0:
+            b = lanes[l]
+            _write_back(Z, l, carry[b])
+            n_valid[b] = j
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"})  # fmt: skip
+def run_batch(
+    lo, hi, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps,
+    n_sub, save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux,
+    probe_idx, n_valid, do_metrics, ycfg, gcfg, o_met,
+):  # fmt: skip
+    """The scalar loop's ``run_batch`` (same arguments and results) in chunks of ``W``
+    lanes; releases the GIL."""
+    ndmax = dist.shape[1]
+    Z = np.zeros((Z_DIST + ndmax * Z_PER_DIST) * W)
+    MEAS = np.zeros((W, N_MEAS))
+    REF = np.zeros((W, N_REF))
+    UC = np.zeros((W, 4))
+    UL = np.zeros((W, 4))
+    W2L = np.zeros((W, 4))
+    SL = np.zeros((W, N_STATE))
+    AL = np.zeros((W, 6))
+    empty = np.zeros(0)
+    lanes = np.zeros(W, dtype=np.int64)
+    for c0 in range(lo, hi, W):
+        nl = min(W, hi - c0)
+        for l in range(W):
+            lanes[l] = c0 + l if l < nl else c0
+        _run_chunk(
+            lanes, nl, P, X, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub,
+            save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx,
+            n_valid, do_metrics, ycfg, gcfg, o_met, Z, MEAS, REF, UC, UL, W2L, SL, AL, empty,
+        )  # fmt: skip

@@ -1,0 +1,249 @@
+"""The lane kernel (quadafc/sim/_lane_template.py) against the scalar loop.
+
+The scalar loop is the reference: it reproduces the frozen engine outputs
+(tests/test_engine_reference.py). The lane kernel runs the same model with the plant
+vectorised across chunks of ``LANE_WIDTH`` scenarios; it may differ by roundoff (its
+disturbance sine is the package's polynomial ``sincos``, and LLVM contracts vector code on
+its own terms), so the comparison is to 1e-12 relative with an absolute floor of 1e-12 of
+each quantity's scale, the frozen reference's own tolerance. Outcomes, divergence times,
+clipped-rotor counts and the number of recorded samples must match exactly.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadafc import ConfigError, Scenario, Simulation, paper_disturbance, simulate
+from quadafc.control import SCHEMES
+from quadafc.model.actuators import ActuatorConfig
+from quadafc.model.dynamics import _derivative
+from quadafc.model.params import VehicleParams
+from quadafc.model.sensors import SensorConfig
+from quadafc.signals.disturbances import Pulse, Sine, Step, evaluate
+from quadafc.sim._lanify import NotLaneable, lane_source
+from quadafc.sim.engine import controller_for
+from quadafc.sim.loop import LANE_MIN_BATCH, LANE_WIDTH, lane_module
+
+RTOL = 1e-12
+B = 2 * LANE_WIDTH + 3  # two full chunks and a padded one
+
+
+def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    """|b - a| <= 1e-12 |a| or <= 1e-12 of the quantity's scale (its column's largest |a|,
+    floored at 1e-3 of the array's); NaN where NaN."""
+    scale = np.max(np.where(np.isfinite(a), np.abs(a), 0.0), axis=tuple(range(a.ndim - 1)),
+                   initial=0.0)  # fmt: skip
+    scale = np.maximum(scale, 1e-3 * max(scale.max(initial=0.0), 1e-300))
+    ok = np.isclose(b, a, rtol=RTOL, atol=0.0, equal_nan=True) | (np.abs(b - a) <= RTOL * scale)
+    assert ok.all(), f"{what}: {(~ok).sum()} values differ, max {np.nanmax(np.abs(b - a))}"
+
+
+def _batch(scheme: str, n: int = B, duration: float = 3.0, **kw) -> list[Scenario]:
+    rng = np.random.default_rng(7)
+    out = []
+    for i in range(n):
+        x0 = np.zeros(12)
+        x0[:3] = rng.normal(0.0, 0.4, 3)
+        x0[5] = rng.normal(0.0, 0.2)
+        dist = [Sine(amplitude=rng.uniform(0.5, 2.0), frequency=rng.uniform(0.2, 2.0),
+                     phase=rng.uniform(0, 3), channels=("z", "x")),
+                Pulse(amplitude=rng.uniform(-1, 1), period=1.3, width=40.0, delay=0.25,
+                      channels=("y", "theta"))]  # fmt: skip
+        if i % 3 == 0:
+            dist.append(Step(amplitude=0.3, time=0.7, channels=("psi",)))
+        out.append(Scenario(scheme=scheme, duration=duration, initial_state=tuple(x0),
+                            disturbances=tuple(dist[: 1 + i % 3]), **kw))  # fmt: skip
+    return out
+
+
+def _both(scns: list[Scenario], save_every: int = 7, **kw):
+    a = simulate(scns, save_every=save_every, kernel="scalar", **kw)
+    b = simulate(scns, save_every=save_every, kernel="lanes", **kw)
+    return a, b
+
+
+def _same(a, b) -> None:
+    assert a.outcomes == b.outcomes
+    np.testing.assert_array_equal(a.n_valid, b.n_valid)
+    np.testing.assert_array_equal(a.clipped_rotors, b.clipped_rotors)
+    for key in ("state", "u", "rotor_speed", "accel", "disturbance", "reference", "probes"):
+        _close(getattr(a, key), getattr(b, key), key)
+    for i in range(len(a)):
+        if a.divergences[i] is None:
+            ma, mb = a.metrics(i), b.metrics(i)
+            for axis in ("x", "y", "z", "psi"):
+                for k, v in ma["axes"][axis].items():
+                    if v is None:
+                        assert mb["axes"][axis][k] is None, (i, axis, k)
+                    else:
+                        np.testing.assert_allclose(mb["axes"][axis][k], v, rtol=1e-10, atol=1e-14,
+                                                   err_msg=f"{i} {axis} {k}")  # fmt: skip
+
+
+@pytest.mark.parametrize("scheme", sorted(SCHEMES))
+def test_every_scheme_matches_the_scalar_loop(scheme):
+    a, b = _both(_batch(scheme))
+    _same(a, b)
+
+
+def test_user_controller_runs_per_lane(user_pd):
+    scns = _batch("pid", duration=2.0)
+    ctrl = user_pd.CascadedPD()
+    a = simulate(scns, controller=ctrl, kernel="scalar")
+    b = simulate(scns, controller=ctrl, kernel="lanes")
+    _same(a, b)
+
+
+def test_diverging_lanes_are_masked_and_reported():
+    """Some lanes diverge early (a roll moment step far beyond what the PID holds, at
+    different times), the others run on; each lane's outcome, failure time and state, and
+    its samples up to the failure, are those of the scalar loop."""
+    scns = _batch("pid", duration=2.0)
+    for i in (0, 5, 9, 17):
+        scns[i] = scns[i].replace(disturbances=(Step(amplitude=-4000.0, time=0.1 * (1 + i % 4),
+                                                     channels=("phi",)),))  # fmt: skip
+    a, b = _both(scns, save_every=3)
+    assert sum(d is not None for d in a.divergences) == 4
+    _same(a, b)
+    for i in range(len(scns)):
+        if a.divergences[i] is not None:
+            assert a.divergences[i].time == b.divergences[i].time
+            np.testing.assert_allclose(b.divergences[i].state, a.divergences[i].state,
+                                       rtol=1e-12, atol=1e-12)  # fmt: skip
+
+
+def test_every_lane_of_a_chunk_diverging_stops_the_chunk():
+    scns = [s.replace(disturbances=(Step(amplitude=-4000.0, time=0.05, channels=("phi",)),))
+            for s in _batch("pid", n=LANE_WIDTH, duration=1.0)]  # fmt: skip
+    a, b = _both(scns)
+    assert all(d is not None for d in b.divergences)
+    _same(a, b)
+
+
+def test_control_slower_than_the_plant():
+    a, b = _both(_batch("pid-ilafc", duration=2.0, dt=5e-4, control_dt=2e-3), save_every=5)
+    _same(a, b)
+
+
+def test_segments_of_the_lane_kernel_equal_one_go():
+    scns = _batch("pid-flafc", duration=1.0)
+    ctrl = controller_for(scns[0])
+    whole = Simulation(scns, ctrl, kernel="lanes").advance(None, save_every=4)
+    sim = Simulation(scns, ctrl, kernel="lanes")
+    parts = [sim.advance(n, save_every=4) for n in (1, 250, 333, None)]
+    for key in ("state", "u", "accel"):
+        np.testing.assert_array_equal(np.concatenate([p[key] for p in parts], axis=1),
+                                      whole[key])  # fmt: skip
+
+
+def test_switching_kernels_between_segments():
+    """The carry is the scalar loop's: a run may start in one kernel and go on in the other."""
+    scns = _batch("pid-afc", duration=1.0)
+    ctrl = controller_for(scns[0])
+    ref = Simulation(scns, ctrl, kernel="scalar").advance(None, save_every=10)
+    sim = Simulation(scns, ctrl, kernel="lanes")
+    first = sim.advance(400, save_every=10)
+    sim.kernel = "scalar"
+    rest = sim.advance(None, save_every=10)
+    _close(ref["state"], np.concatenate([first["state"], rest["state"]], axis=1), "state")
+
+
+def test_auto_picks_lanes_for_large_ideal_batches_only():
+    scn = Scenario(duration=0.01)
+    ctrl = controller_for(scn)
+    assert not Simulation([scn] * (LANE_MIN_BATCH - 1), ctrl, kernel="auto").uses_lanes
+    assert Simulation([scn] * LANE_MIN_BATCH, ctrl, kernel="auto").uses_lanes
+    real = scn.replace(sensors=SensorConfig(model="imu"))
+    assert not Simulation([real] * 64, ctrl, kernel="auto").uses_lanes
+
+
+def test_refusals():
+    scn = Scenario(duration=0.01)
+    with pytest.raises(ConfigError, match=r"kernel.*one of auto, scalar, lanes"):
+        simulate(scn, kernel="vector")
+    with pytest.raises(ConfigError, match=r"kernel.*ideal stages"):
+        simulate(scn.replace(actuators=ActuatorConfig(model="rotors")), kernel="lanes")
+    with pytest.raises(ConfigError, match=r"kernel.*engine=.python."):
+        simulate(scn, kernel="lanes", engine="python")
+
+
+def test_lane_derivative_equals_the_scalar_kernel():
+    """The rewritten eqs. (10)-(21) against the scalar kernel on random states, inputs and
+    disturbances (a column of Z per lane)."""
+    m = lane_module(controller_for(Scenario()))
+    w = m.W
+    rng = np.random.default_rng(3)
+    vp = VehicleParams().as_array()
+    z = np.zeros((m.Z_DIST + m.Z_PER_DIST) * w)
+    rows = z.reshape(-1, w)
+    rows[m.Z_S : m.Z_S + 12] = rng.normal(0, 1, (12, w))
+    rows[m.Z_U : m.Z_U + 4] = rng.normal(10, 5, (4, w))
+    rows[m.Z_WR] = rng.normal(0, 50, w)
+    rows[m.Z_D : m.Z_D + 6] = rng.normal(0, 1, (6, w))
+    rows[m.Z_VP : m.Z_VP + vp.size] = vp[:, None]
+    m.derivative_lanes(z, m.Z_S, m.Z_U, m.Z_U1, m.Z_U2, m.Z_U3, m.Z_WR, m.Z_VP, m.Z_D, m.Z_K1)
+    for lane in range(w):
+        out = np.empty(12)
+        u = rows[m.Z_U : m.Z_U + 4, lane]
+        _derivative(np.ascontiguousarray(rows[m.Z_S : m.Z_S + 12, lane]), u[0], u[1], u[2], u[3],
+                    rows[m.Z_WR, lane], vp, np.ascontiguousarray(rows[m.Z_D : m.Z_D + 6, lane]),
+                    out)  # fmt: skip
+        np.testing.assert_allclose(rows[m.Z_K1 : m.Z_K1 + 12, lane], out, rtol=4e-16, atol=1e-15)
+
+
+def test_lane_disturbances_equal_the_scalar_evaluation():
+    """Pulse edges, steps and sines of every lane at times around their edges, against
+    quadafc.signals.disturbances.evaluate (libm's sin: to 1 ulp of the amplitude)."""
+    m = lane_module(controller_for(Scenario()))
+    w = m.W
+    comps = [Sine(amplitude=2.0, frequency=1.5, phase=0.3, bias=0.1, channels=("x", "psi")),
+             Pulse(amplitude=-1.5, period=0.4, width=25.0, delay=0.2, channels=("z",)),
+             Step(amplitude=0.7, time=0.3, channels=("phi", "y"))]  # fmt: skip
+    scns = [Scenario(disturbances=tuple(comps[: 1 + lane % 3])) for lane in range(w)]
+    from quadafc.sim.loop import Plant
+
+    plant = Plant(scns)
+    z = np.zeros((m.Z_DIST + plant.dist.shape[1] * m.Z_PER_DIST) * w)
+    rows = z.reshape(-1, w)
+    for lane in range(w):
+        for j in range(plant.dist.shape[1]):
+            o = m.Z_DIST + j * m.Z_PER_DIST
+            if j < plant.nd[lane]:
+                rows[o : o + plant.dist.shape[2], lane] = plant.dist[lane, j]
+                mask = int(plant.dist[lane, j, 1])
+                rows[o + plant.dist.shape[2] : o + m.Z_PER_DIST, lane] = [
+                    (mask >> c) & 1 for c in range(6)]  # fmt: skip
+    for t in (0.0, 0.2, 0.2999999999, 0.3, 0.3000000001, 0.29, 0.3 + 1e-12, 0.6, 0.61, 7.3):
+        m._disturbance_lanes(z, plant.dist.shape[1], t, m.Z_D)
+        for lane in range(w):
+            want = evaluate(scns[lane].disturbances, np.array([t]))[0]
+            np.testing.assert_allclose(rows[m.Z_D : m.Z_D + 6, lane], want, rtol=0, atol=5e-16)
+
+
+def _sliced(a, b):
+    b[0] = a[1:3][0]
+
+
+def _whole(a, b):
+    _sliced(a, b)
+
+
+def _returns(a):
+    return a[0]
+
+
+def test_lanify_refuses_what_it_cannot_rewrite():
+    with pytest.raises(NotLaneable, match="slices"):
+        lane_source(_sliced, "f", ("a", "b"))
+    with pytest.raises(NotLaneable, match="used whole"):
+        lane_source(_whole, "f", ("a", "b"))
+    with pytest.raises(NotLaneable, match="return"):
+        lane_source(_returns, "f", ("a",))
+
+
+def test_paper_disturbances_through_lanes_match():
+    scns = [Scenario(disturbances=paper_disturbance(k), duration=4.0) for k in ("sine", "pulse")]
+    scns = [s.replace(scheme=sch) for s in scns for sch in ("pid", "pid-afc")] * 4
+    a, b = _both(scns, save_every=1)
+    _same(a, b)
