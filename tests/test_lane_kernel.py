@@ -1,25 +1,36 @@
 """The lane kernel (quadafc/sim/_lane_template.py) against the scalar loop.
 
 The scalar loop is the reference: it reproduces the frozen engine outputs
-(tests/test_engine_reference.py). The lane kernel runs the same model with the plant
-vectorised across chunks of ``LANE_WIDTH`` scenarios; it may differ by roundoff (its
-disturbance sine is the package's polynomial ``sincos``, and LLVM contracts vector code on
-its own terms), so the comparison is to 1e-12 relative with an absolute floor of 1e-12 of
-each quantity's scale, the frozen reference's own tolerance. Outcomes, divergence times,
-clipped-rotor counts and the number of recorded samples must match exactly.
+(tests/test_engine_reference.py). The lane kernel runs the same model with the plant, the
+metrics and (where the rewrite applies) the controller vectorised across chunks of
+``LANE_WIDTH`` scenarios; it may differ by roundoff (its disturbance sine is the package's
+polynomial ``sincos``, and LLVM contracts vector code on its own terms), so the comparison
+is to 1e-12 relative with an absolute floor of 1e-12 of each quantity's scale (the frozen
+reference's own tolerance), or, for a scheme that amplifies roundoff, to a few times what a
+one-ulp change of the initial state does to the scalar loop itself. Outcomes, divergence
+times, clipped-rotor counts and the number of recorded samples must match exactly.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
-from quadafc import ConfigError, Scenario, Simulation, paper_disturbance, simulate
+from quadafc import (
+    ConfigError,
+    NumbaController,
+    Scenario,
+    Simulation,
+    paper_disturbance,
+    simulate,
+)
 from quadafc.control import SCHEMES
 from quadafc.model.actuators import ActuatorConfig
 from quadafc.model.dynamics import _derivative
 from quadafc.model.params import VehicleParams
 from quadafc.model.sensors import SensorConfig
+from quadafc.records import M_STATE
 from quadafc.signals.disturbances import Pulse, Sine, Step, evaluate
 from quadafc.sim._lanify import NotLaneable, lane_source
 from quadafc.sim.engine import controller_for
@@ -29,13 +40,16 @@ RTOL = 1e-12
 B = 2 * LANE_WIDTH + 3  # two full chunks and a padded one
 
 
-def _close(a: np.ndarray, b: np.ndarray, what: str) -> None:
-    """|b - a| <= 1e-12 |a| or <= 1e-12 of the quantity's scale (its column's largest |a|,
-    floored at 1e-3 of the array's); NaN where NaN."""
+def _scale(a: np.ndarray) -> np.ndarray:
+    """Each quantity's (last axis) largest finite |a|, floored at 1e-3 of the array's."""
     scale = np.max(np.where(np.isfinite(a), np.abs(a), 0.0), axis=tuple(range(a.ndim - 1)),
                    initial=0.0)  # fmt: skip
-    scale = np.maximum(scale, 1e-3 * max(scale.max(initial=0.0), 1e-300))
-    ok = np.isclose(b, a, rtol=RTOL, atol=0.0, equal_nan=True) | (np.abs(b - a) <= RTOL * scale)
+    return np.maximum(scale, 1e-3 * max(scale.max(initial=0.0), 1e-300))
+
+
+def _close(a: np.ndarray, b: np.ndarray, what: str, rtol: float = RTOL) -> None:
+    """|b - a| <= rtol |a| or <= rtol of the quantity's scale; NaN where NaN."""
+    ok = np.isclose(b, a, rtol=rtol, atol=0.0, equal_nan=True) | (np.abs(b - a) <= rtol * _scale(a))
     assert ok.all(), f"{what}: {(~ok).sum()} values differ, max {np.nanmax(np.abs(b - a))}"
 
 
@@ -63,12 +77,15 @@ def _both(scns: list[Scenario], save_every: int = 7, **kw):
     return a, b
 
 
-def _same(a, b) -> None:
+KEYS = ("state", "u", "rotor_speed", "accel", "disturbance", "reference", "probes")
+
+
+def _same(a, b, rtol: dict[str, float] | None = None) -> None:
     assert a.outcomes == b.outcomes
     np.testing.assert_array_equal(a.n_valid, b.n_valid)
     np.testing.assert_array_equal(a.clipped_rotors, b.clipped_rotors)
-    for key in ("state", "u", "rotor_speed", "accel", "disturbance", "reference", "probes"):
-        _close(getattr(a, key), getattr(b, key), key)
+    for key in KEYS:
+        _close(getattr(a, key), getattr(b, key), key, (rtol or {}).get(key, RTOL))
     for i in range(len(a)):
         if a.divergences[i] is None:
             ma, mb = a.metrics(i), b.metrics(i)
@@ -81,10 +98,29 @@ def _same(a, b) -> None:
                                                    err_msg=f"{i} {axis} {k}")  # fmt: skip
 
 
-@pytest.mark.parametrize("scheme", sorted(SCHEMES))
+def _ulp_spread(scns: list[Scenario], a) -> dict[str, float]:
+    """How far the scalar loop itself moves when every initial state moves by one ulp: per
+    recorded quantity, the largest change over its scale. A scheme that amplifies roundoff
+    (ST-FPID's fuzzy gain schedule: 1.8e-11 of the state in 3 s, measured) cannot be held
+    closer than that by any other arithmetic."""
+    nudged = [s.replace(initial_state=tuple(np.nextafter(np.array(s.initial_state), np.inf)))
+              for s in scns]  # fmt: skip
+    c = simulate(nudged, save_every=7, kernel="scalar")
+    out = {}
+    for key in KEYS:
+        x, y = getattr(a, key), getattr(c, key)
+        out[key] = float(np.nanmax(np.abs(y - x) / _scale(x), initial=0.0)) if x.size else 0.0
+    return out
+
+
+@pytest.mark.parametrize("scheme", [*sorted(SCHEMES), "indi", "adrc", "smc"])
 def test_every_scheme_matches_the_scalar_loop(scheme):
-    a, b = _both(_batch(scheme))
-    _same(a, b)
+    """To 1e-12, or to four times the scalar loop's own one-ulp spread where that is larger
+    (measured on the state: lanes - scalar equals the spread for every scheme, 3.5e-15 to
+    1.8e-11)."""
+    scns = _batch(scheme)
+    a, b = _both(scns)
+    _same(a, b, {k: max(RTOL, 4.0 * v) for k, v in _ulp_spread(scns, a).items()})
 
 
 def test_user_controller_runs_per_lane(user_pd):
@@ -175,7 +211,7 @@ def test_lane_derivative_equals_the_scalar_kernel():
     w = m.W
     rng = np.random.default_rng(3)
     vp = VehicleParams().as_array()
-    z = np.zeros((m.Z_DIST + m.Z_PER_DIST) * w)
+    z = np.zeros(m.Z_END * w)
     rows = z.reshape(-1, w)
     rows[m.Z_S : m.Z_S + 12] = rng.normal(0, 1, (12, w))
     rows[m.Z_U : m.Z_U + 4] = rng.normal(10, 5, (4, w))
@@ -204,18 +240,19 @@ def test_lane_disturbances_equal_the_scalar_evaluation():
     from quadafc.sim.loop import Plant
 
     plant = Plant(scns)
-    z = np.zeros((m.Z_DIST + plant.dist.shape[1] * m.Z_PER_DIST) * w)
+    z = np.zeros(m.Z_END * w)
     rows = z.reshape(-1, w)
+    dz = np.zeros(plant.dist.shape[1] * m.Z_PER_DIST * w)
+    drows = dz.reshape(-1, w)
     for lane in range(w):
-        for j in range(plant.dist.shape[1]):
-            o = m.Z_DIST + j * m.Z_PER_DIST
-            if j < plant.nd[lane]:
-                rows[o : o + plant.dist.shape[2], lane] = plant.dist[lane, j]
-                mask = int(plant.dist[lane, j, 1])
-                rows[o + plant.dist.shape[2] : o + m.Z_PER_DIST, lane] = [
-                    (mask >> c) & 1 for c in range(6)]  # fmt: skip
+        for j in range(plant.nd[lane]):
+            o = j * m.Z_PER_DIST
+            drows[o : o + plant.dist.shape[2], lane] = plant.dist[lane, j]
+            mask = int(plant.dist[lane, j, 1])
+            drows[o + plant.dist.shape[2] : o + m.Z_PER_DIST, lane] = [
+                (mask >> c) & 1 for c in range(6)]  # fmt: skip
     for t in (0.0, 0.2, 0.2999999999, 0.3, 0.3000000001, 0.29, 0.3 + 1e-12, 0.6, 0.61, 7.3):
-        m._disturbance_lanes(z, plant.dist.shape[1], t, m.Z_D)
+        m._disturbance_lanes(z, dz, plant.dist.shape[1], t, m.Z_D)
         for lane in range(w):
             want = evaluate(scns[lane].disturbances, np.array([t]))[0]
             np.testing.assert_allclose(rows[m.Z_D : m.Z_D + 6, lane], want, rtol=0, atol=5e-16)
@@ -226,7 +263,11 @@ def _sliced(a, b):
 
 
 def _whole(a, b):
-    _sliced(a, b)
+    b[0] = a.shape[0]
+
+
+def _builtin(a, b):
+    b[0] = len(a)
 
 
 def _returns(a):
@@ -234,12 +275,47 @@ def _returns(a):
 
 
 def test_lanify_refuses_what_it_cannot_rewrite():
-    with pytest.raises(NotLaneable, match="slices"):
+    with pytest.raises(NotLaneable, match="slice as a value"):
         lane_source(_sliced, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="used whole"):
         lane_source(_whole, "f", ("a", "b"))
+    with pytest.raises(NotLaneable, match="hands an array to 'len'"):
+        lane_source(_builtin, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="return"):
         lane_source(_returns, "f", ("a",))
+
+
+@numba.njit
+def _looping_step(p, x, meas, ref, u):
+    """A PD whose loop bound is a parameter (no constant range: the rewrite keeps the loop)."""
+    n = int(p[2])
+    for i in range(n):
+        u[1 + i] = -p[1] * meas[M_STATE + 3 + i] - p[1] * 0.3 * meas[M_STATE + 9 + i]
+    u[0] = p[0] * (9.81 + 2.0 * (ref[2] - meas[M_STATE + 2]) - 2.0 * meas[M_STATE + 8])
+
+
+class _LoopingPD(NumbaController):
+    step = staticmethod(_looping_step)
+    needs_accel = False
+
+    def params(self, scenario: Scenario) -> np.ndarray:
+        return np.array([scenario.vehicle.mass, 2.0, 3.0])
+
+
+def test_which_controllers_are_rewritten_for_lanes(user_pd):
+    """The cascade schemes without a fuzzy block and the user PD (straight-line code once
+    constant loops are unrolled) are rewritten; a step with a loop of data-dependent length
+    is called per lane, with the same numbers either way."""
+    for ctrl, want in ((controller_for(Scenario(scheme="pid")), True),
+                       (controller_for(Scenario(scheme="pid-ilafc")), True),
+                       (user_pd.CascadedPD(), True), (_LoopingPD(), False)):  # fmt: skip
+        sim = Simulation([Scenario(duration=0.01)] * LANE_MIN_BATCH, ctrl, kernel="lanes")
+        sim.advance(1)
+        assert bool(sim._lanes.LANE_CTL) is want, ctrl
+    scns = _batch("pid", n=LANE_WIDTH + 1, duration=1.0)
+    a = simulate(scns, controller=_LoopingPD(), kernel="scalar")
+    b = simulate(scns, controller=_LoopingPD(), kernel="lanes")
+    _same(a, b)
 
 
 def test_paper_disturbances_through_lanes_match():

@@ -4,21 +4,27 @@ The lane kernel (:mod:`quadafc.sim._lane_template`) keeps a chunk of ``W`` scena
 structure-of-arrays buffer ``Z``: quantity row ``r`` of lane ``l`` is ``Z[r * W + l]``.
 LLVM vectorises a loop over ``l`` when every access in it is that affine form; it does
 not when the same kernel is handed strided views (measured: no vector instructions, 1.2x
-slower than the scalar loop). So instead of a second, hand-written copy of eqs. (10)-(21),
-:func:`lane_source` rewrites a scalar kernel's source:
+slower than the scalar loop). So instead of second, hand-written copies of eqs. (10)-(21)
+or of a controller, :class:`Lanifier` rewrites a scalar kernel's source:
 
 - the kernel's array parameters become row offsets ``o_<name>`` into ``Z``, and every
-  ``name[e]`` becomes ``Z[(o_name + e) * W + l]``;
+  ``name[e]`` becomes ``Z[(o_name + e) * W + l]`` (``name[i, j]`` of a 2-D parameter with
+  ``n`` columns: row ``o_name + i * n + j``); ``v = name[a:]`` makes ``v`` an alias at
+  offset ``a``;
 - its scalar parameters become rows too (each lane its own value), read at the top of the
-  loop body;
-- the body is wrapped in ``for l in range(W):``;
-- the globals it uses are imported from its module under a prefixed name, so kernels of
-  several modules can live in one generated file.
+  loop body, and the body is wrapped in ``for l in range(W):``;
+- a function it calls with an array argument is rewritten the same way, without its own
+  loop (it takes ``Z, l`` and the offsets) and compiled to be inlined, so the whole call
+  tree is one loop body; scalar helpers (``sincos``) are called as they are;
+- ``if`` on a module constant (a composed scheme's ``AFC = False``) keeps only the branch
+  taken, so disabled blocks (bound to None) are never visited;
+- globals are imported from their module under a prefixed name, so kernels of several
+  modules live in one generated file.
 
-Only what a flat kernel needs is supported: indexing with one subscript, scalar helper
-calls (``sincos``), local scalars and loops with constant bounds. Anything else (slicing,
-an array handed to another function, ``return``) raises :class:`NotLaneable`, naming the
-construct; tests/test_lane_kernel.py checks the lane version against the scalar kernel.
+Anything else (a slice used as a value, an array used whole, ``return`` at the top level,
+a call of something without Python source) raises :class:`NotLaneable` naming the
+construct; the lane kernel then calls that kernel per lane instead.
+tests/test_lane_kernel.py checks rewritten kernels against the scalar ones.
 """
 
 from __future__ import annotations
@@ -27,98 +33,360 @@ import ast
 import builtins
 import inspect
 import textwrap
+import types
 from typing import Any
 
-__all__ = ["NotLaneable", "lane_source"]
+__all__ = ["Lanifier", "NotLaneable", "lane_source"]
+
+_INNER_OPTS = ('nogil=True, error_model="numpy", fastmath={"nsz", "arcp", "contract", '
+               '"reassoc"}, _nrt=False, forceinline=True, cache=_CACHE')  # fmt: skip
 
 
 class NotLaneable(ValueError):
     """A kernel uses a construct the lane rewrite does not support."""
 
 
+def _static(expr: ast.expr, glob: dict[str, Any]) -> tuple[bool, Any]:
+    """(True, value) when ``expr`` is built only of constants and module constants."""
+    for node in ast.walk(expr):
+        if isinstance(node, ast.Name):
+            v = glob.get(node.id, _static)
+            if v is _static or not isinstance(v, (bool, int, float)):
+                return False, None
+        elif not isinstance(node, (ast.Constant, ast.Compare, ast.BoolOp, ast.UnaryOp,
+                                   ast.BinOp, ast.Load, ast.operator, ast.cmpop, ast.boolop,
+                                   ast.unaryop)):  # fmt: skip
+            return False, None
+    names = {n.id: glob[n.id] for n in ast.walk(expr) if isinstance(n, ast.Name)}
+    return True, eval(compile(ast.Expression(expr), "<static>", "eval"), {}, names)
+
+
 class _Rewrite(ast.NodeTransformer):
-    def __init__(self, arrays: set[str], scalars: set[str], glob: dict[str, str], fn: str):
-        self.arrays = arrays
-        self.scalars = scalars
-        self.glob = glob
+    def __init__(self, owner: Lanifier, fn: Any, arrays: dict[str, ast.expr],
+                 shapes: dict[str, int], scalars: set[str], top: bool) -> None:  # fmt: skip
+        self.owner = owner
         self.fn = fn
+        self.glob = fn.__globals__
+        self.arrays = arrays  # name -> offset expression (a parameter's o_name, an alias's)
+        self.shapes = shapes
+        self.scalars = scalars
+        self.top = top
+        self.local: set[str] = set()
 
-    def _row(self, name: str, index: ast.expr) -> ast.expr:
-        off = ast.BinOp(ast.Name(f"o_{name}", ast.Load()), ast.Add(), index)
-        flat = ast.BinOp(ast.BinOp(off, ast.Mult(), ast.Name("W", ast.Load())), ast.Add(),
+    # -- helpers ---------------------------------------------------------------------------
+    def _where(self) -> str:
+        return f"{self.fn.__module__}.{self.fn.__name__}"
+
+    def _offset(self, node: ast.expr) -> ast.expr | None:
+        """The Z row offset of an array expression (a name, an alias, ``a[lo:]``), else None."""
+        if isinstance(node, ast.Name) and node.id in self.arrays:
+            return self.arrays[node.id]
+        if (isinstance(node, ast.Subscript) and isinstance(node.value, ast.Name)
+                and node.value.id in self.arrays
+                and isinstance(node.slice, ast.Slice)):  # fmt: skip
+            sl = node.slice
+            if sl.step is not None:
+                raise NotLaneable(f"{self._where()}: {ast.unparse(node)} (a strided slice)")
+            base = self.arrays[node.value.id]
+            if sl.lower is None:
+                return base
+            return ast.BinOp(base, ast.Add(), self.visit(sl.lower))
+        return None
+
+    @staticmethod
+    def _flat(offset: ast.expr, index: ast.expr) -> ast.expr:
+        row = ast.BinOp(offset, ast.Add(), index)
+        return ast.BinOp(ast.BinOp(row, ast.Mult(), ast.Name("W", ast.Load())), ast.Add(),
                          ast.Name("l", ast.Load()))  # fmt: skip
-        return flat
 
+    # -- rewriting -------------------------------------------------------------------------
     def visit_Subscript(self, node: ast.Subscript) -> Any:
         if isinstance(node.value, ast.Name) and node.value.id in self.arrays:
-            if isinstance(node.slice, (ast.Slice, ast.Tuple)):
-                raise NotLaneable(f"{self.fn}: {ast.unparse(node)} (slices and 2-D indexing)")
-            index = self.visit(node.slice)
-            return ast.Subscript(ast.Name("Z", ast.Load()), self._row(node.value.id, index),
+            name = node.value.id
+            if isinstance(node.slice, ast.Slice):
+                raise NotLaneable(f"{self._where()}: {ast.unparse(node)} (a slice as a value)")
+            if isinstance(node.slice, ast.Tuple):
+                if len(node.slice.elts) != 2 or name not in self.shapes:
+                    raise NotLaneable(f"{self._where()}: {ast.unparse(node)} (2-D indexing of "
+                                      "an array of unknown width)")  # fmt: skip
+                i, j = (self.visit(e) for e in node.slice.elts)
+                cols = ast.Constant(self.shapes[name])
+                index: ast.expr = ast.BinOp(ast.BinOp(i, ast.Mult(), cols), ast.Add(), j)
+            else:
+                index = self.visit(node.slice)
+            return ast.Subscript(ast.Name("Z", ast.Load()), self._flat(self.arrays[name], index),
                                  node.ctx)  # fmt: skip
         return self.generic_visit(node)
 
     def visit_Name(self, node: ast.Name) -> Any:
         if node.id in self.arrays:
-            raise NotLaneable(f"{self.fn}: the array {node.id!r} used whole")
-        if node.id in self.scalars and not isinstance(node.ctx, ast.Load):
-            raise NotLaneable(f"{self.fn}: assigns its parameter {node.id!r}")
-        if node.id in self.glob and isinstance(node.ctx, ast.Load):
-            return ast.Name(self.glob[node.id], ast.Load())
+            raise NotLaneable(f"{self._where()}: the array {node.id!r} used whole")
+        if node.id in self.scalars and self.top and not isinstance(node.ctx, ast.Load):
+            raise NotLaneable(f"{self._where()}: assigns its parameter {node.id!r}")
+        if isinstance(node.ctx, ast.Load) and node.id not in self.local:
+            return ast.Name(self.owner.global_name(self.fn, node.id), ast.Load())
         return node
 
+    def visit_Assign(self, node: ast.Assign) -> Any:
+        if len(node.targets) == 1 and isinstance(node.targets[0], ast.Name):
+            off = self._offset(node.value)
+            if off is not None:  # an alias: v = a[lo:]
+                self.arrays[node.targets[0].id] = off
+                return None
+        return self.generic_visit(node)
+
+    def visit_If(self, node: ast.If) -> Any:
+        known, value = _static(node.test, self.glob)
+        if known:
+            out: list[ast.stmt] = []
+            for stmt in node.body if value else node.orelse:
+                r = self.visit(stmt)
+                out.extend([] if r is None else r if isinstance(r, list) else [r])
+            return out or [ast.Pass()]
+        return self.generic_visit(node)
+
+    def visit_IfExp(self, node: ast.IfExp) -> Any:
+        known, value = _static(node.test, self.glob)
+        if known:
+            return self.visit(node.body if value else node.orelse)
+        return self.generic_visit(node)
+
+    def visit_For(self, node: ast.For) -> Any:
+        """A loop over a constant range is unrolled (its index substituted), so the lane
+        loop is the innermost one, the only kind LLVM vectorises; the branches on the
+        index (``if i == 3``) then fold."""
+        it = node.iter
+        body = _without_continue(node.body)
+        if (isinstance(node.target, ast.Name) and not node.orelse and body is not None
+                and isinstance(it, ast.Call) and isinstance(it.func, ast.Name)
+                and it.func.id == "range" and not it.keywords):  # fmt: skip
+            bounds = [_static(a, self.glob) for a in it.args]
+            if all(k for k, _ in bounds) and all(isinstance(v, int) for _, v in bounds):
+                values = range(*(v for _, v in bounds))
+                if len(values) <= _UNROLL:
+                    out: list[ast.stmt] = []
+                    for v in values:
+                        for stmt in body:
+                            copy = _Substitute(node.target.id, v).visit(copy_tree(stmt))
+                            r = self.visit(copy)
+                            if r is None:
+                                continue
+                            out.extend(r if isinstance(r, list) else [r])
+                    return out or [ast.Pass()]
+        return self.generic_visit(node)
+
+    def visit_Call(self, node: ast.Call) -> Any:
+        offsets = [self._offset(a) for a in node.args]
+        if not any(o is not None for o in offsets):
+            return self.generic_visit(node)
+        if node.keywords or not isinstance(node.func, ast.Name):
+            raise NotLaneable(f"{self._where()}: {ast.unparse(node)} (an array handed to a "
+                              "call the rewrite cannot follow)")  # fmt: skip
+        target = self.glob.get(node.func.id)
+        if target is None:
+            raise NotLaneable(f"{self._where()}: hands an array to {node.func.id!r}, which is "
+                              "not a module-level function with Python source")  # fmt: skip
+        name = self.owner.inner(target, tuple(o is not None for o in offsets), self._where())
+        args: list[ast.expr] = [ast.Name("Z", ast.Load()), ast.Name("l", ast.Load())]
+        for a, o in zip(node.args, offsets, strict=True):
+            args.append(o if o is not None else self.visit(a))
+        return ast.Call(ast.Name(name, ast.Load()), args, [])
+
     def visit_Return(self, node: ast.Return) -> Any:
-        raise NotLaneable(f"{self.fn}: return")
+        if self.top:
+            raise NotLaneable(f"{self._where()}: return")
+        return self.generic_visit(node)
 
 
-def _locals(tree: ast.FunctionDef) -> set[str]:
-    out = {a.arg for a in tree.args.args}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
-            out.add(node.id)
-    return out
+_UNROLL = 32  # longest constant loop unrolled
 
 
-def lane_source(kernel: Any, name: str, arrays: tuple[str, ...]) -> tuple[str, list[str]]:
-    """The lane version of ``kernel`` as source text defining ``name(Z, o_<param>...)``
-    (every parameter as a row offset; ``arrays`` are the parameters that are arrays, the
-    others are scalars read per lane), and the import lines its globals need. The
-    generated module must define ``W`` and ``l``-free helpers it calls."""
-    fn = getattr(kernel, "py_func", kernel)
-    tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+def _jumps(stmts: list[ast.stmt]) -> bool:
+    """Whether a break or continue of the enclosing loop is among ``stmts`` (not counting
+    those of loops nested in them)."""
+    todo: list[ast.AST] = list(stmts)
+    while todo:
+        n = todo.pop()
+        if isinstance(n, (ast.Break, ast.Continue)):
+            return True
+        if isinstance(n, (ast.For, ast.While, ast.FunctionDef)):
+            continue
+        todo.extend(ast.iter_child_nodes(n))
+    return False
+
+
+def _without_continue(stmts: list[ast.stmt]) -> list[ast.stmt] | None:
+    """A loop body with its ``if c: ...; continue`` guards turned into ``if c: ... else:
+    <the rest>``, so it can be unrolled; None when a break (or another continue) remains."""
+    for i, st in enumerate(stmts):
+        guard = isinstance(st, ast.If) and not st.orelse and bool(st.body)
+        if (guard and isinstance(st.body[-1], ast.Continue)
+                and not _jumps(st.body[:-1])):  # fmt: skip
+            rest = _without_continue(stmts[i + 1 :])
+            if rest is None:
+                return None
+            guard = ast.If(st.test, st.body[:-1] or [ast.Pass()], rest)
+            return [*stmts[:i], ast.copy_location(guard, st)]
+        if _jumps([st]):
+            return None
+    return list(stmts)
+
+
+def copy_tree(node: ast.AST) -> ast.AST:
+    import copy
+
+    return copy.deepcopy(node)
+
+
+class _Substitute(ast.NodeTransformer):
+    """Replace loads of a loop index by its value."""
+
+    def __init__(self, name: str, value: int) -> None:
+        self.name = name
+        self.value = value
+
+    def visit_Name(self, node: ast.Name) -> Any:
+        if node.id == self.name and isinstance(node.ctx, ast.Load):
+            return ast.copy_location(ast.Constant(self.value), node)
+        return node
+
+
+def _source_tree(fn: Any) -> ast.FunctionDef:
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+    except (OSError, TypeError, IndexError, SyntaxError) as e:
+        raise NotLaneable(f"{getattr(fn, '__name__', fn)}: no Python source ({e})") from None
     if not isinstance(tree, ast.FunctionDef):
         raise NotLaneable(f"{fn.__name__}: not a function definition")
-    params = [a.arg for a in tree.args.args]
-    unknown = set(arrays) - set(params)
-    if unknown:
-        raise NotLaneable(f"{fn.__name__}: no parameters {sorted(unknown)}")
-    scalars = set(params) - set(arrays)
-    local = _locals(tree)
-    tag = fn.__module__.replace(".", "_")
-    glob: dict[str, str] = {}
-    imports: list[str] = []
-    for node in (n for stmt in tree.body for n in ast.walk(stmt)):  # not the decorators
-        if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Load):
-            n = node.id
-            if n in local or n in glob:
-                continue
-            if n in fn.__globals__:
-                glob[n] = f"_{tag}__{n}"
-                imports.append(f"from {fn.__module__} import {n} as {glob[n]}")
-            elif not hasattr(builtins, n):
-                raise NotLaneable(f"{fn.__name__}: unknown name {n!r}")
+    return tree
+
+
+def _body(tree: ast.FunctionDef) -> list[ast.stmt]:
     body = tree.body
     if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
         body = body[1:]  # the docstring
-    rw = _Rewrite(set(arrays), scalars, glob, fn.__name__)
-    new_body = [rw.visit(stmt) for stmt in body]
-    reads = [ast.parse(f"{s} = Z[o_{s} * W + l]").body[0] for s in params if s in scalars]
-    loop = ast.For(target=ast.Name("l", ast.Store()),
-                   iter=ast.Call(ast.Name("range", ast.Load()), [ast.Name("W", ast.Load())], []),
-                   body=reads + new_body, orelse=[])  # fmt: skip
-    args = ast.arguments(posonlyargs=[], args=[ast.arg("Z")] + [ast.arg(f"o_{p}") for p in params],
-                         kwonlyargs=[], kw_defaults=[], defaults=[])  # fmt: skip
-    out = ast.FunctionDef(name=name, args=args, body=[loop], decorator_list=[], returns=None)
+    return body
+
+
+def _stored(tree: ast.FunctionDef) -> set[str]:
+    out = {a.arg for a in tree.args.args}
+    for stmt in tree.body:
+        for node in ast.walk(stmt):
+            if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+                out.add(node.id)
+    return out
+
+
+def _function(name: str, params: list[str], body: list[ast.stmt]) -> ast.FunctionDef:
+    args = ast.arguments(posonlyargs=[], args=[ast.arg(p) for p in params], kwonlyargs=[],
+                         kw_defaults=[], defaults=[])  # fmt: skip
+    out = ast.FunctionDef(name=name, args=args, body=body or [ast.Pass()], decorator_list=[],
+                          returns=None)  # fmt: skip
     out.type_params = []  # a field from Python 3.12 on; unparse reads it there
-    ast.fix_missing_locations(out)
-    return ast.unparse(out) + "\n", sorted(set(imports))
+    return ast.fix_missing_locations(out)
+
+
+class Lanifier:
+    """Collects the rewritten functions of one generated module (:meth:`source`)."""
+
+    def __init__(self) -> None:
+        self._imports: dict[str, str] = {}  # alias -> import line
+        self._defs: dict[tuple, tuple[str, str]] = {}  # (function, array mask) -> (name, text)
+        self._order: list[tuple] = []
+
+    def global_name(self, fn: Any, name: str) -> str:
+        """The generated module's name for global ``name`` of ``fn``'s module."""
+        if name in ("W", "Z", "l"):
+            raise NotLaneable(f"{fn.__module__}.{fn.__name__}: uses the name {name!r}")
+        if name not in fn.__globals__:
+            if hasattr(builtins, name):
+                return name
+            raise NotLaneable(f"{fn.__module__}.{fn.__name__}: unknown name {name!r}")
+        alias = f"_{fn.__module__.replace('.', '_')}__{name}"
+        self._imports[alias] = f"from {fn.__module__} import {name} as {alias}"
+        return alias
+
+    def inner(self, target: Any, mask: tuple[bool, ...], where: str) -> str:
+        """The name of ``target``'s rewrite without a loop, for array arguments ``mask``."""
+        fn = getattr(target, "py_func", target)
+        if not isinstance(fn, types.FunctionType):
+            raise NotLaneable(f"{where}: calls {target!r} with an array")
+        key = (fn, mask)
+        if key in self._defs:
+            return self._defs[key][0]
+        tree = _source_tree(fn)
+        params = [a.arg for a in tree.args.args]
+        if len(params) != len(mask):
+            raise NotLaneable(f"{where}: calls {fn.__name__} with {len(mask)} arguments")
+        name = f"_{fn.__module__.replace('.', '_')}__{fn.__name__}__L{len(self._defs)}"
+        self._defs[key] = (name, "")  # (recursion guard)
+        arrays = {p: ast.Name(f"o_{p}", ast.Load()) for p, m in zip(params, mask, strict=True) if m}
+        rw = _Rewrite(self, fn, arrays, {}, set(params) - set(arrays), top=False)
+        rw.local = _stored(tree) - set(arrays)
+        body = [s for s in (rw.visit(stmt) for stmt in _body(tree)) if s is not None]
+        body = [x for s in body for x in (s if isinstance(s, list) else [s])]
+        sig = ["Z", "l"] + [f"o_{p}" if m else p for p, m in zip(params, mask, strict=True)]
+        text = f"@numba.njit({_INNER_OPTS})\n" + ast.unparse(_function(name, sig, body)) + "\n"
+        self._defs[key] = (name, text)
+        self._order.append(key)
+        return name
+
+    def top(self, kernel: Any, name: str, arrays: tuple[str, ...],
+            shapes: dict[str, int] | None = None, options: str = "",
+            uniform: tuple[str, ...] = (), loop_free: bool = False) -> None:  # fmt: skip
+        """Add ``name(Z, o_<param>...)``: ``kernel`` for every lane of a chunk (every
+        parameter a row offset; ``arrays`` the array ones, ``uniform`` scalars shared by
+        every lane, passed as they are, the others scalars read per lane; ``shapes`` the
+        widths of 2-D arrays). ``loop_free``: refuse a kernel whose rewrite keeps a loop
+        inside the lane loop (LLVM then cannot vectorise it, and the rewrite is slower than
+        calling the kernel per lane: measured 1.5-2x for the fuzzy schemes)."""
+        fn = getattr(kernel, "py_func", kernel)
+        tree = _source_tree(fn)
+        params = [a.arg for a in tree.args.args]
+        unknown = (set(arrays) | set(uniform)) - set(params)
+        if unknown:
+            raise NotLaneable(f"{fn.__name__}: no parameters {sorted(unknown)}")
+        scalars = set(params) - set(arrays) - set(uniform)
+        n_defs = len(self._order)
+        offs = {p: ast.Name(f"o_{p}", ast.Load()) for p in arrays}
+        rw = _Rewrite(self, fn, offs, dict(shapes or {}), scalars, top=True)
+        rw.local = _stored(tree) - set(arrays)
+        body = [s for s in (rw.visit(stmt) for stmt in _body(tree)) if s is not None]
+        body = [x for s in body for x in (s if isinstance(s, list) else [s])]
+        reads = [ast.parse(f"{s} = Z[o_{s} * W + l]").body[0] for s in params if s in scalars]
+        if loop_free:
+            trees = [body] + [ast.parse(self._defs[k][1]).body for k in self._order[n_defs:]]
+            for stmts in trees:
+                loops = [n for st in stmts for n in ast.walk(st)
+                         if isinstance(n, (ast.For, ast.While))]  # fmt: skip
+                if loops:
+                    for k in self._order[n_defs:]:
+                        del self._defs[k]
+                    del self._order[n_defs:]
+                    head = ast.unparse(loops[0]).splitlines()[0]
+                    raise NotLaneable(f"{fn.__name__}: keeps a loop inside the lane loop "
+                                      f"({head!r})")  # fmt: skip
+        loop = ast.For(target=ast.Name("l", ast.Store()),
+                       iter=ast.Call(ast.Name("range", ast.Load()), [ast.Name("W", ast.Load())],
+                                     []), body=reads + body, orelse=[])  # fmt: skip
+        sig = ["Z"] + [p if p in uniform else f"o_{p}" for p in params]
+        out = _function(name, sig, [loop])
+        deco = f"@numba.njit({options})\n" if options else ""
+        self._defs[(name,)] = (name, deco + ast.unparse(out) + "\n")
+        self._order.append((name,))
+
+    def source(self) -> str:
+        """Import lines, then every rewritten function (callees first)."""
+        lines = sorted(self._imports.values())
+        defs = [self._defs[k][1] for k in self._order]
+        return "\n".join(lines) + "\n\n\n" + "\n\n".join(defs)
+
+
+def lane_source(kernel: Any, name: str, arrays: tuple[str, ...]) -> tuple[str, list[str]]:
+    """The lane version of one kernel (:meth:`Lanifier.top`) as source text, undecorated,
+    and its import lines."""
+    lz = Lanifier()
+    lz.top(kernel, name, arrays)
+    text = lz.source()
+    imports = sorted(lz._imports.values())
+    return text.split("\n\n\n", 1)[1], imports

@@ -107,25 +107,43 @@ _LANE_OPTS = (
 )
 
 
-def lane_source(controller: Any, width: int = LANE_WIDTH) -> tuple[str, list[Any], dict[str, Any]]:
+def lane_source(
+    controller: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
+) -> tuple[str, list[Any], dict[str, Any]]:
     """The generated lane kernel's text for ``controller`` (the paper's ideal stages), its
-    root modules and injected globals."""
+    root modules and injected globals. With ``sizes`` (its parameter and state lengths) the
+    controller's step is rewritten for lanes when :mod:`quadafc.sim._lanify` can, else (or
+    without ``sizes``) it is called per lane."""
+    from quadafc.analysis import online
     from quadafc.model import dynamics
-    from quadafc.sim._lanify import lane_source as lanify
+    from quadafc.sim._lanify import Lanifier, NotLaneable
 
     fn = step_function(controller)
     bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
-    deriv, imports = lanify(dynamics._derivative, "derivative_lanes", ("s", "vp", "d", "out"))
+    lz = Lanifier()
+    lz.top(dynamics._derivative, "derivative_lanes", ("s", "vp", "d", "out"), options=_LANE_OPTS)
+    lz.top(online.accumulate, "accumulate_lanes", ("acc", "ycfg", "g", "s", "ref", "accel"),
+           shapes={"acc": online.N_ACC, "ycfg": 2}, uniform=("k", "dt"),
+           options=_LANE_OPTS)  # fmt: skip
+    lane_ctl = False
+    if sizes is not None and not injected:
+        try:
+            lz.top(fn, "ctl_lanes", ("p", "x", "meas", "ref", "u"), options=_LANE_OPTS,
+                   loop_free=True)  # fmt: skip
+            lane_ctl = True
+        except NotLaneable as e:
+            logging.getLogger(__name__).debug("controller called per lane: %s", e)
+    np_, nx = sizes if lane_ctl and sizes is not None else (0, 0)
     header = [
         bind.rstrip("\n"),
         "from quadafc.sim.stages import ideal_actuators as actuator_step",
         '_CACHE = globals().get("_CACHE", True)',
         f"NEEDS_ACCEL = {bool(getattr(controller, 'needs_accel', True))}",
         f"W = {int(width)}",
-        *imports,
-        "",
-        f"@numba.njit({_LANE_OPTS})",
-        deriv,
+        f"LANE_CTL = {lane_ctl}",
+        f"NP = {int(np_)}",
+        f"NX = {int(nx)}",
+        lz.source(),
     ]
     text = _template_text(_LANE_TEMPLATE)
     a = text.index("# <stages>")
@@ -134,14 +152,17 @@ def lane_source(controller: Any, width: int = LANE_WIDTH) -> tuple[str, list[Any
         text[:a] + "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n" + text[b:]
     )
     text = f"# Generated lane kernel for {controller_name(controller)!r}; do not edit.\n" + text
-    return text, [*roots, dynamics], injected
+    return text, [*roots, dynamics, online], injected
 
 
-def lane_module(controller: Any, width: int = LANE_WIDTH) -> Any:
-    """The generated, cached lane kernel for ``controller`` (the paper's ideal stages)."""
+def lane_module(
+    controller: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
+) -> Any:
+    """The generated, cached lane kernel for ``controller`` (the paper's ideal stages;
+    ``sizes`` as in :func:`lane_source`)."""
     if isinstance(controller, CascadeScheme):
         controller.module()
-    text, roots, injected = lane_source(controller, width)
+    text, roots, injected = lane_source(controller, width, sizes)
     stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
     return load_module(f"{stem}_w{int(width)}", text, roots, injected=injected)
 
@@ -485,7 +506,8 @@ class Simulation:
         mod, align = self.module, 1
         if self.uses_lanes:
             if self._lanes is None:
-                self._lanes = lane_module(self.controller)
+                self._lanes = lane_module(self.controller, sizes=(self.P.shape[1],
+                                                                  self.X.shape[1]))  # fmt: skip
             mod, align = self._lanes, self._lanes.W
         _announce(mod, self.name + self.stages.label)
         args = (
