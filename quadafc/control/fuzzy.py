@@ -163,6 +163,131 @@ def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
     return moment / area
 
 
+# -- the closed-form centroid with its constants computed once ----------------------------
+#
+# For ordered sets the aggregate's integral is the sum of each clipped set's integral minus,
+# on each overlap, the integral of the smaller of the two (:func:`_centroid_ordered`). Each
+# of these is the integral of min(c, f) for a trapezoid-like f: a set, or on an overlap the
+# "tent" min(falling edge of set k, rising edge of set k+1), clipped at the smaller of their
+# levels. For a shape rising from a with width Wr per unit height, falling to d with Wf,
+# clipped at c no higher than its top, the area and first moment are polynomials in c:
+#
+#     A(c) = c (d - a) - c^2 (Wr + Wf) / 2
+#     M(c) = c (d^2 - a^2) / 2 - c^2 (a Wr + d Wf) / 2 + c^3 (Wf^2 - Wr^2) / 6
+#
+# A shape cut by [lo, hi] is one such polynomial with its end moved (a = lo, Wr = 0 where
+# lo is past the rising edge) minus the polynomial of the part outside (where lo cuts the
+# rising edge), each with c capped at the shape's height where it is cut. The coefficients
+# depend on the sets only: :func:`centroid_plan` computes them once (sign included, x
+# measured from the middle of [lo, hi] to keep the moments small); :func:`centroid_terms`
+# evaluates each term with one cap and two Horner polynomials and divides once. The kernel
+# it replaces recomputed the crossings and the pieces' ends with about four divisions per
+# piece on every call.
+
+#: Numbers per term of a centroid plan: the two sets whose smaller clip level cuts it (the
+#: same set twice for a set's own term), the cap on that level, then A1, A2, M1, M2, M3.
+TERM = 8
+T_K1, T_K2, T_CAP, T_A1, T_A2, T_M1, T_M2, T_M3 = range(TERM)
+
+
+def plan_size(n: int) -> int:
+    """Length of the centroid plan of ``n`` output sets: the term count and the reference
+    x, then at most 3 terms per set and per overlap (the shape and two cut-off tails)."""
+    return 2 + TERM * 3 * (2 * n - 1)
+
+
+def ordered(sets: Any) -> bool:
+    """:func:`_ordered_pairs` in Python: whether the closed form applies to ``sets`` (n, 4)."""
+    m = np.asarray(sets, dtype=np.float64).reshape(-1, 4)
+    for k in range(len(m) - 1):
+        o, q = m[k], m[k + 1]
+        if q[0] < o[2] or o[3] > q[1] or q[0] < o[0]:
+            return False
+        if k + 2 < len(m) and o[3] > m[k + 2][0]:
+            return False
+    return True
+
+
+def _shape_terms(k1: int, k2: int, a: float, b: float, c: float, d: float, h: float,
+                 lo: float, hi: float, x_ref: float) -> list[list[float]]:  # fmt: skip
+    """Terms of the integral over [lo, hi] of min(level, f), f rising from (a, 0) to (b, h),
+    flat to c, falling to (d, 0); the level is min(clip k1, clip k2)."""
+    if hi <= a or lo >= d:
+        return []
+    wr, wf = (b - a) / h, (d - c) / h
+
+    def f(x: float) -> float:
+        if x <= a or x >= d:
+            return 0.0
+        return min(h, (x - a) / wr if x < b else h, (d - x) / wf if x > c else h)
+
+    def term(sign: float, a: float, wr: float, d: float, wf: float, cap: float) -> list[float]:
+        a, d = a - x_ref, d - x_ref
+        return [k1, k2, cap, sign * (d - a), -sign * (wr + wf) / 2, sign * (d * d - a * a) / 2,
+                -sign * (a * wr + d * wf) / 2, sign * (wf * wf - wr * wr) / 6]  # fmt: skip
+
+    out = []
+    cap = h
+    if lo > a:
+        if lo < b:  # lo cuts the rising edge: subtract the part left of it
+            out.append(term(-1.0, a, wr, lo, 0.0, f(lo)))
+        else:  # lo is past the rising edge: the shape starts at lo with a vertical side
+            a, wr, cap = lo, 0.0, min(cap, f(lo))
+    if hi < d:
+        if hi > c:  # hi cuts the falling edge
+            out.append(term(-1.0, hi, 0.0, d, wf, f(hi)))
+        else:
+            d, wf, cap = hi, 0.0, min(cap, f(hi))
+    out.insert(0, term(1.0, a, wr, d, wf, cap))
+    return out
+
+
+def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
+    """The terms of :func:`centroid_terms` for ordered output sets (n, 4) on [lo, hi],
+    padded to :func:`plan_size`: ``[n_terms, x_ref, terms...]``. Raises ValueError if the
+    sets are not ordered (:func:`ordered`)."""
+    m = np.asarray(sets, dtype=np.float64).reshape(-1, 4)
+    if not ordered(m):
+        raise ValueError("centroid_plan: the sets are not ordered (use the general centroid)")
+    x_ref = 0.5 * (lo + hi)
+    terms = []
+    for k, (a, b, c, d) in enumerate(m):
+        terms += _shape_terms(k, k, a, b, c, d, 1.0, lo, hi, x_ref)
+    for k in range(len(m) - 1):
+        (_, _, c, d), (a, b, _, _) = m[k], m[k + 1]  # set k falls over [c, d], k+1 rises
+        if d <= a:
+            continue
+        wf, wr = d - c, b - a  # both > 0 unless a vertical side ends the overlap
+        v0 = (d - a) / (wr + wf)  # the tent's top, where the two edges cross
+        x0 = a + v0 * wr
+        terms += [[*t[:3], *(-v for v in t[3:])]
+                  for t in _shape_terms(k, k + 1, a, x0, x0, d, v0, lo, hi, x_ref)]  # fmt: skip
+    out = np.zeros(plan_size(len(m)))
+    out[0], out[1] = len(terms), x_ref
+    flat = np.ravel(terms)
+    out[2 : 2 + flat.size] = flat
+    return out
+
+
+@kernel
+def centroid_terms(p, o_plan, w, o_clip, lo, hi):
+    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ordered sets, from their
+    plan ``p[o_plan:]`` (:func:`centroid_plan`); clip levels ``w[o_clip:]``; (lo + hi) / 2
+    if the aggregate is empty. The same value as :func:`_centroid_ordered` to roundoff
+    (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0."""
+    area = 0.0
+    moment = 0.0
+    q = o_plan + 2
+    for _ in range(int(p[o_plan])):
+        c = min(w[o_clip + int(p[q + T_K1])], w[o_clip + int(p[q + T_K2])], p[q + T_CAP])
+        area += c * (p[q + T_A1] + c * p[q + T_A2])
+        moment += c * (p[q + T_M1] + c * (p[q + T_M2] + c * p[q + T_M3]))
+        q += TERM
+    if area <= 1e-300:
+        return 0.5 * (lo + hi)
+    return p[o_plan + 1] + moment / area
+
+
 @kernel
 def centroid(p, o_out, n, w, o_clip, lo, hi, o_cand):
     """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k), (lo + hi) / 2 if empty.

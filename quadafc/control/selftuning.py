@@ -29,7 +29,13 @@ from quadafc.control._config import (
     per_channel,
     unclipped_sets,
 )
-from quadafc.control.fuzzy import _MAX_CAND, as_trapezoid, centroid, fire_memberships, memberships
+from quadafc.control.fuzzy import (
+    _MAX_CAND,
+    as_trapezoid,
+    centroid_terms,
+    centroid_plan,
+    plan_size,
+)
 from quadafc.errors import ConfigError, require_choice
 
 __all__ = ["ALPHA_RULES", "KD_RULES", "KP_RULES", "SelfTuningConfig"]
@@ -147,7 +153,9 @@ ST_KD_RULES = ST_KP_RULES + 25
 ST_AL_RULES = ST_KD_RULES + 25
 ST_GAIN_OUT = ST_AL_RULES + 25  # 2 sets x 4
 ST_AL_OUT = ST_GAIN_OUT + 8  # 4 sets x 4
-N_PARAM = ST_AL_OUT + 16
+ST_GAIN_PLAN = ST_AL_OUT + 16  # the centroid plans of the two output variables
+ST_AL_PLAN = ST_GAIN_PLAN + plan_size(2)
+N_PARAM = ST_AL_PLAN + plan_size(4)
 
 
 def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
@@ -176,7 +184,10 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
     out[ST_KD_RULES : ST_KD_RULES + 25] = np.ravel(st.kd_rules)
     out[ST_AL_RULES : ST_AL_RULES + 25] = np.ravel(st.alpha_rules) - 2
     out[ST_GAIN_OUT : ST_GAIN_OUT + 8] = gain_sets.ravel()
-    out[ST_AL_OUT : ST_AL_OUT + 16] = np.ravel([as_trapezoid(m) for m in ALPHA_SETS])
+    alpha_sets = np.array([as_trapezoid(m) for m in ALPHA_SETS])
+    out[ST_AL_OUT : ST_AL_OUT + 16] = alpha_sets.ravel()
+    out[ST_GAIN_PLAN:ST_AL_PLAN] = centroid_plan(gain_sets, 0.0, 1.0)
+    out[ST_AL_PLAN:N_PARAM] = centroid_plan(alpha_sets, 2.0, 5.0)
     return out
 
 
@@ -187,31 +198,81 @@ def scheduled(p, o, i):
 
 
 @kernel
+def _partition_pair(x, p, o_mf):
+    """The two sets of the uniform five-set input partition ``p[o_mf:o_mf+20]`` that can
+    hold ``x`` in [-1, 1], and their memberships: ``(k, mu_k(x), mu_k+1(x))``; every other
+    set's membership is 0.
+
+    Speedup: two memberships instead of five :func:`~quadafc.control.fuzzy.trap` calls, and
+    no branch. ``k`` counts the inner peaks at or left of ``x`` (comparisons, so a NaN gives
+    k = 0, never a wild index). Set k falls from its peak to the next one and set k+1 rises
+    over the same interval, so the memberships are trap's own expressions, (d - x)/(d - c)
+    and (x - a)/(b - a) with d = peak k+1, a = peak k: bit-identical to trap (the
+    partition is checked uniform with touching feet in tests/test_fuzzy_schedule.py)."""
+    k = (x >= p[o_mf + 5]) + (x >= p[o_mf + 9]) + (x >= p[o_mf + 13])
+    o = o_mf + 4 * k
+    mu0 = (p[o + 3] - x) / (p[o + 3] - p[o + 2])  # set k's falling edge
+    mu1 = (x - p[o + 4]) / (p[o + 5] - p[o + 4])  # set k+1's rising edge
+    return k, mu0, mu1
+
+
+@kernel
 def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     """Fuzzy self-tuning gains (kp, ki, kd) of loop ``i``, after Zhao, Tomizuka & Isaka
     (1993), from the normalised error and its rate (paper III.D.2): Kp = Kp_min +
     (Kp_max - Kp_min) Kp', Kd likewise, Ki = Kp^2 / (alpha Kd) (eq. 35). ``p[o:]`` holds
-    the block's slots; ``w`` is scratch (memberships at ``o_mu``, rule strengths at
-    ``o_clip``, centroid candidates at ``o_cand``)."""
+    the block's slots; ``w`` is scratch (rule strengths at ``o_clip``; ``o_mu`` and
+    ``o_cand`` are unused, kept for the template's call).
+
+    The same numbers as the generic Mamdani kernels (fuzzify all five sets of each input,
+    fire all 25 rules of each table, :func:`~quadafc.control.fuzzy.centroid`), computed
+    with less work: each input lies in at most two adjacent sets
+    (:func:`_partition_pair`), so only the 2 x 2 block of rules at (k, l) can fire, and
+    their four strengths are shared by the three tables; the output sets are ordered, so
+    the closed-form centroid is called directly."""
     sb = o + i * S_PER
     de = 0.0 if first else (e - e_prev) / ts
     en = min(max(e / p[sb + S_ESCALE], -1.0), 1.0)
     dn = min(max(de / p[sb + S_DESCALE], -1.0), 1.0)
-    # One fuzzification of (e, de/dt), three rule tables, three exact centroids.
-    memberships(en, p, o + ST_IN, 5, w, o_mu)
-    memberships(dn, p, o + ST_IN, 5, w, o_mu + 5)
-    fire_memberships(w, o_mu, 5, o_mu + 5, 5, p, o + ST_KP_RULES, o_clip, 2)
-    kpn = centroid(p, o + ST_GAIN_OUT, 2, w, o_clip, 0.0, 1.0, o_cand)
-    fire_memberships(w, o_mu, 5, o_mu + 5, 5, p, o + ST_KD_RULES, o_clip, 2)
-    kdn = centroid(p, o + ST_GAIN_OUT, 2, w, o_clip, 0.0, 1.0, o_cand)
-    fire_memberships(w, o_mu, 5, o_mu + 5, 5, p, o + ST_AL_RULES, o_clip, 4)
-    alpha = centroid(p, o + ST_AL_OUT, 4, w, o_clip, 2.0, 5.0, o_cand)
+    k, a0, a1 = _partition_pair(en, p, o + ST_IN)
+    l, b0, b1 = _partition_pair(dn, p, o + ST_IN)
+    s00, s01, s10, s11 = min(a0, b0), min(a0, b1), min(a1, b0), min(a1, b1)
+    r = 5 * k + l  # the block's top-left cell in each row-major table
+    kpn = _gain_centroid(p, o, o + ST_KP_RULES + r, s00, s01, s10, s11, w, o_clip)
+    kdn = _gain_centroid(p, o, o + ST_KD_RULES + r, s00, s01, s10, s11, w, o_clip)
+    q = o + ST_AL_RULES + r
+    for m in range(4):
+        w[o_clip + m] = 0.0
+    _fire(w, o_clip, p[q], s00)
+    _fire(w, o_clip, p[q + 1], s01)
+    _fire(w, o_clip, p[q + 5], s10)
+    _fire(w, o_clip, p[q + 6], s11)
+    alpha = centroid_terms(p, o + ST_AL_PLAN, w, o_clip, 2.0, 5.0)
     kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
     kd = p[sb + S_KDMIN] + (p[sb + S_KDMAX] - p[sb + S_KDMIN]) * kdn
     ki = 0.0
     if p[sb + S_KIMODE] != 0.0 and kd > 0.0:
         ki = kp * kp / (alpha * kd)
     return kp, ki, kd
+
+
+@kernel
+def _fire(w, o_clip, rule, s):
+    """One rule of strength ``s`` into the max-aggregated strength of its output set."""
+    r = o_clip + int(rule)
+    w[r] = max(w[r], s)
+
+
+@kernel
+def _gain_centroid(p, o, q, s00, s01, s10, s11, w, o_clip):
+    """Kp' or Kd' from the 2 x 2 block of rules at ``p[q]`` (0 Small, 1 Big): strengths
+    max(s B) and max(s (1 - B)) (no branch: B is 0.0 or 1.0 and s >= 0), then the
+    closed-form centroid over [0, 1]."""
+    r00, r01, r10, r11 = p[q], p[q + 1], p[q + 5], p[q + 6]
+    w[o_clip] = max(max(s00 * (1.0 - r00), s01 * (1.0 - r01)),
+                    max(s10 * (1.0 - r10), s11 * (1.0 - r11)))  # fmt: skip
+    w[o_clip + 1] = max(max(s00 * r00, s01 * r01), max(s10 * r10, s11 * r11))
+    return centroid_terms(p, o + ST_GAIN_PLAN, w, o_clip, 0.0, 1.0)
 
 
 def scheduled_gains(scenario: Any, loop: str, error: float, rate: float) -> tuple[float, ...]:
