@@ -270,15 +270,18 @@ def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
 
 
 @kernel
-def centroid_terms(p, o_plan, w, o_clip, lo, hi):
-    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ordered sets, from their
-    plan ``p[o_plan:]`` (:func:`centroid_plan`); clip levels ``w[o_clip:]``; (lo + hi) / 2
-    if the aggregate is empty. The same value as :func:`_centroid_ordered` to roundoff
-    (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0."""
+def centroid_terms(p, o_plan, n_terms, w, o_clip, lo, hi):
+    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ordered sets, from the
+    first ``n_terms`` terms of their plan ``p[o_plan:]`` (:func:`centroid_plan`; its count
+    ``p[o_plan]``, or a constant at least as large: padding terms are zero, and a constant
+    lets the compiler unroll the loop); clip levels ``w[o_clip:]``; (lo + hi) / 2 if the
+    aggregate is empty. The same value as :func:`_centroid_ordered` to roundoff
+    (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0, so none is skipped:
+    a branch on it measured slower."""
     area = 0.0
     moment = 0.0
     q = o_plan + 2
-    for _ in range(int(p[o_plan])):
+    for _ in range(n_terms):
         c = min(w[o_clip + int(p[q + T_K1])], w[o_clip + int(p[q + T_K2])], p[q + T_CAP])
         area += c * (p[q + T_A1] + c * p[q + T_A2])
         moment += c * (p[q + T_M1] + c * (p[q + T_M2] + c * p[q + T_M3]))
