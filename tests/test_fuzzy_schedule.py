@@ -83,7 +83,7 @@ def _compare(sets: np.ndarray, lo: float, hi: float, rng: np.random.Generator, d
         w[:] = rng.uniform(0, 1, n) * (rng.uniform(0, 1, n) < 0.7)
         if rng.uniform() < 0.2:
             w[:] = np.round(w * 2) / 2  # levels 0, 1/2, 1: caps and tops exactly
-        fast = F.centroid_terms(p, 4 * n, int(plan[0]), w, 0, lo, hi)
+        fast = F.centroid_terms(p, 4 * n, n, w, 0, lo, hi)
         ref = F._centroid_ordered(p, 0, n, w, 0, lo, hi)
         worst = max(worst, abs(fast - ref) / max(1.0, abs(ref)))
     return worst
@@ -107,7 +107,8 @@ def test_centroid_terms_on_random_ordered_systems():
         if rng.uniform() < 0.3:
             lo, hi = sets.min(), sets.max()
         if hi - lo > 1e-3:
-            assert int(F.centroid_plan(sets, lo, hi)[0]) * F.TERM + 2 <= F.plan_size(n)
+            tails = int(F.centroid_plan(sets, lo, hi)[1])
+            assert 2 + 12 * n + F.TAIL * tails <= F.plan_size(n)
             worst = max(worst, _compare(sets, lo, hi, rng, 20))
     assert worst <= 1e-12
 
@@ -199,6 +200,10 @@ def test_schedule_outputs_against_skfuzzy():
 
 
 @pytest.mark.parametrize("output_sets", ["clipped", "unclipped"])
-def test_schedule_plans_fit_their_unrolled_term_counts(output_sets):
+def test_schedule_plans_have_no_tails(output_sets):
+    """The schedule's universes cut its sets only at peaks: no tail terms (the general
+    tail loop never runs), and the plans' ends are where the layout says."""
     p = _st_params(output_sets)
-    assert p[st.ST_GAIN_PLAN] <= st.ST_GAIN_TERMS and p[st.ST_AL_PLAN] <= st.ST_AL_TERMS
+    assert p[st.ST_GAIN_PLAN + 1] == 0 and p[st.ST_AL_PLAN + 1] == 0
+    assert st.ST_AL_PLAN - st.ST_GAIN_PLAN == F.plan_size(2)
+    assert st.N_PARAM - st.ST_AL_PLAN == F.plan_size(4) and p.size == st.N_PARAM

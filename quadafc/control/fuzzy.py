@@ -176,24 +176,30 @@ def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
 #     M(c) = c (d^2 - a^2) / 2 - c^2 (a Wr + d Wf) / 2 + c^3 (Wf^2 - Wr^2) / 6
 #
 # A shape cut by [lo, hi] is one such polynomial with its end moved (a = lo, Wr = 0 where
-# lo is past the rising edge) minus the polynomial of the part outside (where lo cuts the
-# rising edge), each with c capped at the shape's height where it is cut. The coefficients
-# depend on the sets only: :func:`centroid_plan` computes them once (sign included, x
-# measured from the middle of [lo, hi] to keep the moments small); :func:`centroid_terms`
-# evaluates each term with one cap and two Horner polynomials and divides once. The kernel
-# it replaces recomputed the crossings and the pieces' ends with about four divisions per
-# piece on every call.
+# lo is past the rising edge) minus the polynomial of the part outside (a "tail", where lo
+# cuts the rising edge), each with c capped at the shape's height where it is cut. The
+# coefficients depend on the sets only: :func:`centroid_plan` computes them once (sign
+# included, x measured from the middle of [lo, hi] to keep the moments small), and
+# :func:`centroid_terms` evaluates each term with one cap and two Horner polynomials and
+# divides once. The kernel it replaces recomputed the crossings and the pieces' ends with
+# about four divisions per piece on every call.
+#
+# Layout, chosen so the compiled loop loads contiguously: set k's term reads clip level k
+# and overlap k's the smaller of levels k and k+1, so neither needs an index; their six
+# numbers (cap, A1, A2, M1, M2, M3) are stored as six rows of n (structure of arrays). A
+# plan with indices per term was 2.5x slower: LLVM vectorised it with gathers. The tails
+# (only a universe cutting a sloped edge has any) follow, each with its two set indices.
 
-#: Numbers per term of a centroid plan: the two sets whose smaller clip level cuts it (the
-#: same set twice for a set's own term), the cap on that level, then A1, A2, M1, M2, M3.
-TERM = 8
-T_K1, T_K2, T_CAP, T_A1, T_A2, T_M1, T_M2, T_M3 = range(TERM)
+#: Rows of a term in a centroid plan: the cap on its clip level, then A1, A2, M1, M2, M3.
+T_CAP, T_A1, T_A2, T_M1, T_M2, T_M3 = range(6)
+#: Numbers per tail term: the two sets whose smaller clip level cuts it, then the six.
+TAIL = 8
 
 
 def plan_size(n: int) -> int:
-    """Length of the centroid plan of ``n`` output sets: the term count and the reference
-    x, then at most 3 terms per set and per overlap (the shape and two cut-off tails)."""
-    return 2 + TERM * 3 * (2 * n - 1)
+    """Length of the centroid plan of ``n`` output sets: the reference x and the number of
+    tails, 6 rows of n set terms, 6 rows of n overlap terms, at most 2 tails per shape."""
+    return 2 + 12 * n + TAIL * 2 * (2 * n - 1)
 
 
 def ordered(sets: Any) -> bool:
@@ -208,87 +214,108 @@ def ordered(sets: Any) -> bool:
     return True
 
 
-def _shape_terms(k1: int, k2: int, a: float, b: float, c: float, d: float, h: float,
-                 lo: float, hi: float, x_ref: float) -> list[list[float]]:  # fmt: skip
-    """Terms of the integral over [lo, hi] of min(level, f), f rising from (a, 0) to (b, h),
-    flat to c, falling to (d, 0); the level is min(clip k1, clip k2)."""
+def _shape_terms(a: float, b: float, c: float, d: float, h: float, lo: float, hi: float,
+                 x_ref: float) -> tuple[list[float], list[list[float]]]:  # fmt: skip
+    """The main term and the tails of the integral over [lo, hi] of min(level, f), f rising
+    from (a, 0) to (b, h), flat to c, falling to (d, 0): (cap, A1, A2, M1, M2, M3) each."""
     if hi <= a or lo >= d:
-        return []
+        return [0.0] * 6, []
     wr, wf = (b - a) / h, (d - c) / h
 
     def f(x: float) -> float:
-        if x <= a or x >= d:
-            return 0.0
         return min(h, (x - a) / wr if x < b else h, (d - x) / wf if x > c else h)
 
     def term(sign: float, a: float, wr: float, d: float, wf: float, cap: float) -> list[float]:
         a, d = a - x_ref, d - x_ref
-        return [k1, k2, cap, sign * (d - a), -sign * (wr + wf) / 2, sign * (d * d - a * a) / 2,
+        return [cap, sign * (d - a), -sign * (wr + wf) / 2, sign * (d * d - a * a) / 2,
                 -sign * (a * wr + d * wf) / 2, sign * (wf * wf - wr * wr) / 6]  # fmt: skip
 
-    out = []
+    tails = []
     cap = h
     if lo > a:
         if lo < b:  # lo cuts the rising edge: subtract the part left of it
-            out.append(term(-1.0, a, wr, lo, 0.0, f(lo)))
+            tails.append(term(-1.0, a, wr, lo, 0.0, f(lo)))
         else:  # lo is past the rising edge: the shape starts at lo with a vertical side
             a, wr, cap = lo, 0.0, min(cap, f(lo))
     if hi < d:
         if hi > c:  # hi cuts the falling edge
-            out.append(term(-1.0, hi, 0.0, d, wf, f(hi)))
+            tails.append(term(-1.0, hi, 0.0, d, wf, f(hi)))
         else:
             d, wf, cap = hi, 0.0, min(cap, f(hi))
-    out.insert(0, term(1.0, a, wr, d, wf, cap))
-    return out
+    return term(1.0, a, wr, d, wf, cap), tails
 
 
 def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
     """The terms of :func:`centroid_terms` for ordered output sets (n, 4) on [lo, hi],
-    padded to :func:`plan_size`: ``[n_terms, x_ref, terms...]``. Raises ValueError if the
-    sets are not ordered (:func:`ordered`)."""
+    shape (:func:`plan_size`,). Raises ValueError if the sets are not ordered
+    (:func:`ordered`)."""
     m = np.asarray(sets, dtype=np.float64).reshape(-1, 4)
     if not ordered(m):
         raise ValueError("centroid_plan: the sets are not ordered (use the general centroid)")
+    n = len(m)
     x_ref = 0.5 * (lo + hi)
-    terms = []
+    main = np.zeros((2, 6, n))  # set terms, overlap terms; rows cap, A1, A2, M1, M2, M3
+    tails: list[list[float]] = []
     for k, (a, b, c, d) in enumerate(m):
-        terms += _shape_terms(k, k, a, b, c, d, 1.0, lo, hi, x_ref)
-    for k in range(len(m) - 1):
+        main[0, :, k], extra = _shape_terms(a, b, c, d, 1.0, lo, hi, x_ref)
+        tails += [[k, k, *t] for t in extra]
+    for k in range(n - 1):
         (_, _, c, d), (a, b, _, _) = m[k], m[k + 1]  # set k falls over [c, d], k+1 rises
         if d <= a:
             continue
         wf, wr = d - c, b - a  # both > 0 unless a vertical side ends the overlap
         v0 = (d - a) / (wr + wf)  # the tent's top, where the two edges cross
         x0 = a + v0 * wr
-        terms += [[*t[:3], *(-v for v in t[3:])]
-                  for t in _shape_terms(k, k + 1, a, x0, x0, d, v0, lo, hi, x_ref)]  # fmt: skip
-    out = np.zeros(plan_size(len(m)))
-    out[0], out[1] = len(terms), x_ref
-    flat = np.ravel(terms)
-    out[2 : 2 + flat.size] = flat
+        t, extra = _shape_terms(a, x0, x0, d, v0, lo, hi, x_ref)
+        main[1, :, k] = [t[0], *(-v for v in t[1:])]  # subtracted
+        tails += [[k, k + 1, t[0], *(-v for v in t[1:])] for t in extra]
+    out = np.zeros(plan_size(n))
+    out[0], out[1] = x_ref, len(tails)
+    out[2 : 2 + 12 * n] = main.ravel()
+    out[2 + 12 * n : 2 + 12 * n + TAIL * len(tails)] = np.ravel(tails)
     return out
 
 
 @kernel
-def centroid_terms(p, o_plan, n_terms, w, o_clip, lo, hi):
-    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ordered sets, from the
-    first ``n_terms`` terms of their plan ``p[o_plan:]`` (:func:`centroid_plan`; its count
-    ``p[o_plan]``, or a constant at least as large: padding terms are zero, and a constant
-    lets the compiler unroll the loop); clip levels ``w[o_clip:]``; (lo + hi) / 2 if the
-    aggregate is empty. The same value as :func:`_centroid_ordered` to roundoff
-    (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0, so none is skipped:
-    a branch on it measured slower."""
+def _term(c, p, q, stride):
+    """Area and moment of one term at level ``c`` (already capped); its rows A1..M3 are
+    ``p[q + stride * j]``, j = 1..5."""
+    da = c * (p[q + stride * T_A1] + c * p[q + stride * T_A2])
+    dm = c * (p[q + stride * T_M1] + c * (p[q + stride * T_M2] + c * p[q + stride * T_M3]))
+    return da, dm
+
+
+@kernel
+def centroid_terms(p, o_plan, n, w, o_clip, lo, hi):
+    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ``n`` ordered sets, from
+    their plan ``p[o_plan:]`` (:func:`centroid_plan`); clip levels ``w[o_clip:]``;
+    (lo + hi) / 2 if the aggregate is empty. The same value as :func:`_centroid_ordered` to
+    roundoff (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0, so none is
+    skipped (a branch on it measured slower); a constant ``n`` lets the loops unroll."""
     area = 0.0
     moment = 0.0
     q = o_plan + 2
-    for _ in range(n_terms):
-        c = min(w[o_clip + int(p[q + T_K1])], w[o_clip + int(p[q + T_K2])], p[q + T_CAP])
-        area += c * (p[q + T_A1] + c * p[q + T_A2])
-        moment += c * (p[q + T_M1] + c * (p[q + T_M2] + c * p[q + T_M3]))
-        q += TERM
+    for k in range(n):  # each set
+        c = min(w[o_clip + k], p[q + k])
+        da, dm = _term(c, p, q + k, n)
+        area += da
+        moment += dm
+    q += 6 * n
+    for k in range(n - 1):  # each overlap, subtracted (the signs are in the terms)
+        c = min(w[o_clip + k], w[o_clip + k + 1], p[q + k])
+        da, dm = _term(c, p, q + k, n)
+        area += da
+        moment += dm
+    q += 6 * n
+    for _ in range(int(p[o_plan + 1])):  # tails: none unless the universe cuts an edge
+        c = min(w[o_clip + int(p[q])], w[o_clip + int(p[q + 1])], p[q + 2])
+        da, dm = _term(c, p, q + 2, 1)
+        area += da
+        moment += dm
+        q += TAIL
     if area <= 1e-300:
         return 0.5 * (lo + hi)
-    return p[o_plan + 1] + moment / area
+    return p[o_plan] + moment / area
 
 
 @kernel

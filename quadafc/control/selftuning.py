@@ -156,10 +156,6 @@ ST_AL_OUT = ST_GAIN_OUT + 8  # 4 sets x 4
 ST_GAIN_PLAN = ST_AL_OUT + 16  # the centroid plans of the two output variables
 ST_AL_PLAN = ST_GAIN_PLAN + plan_size(2)
 N_PARAM = ST_AL_PLAN + plan_size(4)
-#: Terms of the two centroid plans (both output_sets choices): a constant count lets the
-#: compiler unroll :func:`~quadafc.control.fuzzy.centroid_terms` (st_gains 77 -> 66 ns per
-#: loop and sample).
-ST_GAIN_TERMS, ST_AL_TERMS = 3, 7
 
 
 def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
@@ -190,12 +186,8 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
     out[ST_GAIN_OUT : ST_GAIN_OUT + 8] = gain_sets.ravel()
     alpha_sets = np.array([as_trapezoid(m) for m in ALPHA_SETS])
     out[ST_AL_OUT : ST_AL_OUT + 16] = alpha_sets.ravel()
-    for o, sets, lo, hi, n in ((ST_GAIN_PLAN, gain_sets, 0.0, 1.0, ST_GAIN_TERMS),
-                               (ST_AL_PLAN, alpha_sets, 2.0, 5.0, ST_AL_TERMS)):  # fmt: skip
-        plan = centroid_plan(sets, lo, hi)
-        if plan[0] > n:  # fewer are padded with zero terms; more would be dropped
-            raise RuntimeError(f"self_tuning: a centroid plan of {plan[0]:g} terms, not {n}")
-        out[o : o + plan.size] = plan
+    out[ST_GAIN_PLAN:ST_AL_PLAN] = centroid_plan(gain_sets, 0.0, 1.0)
+    out[ST_AL_PLAN:N_PARAM] = centroid_plan(alpha_sets, 2.0, 5.0)
     return out
 
 
@@ -257,7 +249,7 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     _fire(w, o_clip, p[q + 1], s01)
     _fire(w, o_clip, p[q + 5], s10)
     _fire(w, o_clip, p[q + 6], s11)
-    alpha = centroid_terms(p, o + ST_AL_PLAN, ST_AL_TERMS, w, o_clip, 2.0, 5.0)
+    alpha = centroid_terms(p, o + ST_AL_PLAN, 4, w, o_clip, 2.0, 5.0)
     kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
     kd = p[sb + S_KDMIN] + (p[sb + S_KDMAX] - p[sb + S_KDMIN]) * kdn
     ki = 0.0
@@ -282,7 +274,7 @@ def _gain_centroid(p, o, q, s00, s01, s10, s11, w, o_clip):
     w[o_clip] = max(max(s00 * (1.0 - r00), s01 * (1.0 - r01)),
                     max(s10 * (1.0 - r10), s11 * (1.0 - r11)))  # fmt: skip
     w[o_clip + 1] = max(max(s00 * r00, s01 * r01), max(s10 * r10, s11 * r11))
-    return centroid_terms(p, o + ST_GAIN_PLAN, ST_GAIN_TERMS, w, o_clip, 0.0, 1.0)
+    return centroid_terms(p, o + ST_GAIN_PLAN, 2, w, o_clip, 0.0, 1.0)
 
 
 def scheduled_gains(scenario: Any, loop: str, error: float, rate: float) -> tuple[float, ...]:
