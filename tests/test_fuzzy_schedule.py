@@ -17,8 +17,10 @@ from quadafc import Scenario
 from quadafc._jit import materialize
 from quadafc._layout import LOOPS
 from quadafc.control import fuzzy as F
+from quadafc.control import fuzzy_inertia as fi
 from quadafc.control import selftuning as st
 from quadafc.control._config import unclipped_sets
+from quadafc.control.afc import A_ON, A_PER
 from quadafc.control.fuzzy_inertia import SML
 from quadafc.control.selftuning import SelfTuningConfig
 
@@ -207,3 +209,48 @@ def test_schedule_plans_have_no_tails(output_sets):
     assert p[st.ST_GAIN_PLAN + 1] == 0 and p[st.ST_AL_PLAN + 1] == 0
     assert st.ST_AL_PLAN - st.ST_GAIN_PLAN == F.plan_size(2)
     assert st.N_PARAM - st.ST_AL_PLAN == F.plan_size(4) and p.size == st.N_PARAM
+
+
+def _flafc_params(system=None) -> np.ndarray:
+    from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
+
+    cfg = FuzzyInertiaConfig() if system is None else FuzzyInertiaConfig(system=system)
+    scn = Scenario(scheme="pid-flafc", fuzzy_inertia=cfg)
+    return fi.pack(scn, dict.fromkeys(LOOPS, 0.02))
+
+
+def test_flafc_takes_the_plan_only_for_ordered_sets():
+    p = _flafc_params()
+    assert p[fi.FZ_ORDERED] == 1.0
+    asym = F.MamdaniSystem(
+        ((0.0, 0.0, 0.7), (0.2, 0.5, 0.9), (0.4, 1.0, 1.0)),
+        ((0.0, 0.3, 0.6), (0.1, 0.6, 0.8), (0.5, 1.0, 1.0)),
+        ((-1.0, -0.2, 0.3), (-0.5, 0.1, 0.9), (0.2, 0.25, 1.4)),
+        ((2, 0, 1), (1, 1, 0), (0, 2, 2)),
+        (-1.0, 1.2),
+    )
+    q = _flafc_params(asym)
+    assert q[fi.FZ_ORDERED] == 0.0 and not np.any(q[fi.FZ_PLAN :])
+
+
+def test_flafc_kernel_equals_the_generic_inference():
+    p = _flafc_params()
+    afc = np.zeros(6 * A_PER)
+    afc[A_ON::A_PER] = 1.0
+    pp = np.concatenate([p, afc])
+    rng = np.random.default_rng(7)
+    x = np.zeros(12)  # IN at 0..5, previous errors at 6..11
+    meas = np.zeros(6)
+    w = np.zeros(5 + F._MAX_CAND)
+    for _ in range(3000):
+        x[6:] = rng.uniform(-1.2, 1.2, 6) * np.array([1, 1, 1, 0.35, 0.35, 0.35])
+        meas[:] = rng.uniform(-1.2, 1.2, 6) * np.array([1, 1, 1, 0.35, 0.35, 0.35])
+        fi.fuzzy_inertia(pp, 0, fi.N_PARAM, meas, 0, x, 0, 6, False, w, 0, 5)
+        for c in range(6):
+            fb = c * fi.F_PER
+            en = min(abs(x[6 + c]) / p[fb + fi.F_ESCALE], 1.0)
+            yn = min(abs(meas[c]) / p[fb + fi.F_YSCALE], 1.0)
+            n = F.infer(en, yn, p, fi.FZ_E, 3, fi.FZ_Y, 3, fi.FZ_RULES, fi.FZ_OUT, 3, 0.0, 1.0,
+                        w, 0, 5)  # fmt: skip
+            ref = p[fb + fi.F_INLO] + (p[fb + fi.F_INHI] - p[fb + fi.F_INLO]) * n
+            assert x[c] == pytest.approx(ref, rel=1e-12, abs=0.0)

@@ -26,7 +26,15 @@ from quadafc.control._config import (
 )
 from quadafc.control.afc import A_ON, A_PER
 from quadafc.control.fis import load_fis
-from quadafc.control.fuzzy import MamdaniSystem, infer
+from quadafc.control.fuzzy import (
+    MamdaniSystem,
+    centroid_plan,
+    centroid_terms,
+    fire,
+    infer,
+    ordered,
+    plan_size,
+)
 from quadafc.errors import ConfigError, require_choice
 
 __all__ = ["TABLE1", "FuzzyInertiaConfig"]
@@ -132,7 +140,9 @@ FZ_E = 6 * F_PER
 FZ_Y = FZ_E + 12
 FZ_OUT = FZ_Y + 12
 FZ_RULES = FZ_OUT + 12
-N_PARAM = FZ_RULES + 9
+FZ_ORDERED = FZ_RULES + 9  # 1 when the output sets are ordered: the centroid plan applies
+FZ_PLAN = FZ_ORDERED + 1
+N_PARAM = FZ_PLAN + plan_size(3)
 
 
 def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
@@ -159,6 +169,9 @@ def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
     out[FZ_Y : FZ_Y + 12] = mf2.ravel()
     out[FZ_OUT : FZ_OUT + 12] = mf_out.ravel()
     out[FZ_RULES : FZ_RULES + 9] = rules.ravel()
+    if ordered(mf_out):  # Table 1's sets, and any .fis whose sets overlap edge to edge
+        out[FZ_ORDERED] = 1.0
+        out[FZ_PLAN:N_PARAM] = centroid_plan(mf_out, 0.0, 1.0)
     return out
 
 
@@ -167,7 +180,9 @@ def fuzzy_inertia(p, o, p_afc, meas, o_state, x, o_in, o_eprev, first, w, o_clip
     """FLAFC (paper III.D.1, Table 1): IN per channel from |e| and |y| through the Mamdani
     system, into ``x[o_in:o_in+6]``. The error is the previous sample's (the current
     attitude errors need this sample's set-points, which need the AFC terms): the same
-    one-sample delay as the AFC measurements. ``y`` is ``meas[o_state + c]``."""
+    one-sample delay as the AFC measurements. ``y`` is ``meas[o_state + c]``. Ordered
+    output sets (Table 1's) take :func:`~quadafc.control.fuzzy.centroid_terms`, whose
+    constants :func:`pack` computed; any other system the general kink sweep."""
     for c in range(6):
         fb = o + c * F_PER
         if p[p_afc + c * A_PER + A_ON] == 0.0:
@@ -175,6 +190,10 @@ def fuzzy_inertia(p, o, p_afc, meas, o_state, x, o_in, o_eprev, first, w, o_clip
         e = 0.0 if first else x[o_eprev + c]
         en = min(abs(e) / p[fb + F_ESCALE], 1.0)
         yn = min(abs(meas[o_state + c]) / p[fb + F_YSCALE], 1.0)
-        n = infer(en, yn, p, o + FZ_E, 3, o + FZ_Y, 3, o + FZ_RULES, o + FZ_OUT, 3, 0.0, 1.0,
-                  w, o_clip, o_cand)  # fmt: skip
+        if p[o + FZ_ORDERED] != 0.0:  # the closed form with its constants precomputed
+            fire(en, yn, p, o + FZ_E, 3, o + FZ_Y, 3, o + FZ_RULES, w, o_clip, 3)
+            n = centroid_terms(p, o + FZ_PLAN, 3, w, o_clip, 0.0, 1.0)
+        else:
+            n = infer(en, yn, p, o + FZ_E, 3, o + FZ_Y, 3, o + FZ_RULES, o + FZ_OUT, 3, 0.0,
+                      1.0, w, o_clip, o_cand)  # fmt: skip
         x[o_in + c] = p[fb + F_INLO] + (p[fb + F_INHI] - p[fb + F_INLO]) * n

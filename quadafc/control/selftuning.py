@@ -242,18 +242,18 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     r = 5 * k + l  # the block's top-left cell in each row-major table
     kpn = _gain_centroid(p, o, o + ST_KP_RULES + r, s00, s01, s10, s11, w, o_clip)
     kdn = _gain_centroid(p, o, o + ST_KD_RULES + r, s00, s01, s10, s11, w, o_clip)
-    q = o + ST_AL_RULES + r
-    for m in range(4):
-        w[o_clip + m] = 0.0
-    _fire(w, o_clip, p[q], s00)
-    _fire(w, o_clip, p[q + 1], s01)
-    _fire(w, o_clip, p[q + 5], s10)
-    _fire(w, o_clip, p[q + 6], s11)
-    alpha = centroid_terms(p, o + ST_AL_PLAN, 4, w, o_clip, 2.0, 5.0)
     kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
     kd = p[sb + S_KDMIN] + (p[sb + S_KDMAX] - p[sb + S_KDMIN]) * kdn
     ki = 0.0
-    if p[sb + S_KIMODE] != 0.0 and kd > 0.0:
+    if p[sb + S_KIMODE] != 0.0 and kd > 0.0:  # alpha only where it is used (z by default)
+        q = o + ST_AL_RULES + r
+        for m in range(4):
+            w[o_clip + m] = 0.0
+        _fire(w, o_clip, p[q], s00)
+        _fire(w, o_clip, p[q + 1], s01)
+        _fire(w, o_clip, p[q + 5], s10)
+        _fire(w, o_clip, p[q + 6], s11)
+        alpha = centroid_terms(p, o + ST_AL_PLAN, 4, w, o_clip, 2.0, 5.0)
         ki = kp * kp / (alpha * kd)
     return kp, ki, kd
 
