@@ -6,6 +6,11 @@ paper). The aggregate of clipped trapezoids is piecewise linear, so its centroid
 exactly: the kinks are the sets' vertices, the points where an edge meets a clip level,
 and the crossings of edges of different sets; between consecutive kinks the aggregate is
 linear and integrates in closed form. tests/test_fuzzy.py checks it against scikit-fuzzy.
+
+Ordered sets (each overlapping only its neighbours, edge to edge: the paper's systems) have
+a faster closed form whose constants depend on the sets only: :func:`centroid_plan`
+computes them when a scheme is packed and :func:`centroid_terms` evaluates them
+(tests/test_fuzzy_schedule.py checks it against the per-call closed form).
 """
 
 from __future__ import annotations
@@ -187,8 +192,9 @@ def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
 # Layout, chosen so the compiled loop loads contiguously: set k's term reads clip level k
 # and overlap k's the smaller of levels k and k+1, so neither needs an index; their six
 # numbers (cap, A1, A2, M1, M2, M3) are stored as six rows of n (structure of arrays). A
-# plan with indices per term was 2.5x slower: LLVM vectorised it with gathers. The tails
-# (only a universe cutting a sloped edge has any) follow, each with its two set indices.
+# plan with two set indices per term made ST-FPID's gain schedule 65 instead of 55 ns per
+# loop and sample. The tails (only a universe cutting a sloped edge has any) follow, each
+# with its two set indices.
 
 #: Rows of a term in a centroid plan: the cap on its clip level, then A1, A2, M1, M2, M3.
 T_CAP, T_A1, T_A2, T_M1, T_M2, T_M3 = range(6)

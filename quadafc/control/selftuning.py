@@ -225,13 +225,14 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     ``o_cand`` are unused, kept for the template's call).
 
     The numbers of the generic Mamdani kernels (all five sets of each input fuzzified, all
-    25 rules of each table fired, :func:`~quadafc.control.fuzzy.centroid`) with less work
-    (220 -> 66 ns per loop and sample, docs/paper-notes.md): each input lies in at most two
-    adjacent sets (:func:`_partition_pair`), so only the 2 x 2 block of rules at (k, l)
-    can fire, and its four strengths serve all three tables; the rule strengths are
-    bit-identical to the generic ones. The centroids are the closed form with its
-    constants computed at pack time (:func:`~quadafc.control.fuzzy.centroid_terms`),
-    equal to the generic centroid to roundoff."""
+    25 rules of each table fired, :func:`~quadafc.control.fuzzy.centroid`) with less work,
+    272 -> 38 ns per loop and sample: each input lies in at most two adjacent sets
+    (:func:`_partition_pair`), so only the 2 x 2 block of rules at (k, l) can fire, and its
+    four strengths serve all three tables (rule strengths bit-identical to the generic
+    ones); alpha is inferred only where Ki uses it (the z loop by default; phi, theta and
+    psi are PD loops); the centroids are the closed form with its constants computed at
+    pack time (:func:`~quadafc.control.fuzzy.centroid_terms`), equal to the generic
+    centroid to roundoff (tests/test_fuzzy_schedule.py)."""
     sb = o + i * S_PER
     de = 0.0 if first else (e - e_prev) / ts
     en = min(max(e / p[sb + S_ESCALE], -1.0), 1.0)
