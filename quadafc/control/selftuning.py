@@ -31,6 +31,7 @@ from quadafc.control._config import (
 )
 from quadafc.control.fuzzy import (
     _MAX_CAND,
+    _term,
     as_trapezoid,
     centroid_plan,
     centroid_terms,
@@ -187,6 +188,8 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
     alpha_sets = np.array([as_trapezoid(m) for m in ALPHA_SETS])
     out[ST_AL_OUT : ST_AL_OUT + 16] = alpha_sets.ravel()
     out[ST_GAIN_PLAN:ST_AL_PLAN] = centroid_plan(gain_sets, 0.0, 1.0)
+    if out[ST_GAIN_PLAN + 1] != 0.0:  # _gain_centroid evaluates no tails
+        raise RuntimeError("self_tuning: the Kp', Kd' sets are cut on an edge by [0, 1]")
     out[ST_AL_PLAN:N_PARAM] = centroid_plan(alpha_sets, 2.0, 5.0)
     return out
 
@@ -226,7 +229,7 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
 
     The numbers of the generic Mamdani kernels (all five sets of each input fuzzified, all
     25 rules of each table fired, :func:`~quadafc.control.fuzzy.centroid`) with less work,
-    272 -> 38 ns per loop and sample: each input lies in at most two adjacent sets
+    272 -> 34 ns per loop and sample: each input lies in at most two adjacent sets
     (:func:`_partition_pair`), so only the 2 x 2 block of rules at (k, l) can fire, and its
     four strengths serve all three tables (rule strengths bit-identical to the generic
     ones); alpha is inferred only where Ki uses it (the z loop by default; phi, theta and
@@ -241,8 +244,8 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     l, b0, b1 = _partition_pair(dn, p, o + ST_IN)
     s00, s01, s10, s11 = min(a0, b0), min(a0, b1), min(a1, b0), min(a1, b1)
     r = 5 * k + l  # the block's top-left cell in each row-major table
-    kpn = _gain_centroid(p, o, o + ST_KP_RULES + r, s00, s01, s10, s11, w, o_clip)
-    kdn = _gain_centroid(p, o, o + ST_KD_RULES + r, s00, s01, s10, s11, w, o_clip)
+    kpn = _gain_centroid(p, o, o + ST_KP_RULES + r, s00, s01, s10, s11)
+    kdn = _gain_centroid(p, o, o + ST_KD_RULES + r, s00, s01, s10, s11)
     kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
     kd = p[sb + S_KDMIN] + (p[sb + S_KDMAX] - p[sb + S_KDMIN]) * kdn
     ki = 0.0
@@ -267,15 +270,23 @@ def _fire(w, o_clip, rule, s):
 
 
 @kernel
-def _gain_centroid(p, o, q, s00, s01, s10, s11, w, o_clip):
+def _gain_centroid(p, o, q, s00, s01, s10, s11):
     """Kp' or Kd' from the 2 x 2 block of rules at ``p[q]`` (0 Small, 1 Big): strengths
     max(s B) and max(s (1 - B)) (no branch: B is 0.0 or 1.0 and s >= 0), then the
-    closed-form centroid over [0, 1]."""
+    closed-form centroid over [0, 1] of the two sets: the plan's terms for Small, Big and
+    their overlap (:func:`~quadafc.control.fuzzy.centroid_terms` with n = 2, its levels in
+    registers rather than in ``w``; the plan has no tails, checked in :func:`pack`)."""
     r00, r01, r10, r11 = p[q], p[q + 1], p[q + 5], p[q + 6]
-    w[o_clip] = max(max(s00 * (1.0 - r00), s01 * (1.0 - r01)),
-                    max(s10 * (1.0 - r10), s11 * (1.0 - r11)))  # fmt: skip
-    w[o_clip + 1] = max(max(s00 * r00, s01 * r01), max(s10 * r10, s11 * r11))
-    return centroid_terms(p, o + ST_GAIN_PLAN, 2, w, o_clip, 0.0, 1.0)
+    c0 = max(max(s00 * (1.0 - r00), s01 * (1.0 - r01)), max(s10 * (1.0 - r10), s11 * (1.0 - r11)))
+    c1 = max(max(s00 * r00, s01 * r01), max(s10 * r10, s11 * r11))
+    g = o + ST_GAIN_PLAN + 2
+    a0, m0 = _term(min(c0, p[g]), p, g, 2)
+    a1, m1 = _term(min(c1, p[g + 1]), p, g + 1, 2)
+    a2, m2 = _term(min(c0, c1, p[g + 12]), p, g + 12, 2)
+    area = a0 + a1 + a2
+    if area <= 1e-300:
+        return 0.5
+    return p[g - 2] + (m0 + m1 + m2) / area
 
 
 def scheduled_gains(scenario: Any, loop: str, error: float, rate: float) -> tuple[float, ...]:
