@@ -6,6 +6,11 @@ paper). The aggregate of clipped trapezoids is piecewise linear, so its centroid
 exactly: the kinks are the sets' vertices, the points where an edge meets a clip level,
 and the crossings of edges of different sets; between consecutive kinks the aggregate is
 linear and integrates in closed form. tests/test_fuzzy.py checks it against scikit-fuzzy.
+
+Ordered sets (each overlapping only its neighbours, edge to edge: the paper's systems) have
+a faster closed form whose constants depend on the sets only: :func:`centroid_plan`
+computes them when a scheme is packed and :func:`centroid_terms` evaluates them
+(tests/test_fuzzy_schedule.py checks it against the per-call closed form).
 """
 
 from __future__ import annotations
@@ -161,6 +166,162 @@ def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
     if area <= 1e-300:
         return 0.5 * (lo + hi)
     return moment / area
+
+
+# -- the closed-form centroid with its constants computed once ----------------------------
+#
+# For ordered sets the aggregate's integral is the sum of each clipped set's integral minus,
+# on each overlap, the integral of the smaller of the two (:func:`_centroid_ordered`). Each
+# of these is the integral of min(c, f) for a trapezoid-like f: a set, or on an overlap the
+# "tent" min(falling edge of set k, rising edge of set k+1), clipped at the smaller of their
+# levels. For a shape rising from a with width Wr per unit height, falling to d with Wf,
+# clipped at c no higher than its top, the area and first moment are polynomials in c:
+#
+#     A(c) = c (d - a) - c^2 (Wr + Wf) / 2
+#     M(c) = c (d^2 - a^2) / 2 - c^2 (a Wr + d Wf) / 2 + c^3 (Wf^2 - Wr^2) / 6
+#
+# A shape cut by [lo, hi] is one such polynomial with its end moved (a = lo, Wr = 0 where
+# lo is past the rising edge) minus the polynomial of the part outside (a "tail", where lo
+# cuts the rising edge), each with c capped at the shape's height where it is cut. The
+# coefficients depend on the sets only: :func:`centroid_plan` computes them once (sign
+# included, x measured from the middle of [lo, hi] to keep the moments small), and
+# :func:`centroid_terms` evaluates each term with one cap and two Horner polynomials and
+# divides once. The kernel it replaces recomputed the crossings and the pieces' ends with
+# about four divisions per piece on every call.
+#
+# Layout, chosen so the compiled loop loads contiguously: set k's term reads clip level k
+# and overlap k's the smaller of levels k and k+1, so neither needs an index; their six
+# numbers (cap, A1, A2, M1, M2, M3) are stored as six rows of n (structure of arrays). A
+# plan with two set indices per term made ST-FPID's gain schedule 65 instead of 55 ns per
+# loop and sample. The tails (only a universe cutting a sloped edge has any) follow, each
+# with its two set indices.
+
+#: Rows of a term in a centroid plan: the cap on its clip level, then A1, A2, M1, M2, M3.
+T_CAP, T_A1, T_A2, T_M1, T_M2, T_M3 = range(6)
+#: Numbers per tail term: the two sets whose smaller clip level cuts it, then the six.
+TAIL = 8
+
+
+def plan_size(n: int) -> int:
+    """Length of the centroid plan of ``n`` output sets: the reference x and the number of
+    tails, 6 rows of n set terms, 6 rows of n overlap terms, at most 2 tails per shape."""
+    return 2 + 12 * n + TAIL * 2 * (2 * n - 1)
+
+
+def ordered(sets: Any) -> bool:
+    """:func:`_ordered_pairs` in Python: whether the closed form applies to ``sets`` (n, 4)."""
+    m = np.asarray(sets, dtype=np.float64).reshape(-1, 4)
+    for k in range(len(m) - 1):
+        o, q = m[k], m[k + 1]
+        if q[0] < o[2] or o[3] > q[1] or q[0] < o[0]:
+            return False
+        if k + 2 < len(m) and o[3] > m[k + 2][0]:
+            return False
+    return True
+
+
+def _shape_terms(a: float, b: float, c: float, d: float, h: float, lo: float, hi: float,
+                 x_ref: float) -> tuple[list[float], list[list[float]]]:  # fmt: skip
+    """The main term and the tails of the integral over [lo, hi] of min(level, f), f rising
+    from (a, 0) to (b, h), flat to c, falling to (d, 0): (cap, A1, A2, M1, M2, M3) each."""
+    if hi <= a or lo >= d:
+        return [0.0] * 6, []
+    wr, wf = (b - a) / h, (d - c) / h
+
+    def f(x: float) -> float:
+        return min(h, (x - a) / wr if x < b else h, (d - x) / wf if x > c else h)
+
+    def term(sign: float, a: float, wr: float, d: float, wf: float, cap: float) -> list[float]:
+        a, d = a - x_ref, d - x_ref
+        return [cap, sign * (d - a), -sign * (wr + wf) / 2, sign * (d * d - a * a) / 2,
+                -sign * (a * wr + d * wf) / 2, sign * (wf * wf - wr * wr) / 6]  # fmt: skip
+
+    tails = []
+    cap = h
+    if lo > a:
+        if lo < b:  # lo cuts the rising edge: subtract the part left of it
+            tails.append(term(-1.0, a, wr, lo, 0.0, f(lo)))
+        else:  # lo is past the rising edge: the shape starts at lo with a vertical side
+            a, wr, cap = lo, 0.0, min(cap, f(lo))
+    if hi < d:
+        if hi > c:  # hi cuts the falling edge
+            tails.append(term(-1.0, hi, 0.0, d, wf, f(hi)))
+        else:
+            d, wf, cap = hi, 0.0, min(cap, f(hi))
+    return term(1.0, a, wr, d, wf, cap), tails
+
+
+def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
+    """The terms of :func:`centroid_terms` for ordered output sets (n, 4) on [lo, hi],
+    shape (:func:`plan_size`,). Raises ValueError if the sets are not ordered
+    (:func:`ordered`)."""
+    m = np.asarray(sets, dtype=np.float64).reshape(-1, 4)
+    if not ordered(m):
+        raise ValueError("centroid_plan: the sets are not ordered (use the general centroid)")
+    n = len(m)
+    x_ref = 0.5 * (lo + hi)
+    main = np.zeros((2, 6, n))  # set terms, overlap terms; rows cap, A1, A2, M1, M2, M3
+    tails: list[list[float]] = []
+    for k, (a, b, c, d) in enumerate(m):
+        main[0, :, k], extra = _shape_terms(a, b, c, d, 1.0, lo, hi, x_ref)
+        tails += [[k, k, *t] for t in extra]
+    for k in range(n - 1):
+        (_, _, c, d), (a, b, _, _) = m[k], m[k + 1]  # set k falls over [c, d], k+1 rises
+        if d <= a:
+            continue
+        wf, wr = d - c, b - a  # both > 0 unless a vertical side ends the overlap
+        v0 = (d - a) / (wr + wf)  # the tent's top, where the two edges cross
+        x0 = a + v0 * wr
+        t, extra = _shape_terms(a, x0, x0, d, v0, lo, hi, x_ref)
+        main[1, :, k] = [t[0], *(-v for v in t[1:])]  # subtracted
+        tails += [[k, k + 1, t[0], *(-v for v in t[1:])] for t in extra]
+    out = np.zeros(plan_size(n))
+    out[0], out[1] = x_ref, len(tails)
+    out[2 : 2 + 12 * n] = main.ravel()
+    out[2 + 12 * n : 2 + 12 * n + TAIL * len(tails)] = np.ravel(tails)
+    return out
+
+
+@kernel
+def _term(c, p, q, stride):
+    """Area and moment of one term at level ``c`` (already capped); its rows A1..M3 are
+    ``p[q + stride * j]``, j = 1..5."""
+    da = c * (p[q + stride * T_A1] + c * p[q + stride * T_A2])
+    dm = c * (p[q + stride * T_M1] + c * (p[q + stride * T_M2] + c * p[q + stride * T_M3]))
+    return da, dm
+
+
+@kernel
+def centroid_terms(p, o_plan, n, w, o_clip, lo, hi):
+    """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ``n`` ordered sets, from
+    their plan ``p[o_plan:]`` (:func:`centroid_plan`); clip levels ``w[o_clip:]``;
+    (lo + hi) / 2 if the aggregate is empty. The same value as :func:`_centroid_ordered` to
+    roundoff (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0, so none is
+    skipped (a branch on it measured slower); a constant ``n`` lets the loops unroll."""
+    area = 0.0
+    moment = 0.0
+    q = o_plan + 2
+    for k in range(n):  # each set
+        c = min(w[o_clip + k], p[q + k])
+        da, dm = _term(c, p, q + k, n)
+        area += da
+        moment += dm
+    q += 6 * n
+    for k in range(n - 1):  # each overlap, subtracted (the signs are in the terms)
+        c = min(w[o_clip + k], w[o_clip + k + 1], p[q + k])
+        da, dm = _term(c, p, q + k, n)
+        area += da
+        moment += dm
+    q += 6 * n
+    for _ in range(int(p[o_plan + 1])):  # tails: none unless the universe cuts an edge
+        c = min(w[o_clip + int(p[q])], w[o_clip + int(p[q + 1])], p[q + 2])
+        da, dm = _term(c, p, q + 2, 1)
+        area += da
+        moment += dm
+        q += TAIL
+    if area <= 1e-300:
+        return 0.5 * (lo + hi)
+    return p[o_plan] + moment / area
 
 
 @kernel
