@@ -24,15 +24,19 @@ from typing import Any
 from quadafc.errors import ConfigError
 
 __all__ = [
+    "CSV_DIGITS",
+    "TIMESERIES_FORMATS",
     "atomic_write",
     "checkpoint",
     "from_table",
     "json_safe",
     "read_text",
     "read_toml",
+    "round_significant",
     "set_path",
     "write_csv",
     "write_json",
+    "write_parquet",
 ]
 
 #: Largest input file read, bytes. Scenario, sweep and .fis files are a few kB; this bounds
@@ -144,14 +148,62 @@ def write_json(path: str | Path, data: Any) -> Path:
     return atomic_write(path, w)
 
 
-def write_csv(path: str | Path, df: Any) -> Path:
-    """Atomically write a DataFrame as CSV with pyarrow's writer: every float in its
-    shortest exact (round-trip) form, about 7x faster than pandas' writer."""
+#: Significant digits ``write_csv(..., digits=N)`` accepts: 17 keeps every float64 exactly.
+CSV_DIGITS = range(1, 18)
+
+#: The file formats of a time series (``quadafc run --format``).
+TIMESERIES_FORMATS = ("csv", "parquet")
+
+
+def round_significant(values: Any, digits: int) -> Any:
+    """``values`` (float64) each rounded to ``digits`` significant digits, correctly: the
+    float nearest to the decimal ``f"{v:.{digits}g}"``, so its shortest form has at most
+    ``digits`` significant digits. inf and NaN stay as they are."""
+    import numpy as np
+
+    if digits not in CSV_DIGITS:
+        raise ConfigError("digits", digits, f"an integer from {CSV_DIGITS[0]} to {CSV_DIGITS[-1]}")
+    a = np.asarray(values, dtype=np.float64)
+    fmt = f"{{:.{digits}g}}".format
+    return np.array([float(fmt(v)) for v in a.ravel().tolist()]).reshape(a.shape)
+
+
+def _arrow_table(df: Any, digits: int | None = None) -> Any:
     import pyarrow as pa
+
+    if digits is not None:  # only the float columns; integers and names stay exact
+        floats = [c for c in df.columns if df[c].dtype.kind == "f"]
+        if floats:
+            df = df.copy()
+            for c in floats:
+                df[c] = round_significant(df[c].to_numpy(), digits)
+    return pa.Table.from_pandas(df, preserve_index=False)
+
+
+def write_csv(path: str | Path, df: Any, digits: int | None = None) -> Path:
+    """Atomically write a DataFrame as CSV with pyarrow's writer (about 7x faster than
+    pandas').
+
+    The float format: by default every float in its shortest exact form, the shortest
+    decimal that reads back as the same float64 (Python's ``repr``: ``0.1``, ``1e-05``,
+    ``-0``), so the file holds the computed bits. With ``digits`` (1 to 17) every float
+    column is first rounded to that many significant digits (:func:`round_significant`) and
+    then written in that shortest form: at most ``digits`` significant digits, a smaller
+    file, values as ``float(f"{v:.{digits}g}")``. Integer and text columns are unchanged.
+    """
     import pyarrow.csv as pcsv
 
-    table = pa.Table.from_pandas(df, preserve_index=False)
+    table = _arrow_table(df, digits)
     return atomic_write(path, lambda p: pcsv.write_csv(table, p))
+
+
+def write_parquet(path: str | Path, df: Any) -> Path:
+    """Atomically write a DataFrame as a Parquet file (pyarrow, Snappy-compressed, every
+    float64 exact); ``pandas.read_parquet`` or ``pyarrow.parquet.read_table`` read it."""
+    import pyarrow.parquet as pq
+
+    table = _arrow_table(df)
+    return atomic_write(path, lambda p: pq.write_table(table, p))
 
 
 def from_table(cls: type, data: Any, prefix: str, **extra: Any) -> Any:

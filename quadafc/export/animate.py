@@ -68,7 +68,10 @@ def _read_csv(path: Path, field: str) -> pd.DataFrame:
     import pandas as pd
 
     try:
-        df = pd.read_csv(path, engine="pyarrow")
+        if path.suffix == ".parquet":  # quadafc run --format parquet
+            df = pd.read_parquet(path)
+        else:
+            df = pd.read_csv(path, engine="pyarrow")
     except OSError as e:
         raise ConfigError(field, str(path), f"a readable timeseries CSV ({e.strerror})") from None
     except Exception:  # an unparseable file: name it, never quote it
@@ -100,9 +103,12 @@ def _vehicle(metrics_path: Path) -> tuple[float, float]:
 
 
 def read_run(folder: str | Path, field: str = "DIR") -> Track:
-    """A ``quadafc run`` folder's timeseries.csv and vehicle (metrics.json)."""
+    """A ``quadafc run`` folder's timeseries.csv (or timeseries.parquet) and vehicle
+    (metrics.json)."""
     folder = Path(folder)
     csv = folder / "timeseries.csv"
+    if not csv.is_file() and (folder / "timeseries.parquet").is_file():
+        csv = folder / "timeseries.parquet"
     if not csv.is_file():
         raise ConfigError(field, str(folder), f"a run folder with timeseries.csv ({csv} is "
                           "missing), or a study folder with timeseries/*.csv")  # fmt: skip

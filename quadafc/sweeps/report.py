@@ -226,15 +226,17 @@ def write_sweep_report(
     metrics: tuple[str, ...] | None = None,
     formats: Sequence[str] = ("png",),
     mat: bool = False,
+    csv_digits: int | None = None,
 ) -> Path:
     """Write summary.csv, summary.md and :func:`sweep_figures` into ``out/figures``, one
     file per figure and format (``"png"``, ``"svg"``, ``"pdf"``); with ``mat``, summary.mat
-    (:func:`write_summary_mat`)."""
+    (:func:`write_summary_mat`). ``csv_digits``: summary.csv's floats to that many
+    significant digits (:func:`quadafc.io.write_csv`; default each float's exact form)."""
     from quadafc.plots import save_figure
 
     out = Path(out)
     summary = summarize(df)
-    write_csv(out / "summary.csv", summary)
+    write_csv(out / "summary.csv", summary, digits=csv_digits)
     key = metrics or KEY_METRICS
     md = (
         "# Sweep summary\n\n"
