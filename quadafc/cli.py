@@ -30,6 +30,7 @@ import os
 import re
 import shutil
 import sys
+import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -42,6 +43,11 @@ EXIT_OK, EXIT_BUG, EXIT_USAGE, EXIT_DIVERGED = 0, 1, 2, 3
 BYTES_PER_SAMPLE = 2048
 #: timeseries.csv bytes per sample (about 600 measured; more for AFC schemes' IN columns).
 CSV_BYTES_PER_SAMPLE = 700
+#: ``run`` warns (before running) when its recording would take more memory than this,
+#: 1 GiB, or than half the memory available when that is less, and names a --save-every N
+#: that keeps it under: a long run's memory grows with what it records, its metrics do not
+#: (they are computed at every step whatever --save-every).
+RECORDING_WARN_BYTES = 1 << 30
 
 _CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 
@@ -151,6 +157,22 @@ _count = _integer(1)
 _seed = _integer(0)
 
 
+def _digits(text: str) -> int:
+    """An argparse type: significant digits of the CSV's floats, 1 to 17."""
+    from quadafc.io import CSV_DIGITS
+
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v not in CSV_DIGITS:
+        raise argparse.ArgumentTypeError(
+            f"got {text!r}; allowed: an integer from {CSV_DIGITS[0]} to {CSV_DIGITS[-1]} "
+            "(significant digits; 17 keeps every float64 exactly)"
+        )
+    return v
+
+
 def _axes(text: str) -> tuple[str, ...]:
     parts = tuple(p.strip() for p in text.split(",") if p.strip())
     bad = [p for p in parts if p not in _CHANNELS]
@@ -164,6 +186,7 @@ def _axes(text: str) -> tuple[str, ...]:
 
 def build_parser() -> argparse.ArgumentParser:
     from quadafc import __version__
+    from quadafc.io import TIMESERIES_FORMATS
 
     p = _Parser(
         prog="quadafc",
@@ -195,8 +218,9 @@ def build_parser() -> argparse.ArgumentParser:
         parents=[talk, figs],
         help="simulate one scenario and write timeseries.csv, metrics.json, response.png",
         description="Simulate one scenario. Options given here override the scenario file. "
-        "Writes DIR/timeseries.csv, DIR/metrics.json and DIR/response.png and prints a "
-        "metrics table (--svg, --pdf: response.svg, response.pdf too). The files are written "
+        "Writes DIR/timeseries.csv (--format parquet: timeseries.parquet), DIR/metrics.json and "
+        "DIR/response.png and prints a metrics table (--svg, --pdf: response.svg, "
+        "response.pdf too). The files are written "
         "into a temporary folder beside DIR, with DIR/manifest.json (every file's SHA-256) "
         "last, and then replace DIR as a whole: a killed run leaves the old DIR or the new, "
         "never a mix. An existing DIR is replaced only when 'quadafc run' wrote it; anything "
@@ -271,7 +295,26 @@ def build_parser() -> argparse.ArgumentParser:
         type=_count,
         default=1,
         metavar="N",
-        help="record every N-th plant step (default 1); for long runs or small --dt",
+        help="record every N-th plant step (default 1); for long runs or small --dt. A "
+        "recording over 1 GiB (or half the available memory) draws a warning naming an N; "
+        "the metrics are computed at every step whatever N",
+    )
+    r.add_argument(
+        "--format",
+        dest="series_format",
+        choices=TIMESERIES_FORMATS,
+        default="csv",
+        help="file of the time series: csv (default, timeseries.csv) or parquet "
+        "(timeseries.parquet: every float64 exact, Snappy-compressed, about half the CSV's "
+        "size; pandas.read_parquet reads it)",
+    )
+    r.add_argument(
+        "--csv-digits",
+        type=_digits,
+        default=None,
+        metavar="N",
+        help="round timeseries.csv's floats to N significant digits (1-17) for a smaller "
+        "file; default: each float's shortest exact form, which reads back bit for bit",
     )
     r.add_argument(
         "--metrics-from",
@@ -390,6 +433,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--pdf add those formats).",
     )
     sr.add_argument("dir", type=Path, metavar="DIR")
+    sr.add_argument("--csv-digits", type=_digits, default=None, metavar="N",
+                    help="round summary.csv's floats to N significant digits (1-17); default: "
+                    "each float's shortest exact form")  # fmt: skip
 
     bm = sub.add_parser(
         "benchmark",
@@ -621,6 +667,7 @@ def _check_recording(scn, args: argparse.Namespace) -> None:
     need = samples * BYTES_PER_SAMPLE
     have = available_memory()
     if have is None or need <= have:
+        _warn_recording(scn, args, full, samples, need, have)
         return
     need_every = math.ceil(scn.n_steps / max(have // BYTES_PER_SAMPLE - 1, 1))
     field, value = ("--dt", args.dt) if args.dt else ("--duration", args.duration)
@@ -639,6 +686,29 @@ def _check_recording(scn, args: argparse.Namespace) -> None:
         + "use a larger dt or a shorter duration"
     )
     raise ConfigError(field, value, allowed)
+
+
+def _warn_recording(scn, args: argparse.Namespace, full: bool, samples: int, need: int,
+                    have: int | None) -> None:  # fmt: skip
+    """Warn, before running, when the recording needs more than :data:`RECORDING_WARN_BYTES`
+    (or half of ``have``, the available memory), with a --save-every N that fits."""
+    half = None if have is None else have // 2
+    bound = RECORDING_WARN_BYTES if half is None else min(RECORDING_WARN_BYTES, half)
+    if need <= bound:
+        return
+    head = (f"this run records {samples} samples x {BYTES_PER_SAMPLE} B = {_size(need)} of "
+            f"memory, over the warning bound of {_size(bound)} (1 GiB or half the available "
+            "memory, whichever is less)")  # fmt: skip
+    if full:
+        log.warning("%s; the metric settings or --engine %s need every step recorded "
+                    "(docs/metrics.md), so only a larger --dt or a shorter --duration makes "
+                    "it smaller", head, args.engine)  # fmt: skip
+        return
+    every = math.ceil(scn.n_steps / max(bound // BYTES_PER_SAMPLE - 1, 1))
+    fewer = scn.n_steps // every + 1
+    log.warning("%s; --save-every %d records %d samples (%s), and the metrics do not change "
+                "(they are computed at every step)", head, every, fewer,
+                _size(fewer * BYTES_PER_SAMPLE))  # fmt: skip
 
 
 def check_output_folder(out: Path, flag: str = "--out", need_bytes: int = 0) -> None:
@@ -691,14 +761,121 @@ def _finite_prefix(df) -> tuple[object, float | None]:
     return df.iloc[:first], float(df["t"].iloc[first])
 
 
+class _FigureWorker:
+    """``quadafc run``'s response figure, drawn in a second Python process.
+
+    Started before the simulation, the worker imports matplotlib (about 0.35 s) while this
+    process loads the kernels and simulates; it then draws and saves the figure (about
+    0.6 s) while this process writes the time series and metrics.json. The figure is the
+    same file as one drawn here (the same code, :func:`quadafc.plots.serve_response_figure`).
+    Whatever goes wrong in the worker (it cannot start, crashes, prints a traceback), the
+    figure is drawn here instead, as without a worker.
+    """
+
+    #: What the worker runs (``python -c``).
+    CODE = "from quadafc.plots import serve_response_figure as s; s()"
+
+    def __init__(self) -> None:
+        import subprocess
+
+        # This quadafc, however it was found (a checkout on sys.path, an install): its folder
+        # first on the worker's path unless it is there already (site-packages).
+        root = str(Path(__file__).resolve().parents[1])
+        code = f"import sys\nif {root!r} not in sys.path: sys.path.insert(0, {root!r})\n"
+        self.err = tempfile.TemporaryFile()  # a file, not a pipe: it never blocks the worker
+        self.proc = subprocess.Popen([sys.executable, "-c", code + self.CODE],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=self.err)  # fmt: skip
+        self.sent = False
+
+    def send(self, result, b: int, stem: Path, formats: list[str]) -> None:
+        """Hand run ``b`` to the worker to draw into ``stem`` + each format's suffix."""
+        import pickle
+
+        from quadafc.plots import ResponseRun
+
+        try:
+            pickle.dump((ResponseRun(result, b), stem, formats), self.proc.stdin, protocol=5)
+            self.proc.stdin.close()
+            self.sent = True
+        except Exception as e:  # a worker that died: the caller draws the figure itself
+            log.debug("figure worker: %s; drawing here", type(e).__name__)
+
+    def result(self) -> list[Path] | None:
+        """The files the worker wrote, or None when it did not (draw them here)."""
+        if not self.sent:
+            return None
+        out = self.proc.stdout.read()  # the worker's few lines: its files, at its end
+        self.proc.wait()
+        self.err.seek(0)
+        text = self.err.read().decode(errors="replace").strip()
+        if self.proc.returncode != 0 or not out.strip():
+            last = text.splitlines()[-1] if text else f"exit status {self.proc.returncode}"
+            log.debug("figure worker failed (%s); drawing here", last)
+            return None
+        if text:  # its warnings (matplotlib's), as this process would have shown them
+            for line in text.splitlines():
+                log.warning("%s", line)
+        log.debug("drew the figure in a worker process")
+        return [Path(line) for line in out.decode().splitlines()]
+
+    def close(self) -> None:
+        if self.proc.poll() is None:  # not needed any more (an error, an interrupt)
+            self.proc.kill()
+        self.proc.wait()
+        for f in (self.proc.stdin, self.proc.stdout, self.err):
+            if f is not None:
+                with contextlib.suppress(OSError):
+                    f.close()
+
+
+def _spare_core() -> bool:
+    """Whether a second process would run beside this one: more usable cores than the
+    runnable processes (the 1-minute load average) fill. On a busy machine a worker only
+    adds its own start-up (measured: a warm 1 s run 2.2 s drawn here, 2.6 s with a worker
+    at load 4 on 2 cores)."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # not on this platform: trust the core count
+        load = 0.0
+    return cores >= 2 and load <= cores - 1
+
+
+@contextlib.contextmanager
+def _figure_worker(args: argparse.Namespace) -> Iterator[_FigureWorker | None]:
+    """A :class:`_FigureWorker` when one saves time: a figure is wanted and matplotlib is
+    not loaded in this process yet (a program calling ``main`` repeatedly draws faster
+    here) and a core is free (:func:`_spare_core`); ``QUADAFC_FIGURE_WORKER=1`` always,
+    ``=0`` never. Never under the test hook
+    (``QUADAFC_TEST_HOOK_FD``), whose checkpoints must all come from this process."""
+    setting = os.environ.get("QUADAFC_FIGURE_WORKER", "")
+    wanted = (not args.no_plot and "matplotlib.pyplot" not in sys.modules and setting != "0"
+              and not os.environ.get("QUADAFC_TEST_HOOK_FD")
+              and (setting == "1" or _spare_core()))  # fmt: skip
+    worker = None
+    if wanted:
+        try:
+            worker = _FigureWorker()
+        except OSError as e:  # no process to spare: draw here
+            log.debug("figure worker not started (%s)", e)
+    try:
+        yield worker
+    finally:
+        if worker is not None:
+            worker.close()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    import time
+    from quadafc.errors import ConfigError
+    from quadafc.results_folder import check_replaceable
 
-    from quadafc import __version__
-    from quadafc.io import json_safe, write_csv, write_json
-    from quadafc.results_folder import check_replaceable, replacing
-    from quadafc.sim.engine import simulate
-
+    if args.csv_digits is not None and args.series_format != "csv":
+        raise ConfigError("--csv-digits", args.csv_digits, "only with --format csv (Parquet "
+                          "keeps every float64 exactly)")  # fmt: skip
     scn = _scenario(args)
     out: Path = args.out
     _check_recording(scn, args)
@@ -711,6 +888,20 @@ def cmd_run(args: argparse.Namespace) -> int:
               args.engine)  # fmt: skip
     for d in scn.disturbances:
         log.debug("disturbance %s: %s", d.kind, ", ".join(f"{k} = {v}" for k, v in vars(d).items()))
+    with _figure_worker(args) as worker:
+        return _simulate_and_write(args, scn, worker)
+
+
+def _simulate_and_write(args: argparse.Namespace, scn, worker: _FigureWorker | None) -> int:
+    """The rest of ``quadafc run``, once its input is checked: simulate, write, print."""
+    import time
+
+    from quadafc import __version__
+    from quadafc.io import json_safe, write_csv, write_json, write_parquet
+    from quadafc.results_folder import replacing
+    from quadafc.sim.engine import simulate
+
+    out: Path = args.out
     t0 = time.perf_counter()
     result = simulate(scn, engine=args.engine, save_every=args.save_every)
     log.debug("simulated %d steps in %.2f s", scn.n_steps, time.perf_counter() - t0)
@@ -730,6 +921,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "duration": scn.duration,
         "save_every": args.save_every,
         "engine": args.engine,
+        "timeseries": {"format": args.series_format, "csv_digits": args.csv_digits},
         "jerk_method": scn.metrics.jerk_method,
         "disturbances": [
             {"kind": d.kind, **{k: v for k, v in vars(d).items()}} for d in scn.disturbances
@@ -739,14 +931,23 @@ def cmd_run(args: argparse.Namespace) -> int:
     metrics["quadafc_version"] = __version__
     metrics["scenario"] = scn.to_dict()
     with _writing("--out", out), replacing(out, "run", args.argv, force=args.force) as tmp:
-        written = [write_csv(tmp / "timeseries.csv", df),
-                   write_json(tmp / "metrics.json", json_safe(metrics))]  # fmt: skip
+        if worker is not None:  # it draws while this process writes the time series
+            worker.send(result, 0, tmp / "response", _formats(args))
+        if args.series_format == "parquet":
+            series = write_parquet(tmp / "timeseries.parquet", df)
+        else:
+            series = write_csv(tmp / "timeseries.csv", df, digits=args.csv_digits)
+        written = [series, write_json(tmp / "metrics.json", json_safe(metrics))]
         if args.mat:
             written.append(_write_run_mat(tmp / "run.mat", df, metrics))
         if not args.no_plot:
-            from quadafc.plots import response_figure, save_figure
+            figures = worker.result() if worker is not None else None
+            if figures is None:  # no worker, or it failed: draw here
+                from quadafc.plots import response_figure, save_figure
 
-            written += save_figure(response_figure(result, 0), tmp / "response", _formats(args))
+                figures = save_figure(response_figure(result, 0), tmp / "response",
+                                      _formats(args))  # fmt: skip
+            written += figures
         written = [out / p.relative_to(tmp) for p in written]
     if scn.actuators.enabled:
         sat = metrics["saturated_rotor_samples"]
@@ -984,7 +1185,8 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
     from quadafc.sweeps.report import write_sweep_report
 
     with _writing("DIR", args.dir):
-        write_sweep_report(read_sweep(args.dir), args.dir, formats=_formats(args), mat=args.mat)
+        write_sweep_report(read_sweep(args.dir), args.dir, formats=_formats(args), mat=args.mat,
+                           csv_digits=args.csv_digits)  # fmt: skip
     log.info("wrote %s, %s and %s", args.dir / "summary.csv", args.dir / "summary.md",
              args.dir / "figures")  # fmt: skip
     return EXIT_OK

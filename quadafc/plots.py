@@ -14,7 +14,14 @@ if TYPE_CHECKING:
 
     from quadafc.sim.result import SimulationResult
 
-__all__ = ["FIGURE_FORMATS", "RESPONSE_PANELS", "response_figure", "save_figure"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "RESPONSE_PANELS",
+    "ResponseRun",
+    "response_figure",
+    "save_figure",
+    "serve_response_figure",
+]
 
 
 def _pyplot():
@@ -107,6 +114,44 @@ def response_figure(result: SimulationResult, b: int = 0, title: str | None = No
     label = scn.scheme if ":" in scn.scheme else scn.scheme.upper()
     fig.suptitle(title or f"{label} response: {what}")
     return fig
+
+
+class ResponseRun:
+    """What :func:`response_figure` draws of run ``b`` of a result, on its own: picklable,
+    so a worker process can draw the figure (``quadafc run``); it stands in for a
+    one-run result (``response_figure(ResponseRun(result, b), 0)``)."""
+
+    def __init__(self, result: SimulationResult, b: int = 0) -> None:
+        self._series = {k: np.ascontiguousarray(v) for k, v in result.series(b).items()}
+        self.scenarios = [result.scenarios[b]]
+        self.divergences = [result.divergences[b]]
+        self.outcomes = [result.outcomes[b]]
+
+    def series(self, b: int = 0) -> dict[str, np.ndarray]:
+        return self._series
+
+
+def serve_response_figure() -> None:
+    """The body of ``quadafc run``'s figure worker process: import matplotlib at once (what
+    the worker overlaps with the simulation), then read one pickled ``(ResponseRun, stem,
+    formats)`` from stdin, draw and save it (:func:`save_figure`) and print the files
+    written, one a line. ``None`` in place of the tuple: exit, nothing drawn."""
+    import os
+    import pickle
+    import sys
+
+    _pyplot()
+    parent = os.getppid()
+    job = pickle.load(sys.stdin.buffer)  # from the parent process only: trusted
+    if job is None:
+        return
+    run, stem, formats = job
+    fig = response_figure(run, 0)
+    if os.getppid() != parent:  # the command died meanwhile: write nothing into its folder
+        return
+    for path in save_figure(fig, stem, formats):
+        sys.stdout.write(f"{path}\n")
+    sys.stdout.flush()
 
 
 #: The y labels of :func:`response_figure`'s panels (U4 [N m] too, on a second scale, when
