@@ -65,8 +65,6 @@ def jerk(
         n = a.shape[0]
         j = jerk(a[::m], h * m, method, filter_hz, savgol_window)
         return np.repeat(j, m, axis=0)[:n]
-    from scipy import signal  # imported here: it costs ~1 s at start-up otherwise
-
     n = a.shape[0]
     if n < 2:
         return np.zeros_like(a)
@@ -76,6 +74,8 @@ def jerk(
     elif method == "central":
         j = np.gradient(a, h, axis=0, edge_order=2) if n >= 3 else np.gradient(a, h, axis=0)
     else:
+        from scipy import signal  # imported where needed: it costs ~1 s otherwise
+
         if savgol_window % 2 != 1 or savgol_window < 5:
             raise ConfigError("metrics.savgol_window", savgol_window, "an odd integer >= 5")
         w = min(savgol_window, n if n % 2 == 1 else n - 1)
@@ -84,6 +84,8 @@ def jerk(
         nyq = 0.5 / h
         if not 0 < filter_hz < nyq:
             raise ConfigError("metrics.jerk_filter_hz", filter_hz, f"a number in (0, {nyq:g}) Hz")
+        from scipy import signal
+
         b, aa = signal.butter(1, filter_hz / nyq)
         if n > 3 * max(len(b), len(aa)):
             j = signal.filtfilt(b, aa, j, axis=0)
