@@ -776,6 +776,7 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     from quadafc.errors import ConfigError
     from quadafc.results_folder import check_replaceable, replacing
+    from quadafc.study.figures import StudyFigures
     from quadafc.study.paper import StudyConfig, run_sensitivity, run_study
     from quadafc.study.report import write_study
 
@@ -799,13 +800,14 @@ def cmd_study(args: argparse.Namespace) -> int:
     cfg = StudyConfig(
         frequency_unit=args.frequency_unit or "Hz", reference=args.reference or "step"
     )
-    res = run_study(cfg, progress=say)
-    sens = run_sensitivity(progress=say) if args.sensitivity else None
-    with (
-        _writing("--out", args.out),
-        replacing(args.out, "study", args.argv, force=args.force) as tmp,
-    ):
-        write_study(res, tmp, svg=args.svg, sensitivity=sens, progress=say, mat=args.mat)
+    with StudyFigures(cfg, svg=args.svg) as figs:  # workers forked now: before any thread
+        res = run_study(cfg, progress=say, on_simulated=figs.simulated)
+        sens = run_sensitivity(progress=say) if args.sensitivity else None
+        with (
+            _writing("--out", args.out),
+            replacing(args.out, "study", args.argv, force=args.force) as tmp,
+        ):
+            write_study(res, tmp, sensitivity=sens, progress=say, mat=args.mat, figures=figs)
     print()
     for _, c in res.claims.iterrows():
         print(f"{c.verdict:>15}  {c.claim}: {c.ours}")

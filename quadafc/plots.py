@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
@@ -14,7 +14,13 @@ if TYPE_CHECKING:
 
     from quadafc.sim.result import SimulationResult
 
-__all__ = ["FIGURE_FORMATS", "RESPONSE_PANELS", "response_figure", "save_figure"]
+__all__ = [
+    "FIGURE_FORMATS",
+    "RESPONSE_PANELS",
+    "render_figure",
+    "response_figure",
+    "save_figure",
+]
 
 
 def _pyplot():
@@ -206,7 +212,46 @@ def save_figure(fig: Figure, path, formats: Sequence[str] | None = None) -> list
     return written
 
 
-def _savefig(fig: Figure, path: Path, fmt: str, meta: dict | None) -> None:
+def render_figure(fig: Figure, formats: Sequence[str] = ("png",)) -> dict[str, bytes]:
+    """The files :func:`save_figure` would write for ``fig``, as bytes per format (the same
+    bytes), and close it: for drawing in one process and writing in another."""
+    import io
+
+    plt = _pyplot()
+    try:
+        bad = [f for f in formats if f not in FIGURE_FORMATS]
+        if bad:
+            raise ValueError(f"figure formats {bad}; allowed: {', '.join(FIGURE_FORMATS)}")
+        out = {}
+        for fmt in formats:
+            buf = io.BytesIO()
+            if fmt == "png" and not out:
+                _png_one_draw(fig, buf)
+            else:
+                meta = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}.get(fmt)
+                _savefig(fig, buf, fmt, meta)
+            out[fmt] = buf.getvalue()
+        return out
+    finally:
+        plt.close(fig)
+
+
+def _png_one_draw(fig: Figure, out: BinaryIO) -> None:
+    """``fig.savefig(out, dpi=110, format="png")`` in one draw instead of two: savefig
+    draws a figure with a layout engine once without rendering to lay it out, then again;
+    drawing it once with the layout engine on gives the same pixels and the same file
+    (tests/test_study_figures.py) for about 15 % less time. A new figure only: it is left
+    at 110 dpi."""
+    import matplotlib.image as mimage
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    fig.set_dpi(110)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    mimage.imsave(out, canvas.buffer_rgba(), format="png", origin="upper", dpi=110)
+
+
+def _savefig(fig: Figure, path: Path | BinaryIO, fmt: str, meta: dict | None) -> None:
     import matplotlib
 
     # SVG element ids are hashed with a random salt unless one is set: fix it, so the same

@@ -420,9 +420,15 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
 
 
 def run_study(
-    config: StudyConfig | None = None, progress: Callable[[str], None] | None = None
+    config: StudyConfig | None = None,
+    progress: Callable[[str], None] | None = None,
+    on_simulated: Callable[[SimulationResult, list[str]], None] | None = None,
 ) -> StudyResult:
-    """Run the study (no files written; see :func:`quadafc.study.report.write_study`)."""
+    """Run the study (no files written; see :func:`quadafc.study.report.write_study`).
+
+    ``on_simulated(result, names)`` is called once the batch is simulated and checked,
+    before the tables are computed (``quadafc study`` starts drawing the figures there:
+    :meth:`quadafc.study.figures.StudyFigures.simulated`)."""
     cfg = config or StudyConfig()
     say = progress or (lambda _msg: None)
     scns, names = _scenarios(cfg)
@@ -431,6 +437,8 @@ def run_study(
     bad = [names[i] for i, o in enumerate(r.outcomes) if o != "completed"]
     if "pid_none" in bad or any(n.startswith("jerk_") for n in bad):
         raise ConfigError("study", bad, "completed reference runs (these diverged)")
+    if on_simulated is not None:
+        on_simulated(r, names)
     say("computing characteristics and tables")
     ch = _characteristics(r, names)
     tables = _tables(r, names, cfg)

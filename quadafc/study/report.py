@@ -11,13 +11,10 @@ import pandas as pd
 from markdown_it import MarkdownIt
 
 from quadafc.analysis.jerk import jerk, logged, rms
-from quadafc.control.afc import nominal_inertia
-from quadafc.control.registry import SCHEMES
 from quadafc.io import atomic_write, write_csv
-from quadafc.signals.disturbances import evaluate
+from quadafc.study.figures import StudyFigures
 from quadafc.study.paper import (
     CASES,
-    DISTURBANCES,
     PAPER_IMPROVEMENT,
     PAPER_TABLE5,
     PARTLY,
@@ -29,76 +26,6 @@ __all__ = ["write_study", "write_study_mat"]
 
 #: s; the share of the z jerk in the first START seconds tells a start-up kick from the rest
 START = 0.1
-
-
-def _figures(res: StudyResult, out: Path, svg: bool) -> list[tuple[str, str]]:
-    from quadafc import plots
-
-    r, names, cfg = res.result, res.names, res.config
-    figs: list[tuple[str, str, object]] = []
-    t = np.arange(0, 10.0005, 1e-3)
-    sine = evaluate(cfg.disturbance("sine", ("z",)), t)[:, 2]
-    pulse = evaluate(cfg.disturbance("pulse", ("z",)), t)[:, 2]
-    figs.append(
-        (
-            "fig11_disturbances",
-            "Fig. 11: the two disturbances",
-            plots.disturbances_figure(t, sine, pulse, cfg.frequency_unit),
-        )
-    )
-    for num, dist in ((12, "sine"), (13, "pulse")):
-        runs = {s: names.index(f"{s}_{dist}") for s in SCHEMES}
-        figs.append(
-            (
-                f"fig{num}_responses_{dist}",
-                f"Fig. {num}: responses, {dist} disturbance",
-                plots.responses_figure(
-                    r, runs, f"All schemes, {dist} disturbance on " + ", ".join(cfg.channels)
-                ),
-            )
-        )
-    for num, dist in ((14, "sine"), (15, "pulse")):
-        figs.append(
-            (
-                f"fig{num}_characteristics_{dist}",
-                f"Fig. {num}: characteristics, {dist} disturbance",
-                plots.characteristics_figure(
-                    res.characteristics, dist, f"Characteristics, {dist} disturbance"
-                ),
-            )
-        )
-    for num, dist in ((16, "sine"), (17, "pulse")):
-        runs = {
-            CASES[0]: names.index("pid_none"),
-            CASES[1]: names.index(f"jerk_pid_{dist}"),
-            CASES[2]: names.index(f"jerk_pid-ilafc_{dist}"),
-        }
-        figs.append(
-            (
-                f"fig{num}_jerk_{dist}",
-                f"Fig. {num}: body jerk, {dist} disturbance on z",
-                plots.jerk_figure(r, runs, cfg.jerk_method, f"Body jerk, {dist} disturbance on z"),
-            )
-        )
-    runs = {f"PID-ILAFC, {d} disturbance": names.index(f"pid-ilafc_{d}") for d in DISTURBANCES}
-    figs.append(
-        (
-            "ilafc_inertia",
-            "ILAFC estimated inertia over time",
-            plots.inertia_figure(r, runs, nominal_inertia(res.result.scenarios[0].vehicle)),
-        )
-    )
-    written = []
-    for stem, caption, fig in figs:
-        fmts = ["png", "svg"] if svg else ["png"]
-        for i, fmt in enumerate(fmts):
-            path = out / "figures" / f"{stem}.{fmt}"
-            if i == len(fmts) - 1:
-                plots.save_figure(fig, path)
-            else:
-                atomic_write(path, lambda p, fig=fig, fmt=fmt: fig.savefig(p, dpi=110, format=fmt))
-        written.append((stem, caption))
-    return written
 
 
 def _fmt(v) -> str:
@@ -369,35 +296,47 @@ def write_study(
     sensitivity: pd.DataFrame | None = None,
     progress: Callable[[str], None] | None = None,
     mat: bool = False,
+    figures: StudyFigures | None = None,
 ) -> Path:
     """Write time series, tables, figures, report.md and report.html under ``out`` (with
-    ``mat``, study.mat too: :func:`write_study_mat`)."""
+    ``mat``, study.mat too: :func:`write_study_mat`).
+
+    ``figures``: the :class:`~quadafc.study.figures.StudyFigures` the study's figures were
+    submitted to as it ran (``quadafc study`` draws them in worker processes, made before
+    the simulation); its ``svg`` is used. Without, they are drawn here, in process."""
     say = progress or (lambda _msg: None)
     out = Path(out)
+    own = figures is None
+    figs = StudyFigures(res.config, svg=svg, workers=0) if figures is None else figures
     say(f"writing {len(res.names)} time series (beside the figures)")
     # pyarrow's CSV writer releases the GIL: two threads write the time series while this
-    # one draws the figures (measured: the study's 17 CSVs 1.6 s -> 0.9 s, and hidden behind
-    # the figures); every file still goes through atomic_write
+    # one writes the tables and the figures (drawn in worker processes or here); every file
+    # still goes through atomic_write
     from concurrent.futures import ThreadPoolExecutor
 
     pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="quadafc-csv")
-    jobs = [pool.submit(write_csv, out / "timeseries" / f"{name}.csv", res.result.to_dataframe(b))
-            for b, name in enumerate(res.names)]  # fmt: skip
+    jobs = []
     try:
-        figures = _write_rest(res, out, svg, sensitivity, say, mat)
+        figs.submit_all(res)  # before the CSVs take the time of this process
+        for b, name in enumerate(res.names):
+            df = res.result.to_dataframe(b)
+            jobs.append(pool.submit(write_csv, out / "timeseries" / f"{name}.csv", df))
+        written = _write_rest(res, out, figs, sensitivity, say, mat)
     finally:
         pool.shutdown(wait=True)
+        if own:
+            figs.close()
     for j in jobs:
         j.result()  # a failed write raises here, before the report claims the files
     say("writing the report")
-    md = _report_md(res, figures, sensitivity)
+    md = _report_md(res, written, sensitivity)
     atomic_write(out / "report.md", lambda p: p.write_text(md, encoding="utf-8"))
     page = _md_to_html(md, out)
     atomic_write(out / "report.html", lambda p: p.write_text(page, encoding="utf-8"))
     return out
 
 
-def _write_rest(res: StudyResult, out: Path, svg: bool, sensitivity: pd.DataFrame | None,
+def _write_rest(res: StudyResult, out: Path, figs: StudyFigures, sensitivity: pd.DataFrame | None,
                 say: Callable[[str], None], mat: bool) -> list[tuple[str, str]]:  # fmt: skip
     """The tables, study.mat and the figures (the time series are written beside them);
     returns the figures."""
@@ -410,8 +349,9 @@ def _write_rest(res: StudyResult, out: Path, svg: bool, sensitivity: pd.DataFram
     if mat:
         say("writing study.mat")
         write_study_mat(res, out / "study.mat", sensitivity)
-    say("drawing figures")
-    return _figures(res, out, svg)
+    where = "in worker processes" if figs.pool.parallel else "in process"
+    say(f"{'writing' if figs.pool.parallel else 'drawing'} figures (drawn {where})")
+    return figs.write(res, out)
 
 
 def write_study_mat(res: StudyResult, path: str | Path, sensitivity: pd.DataFrame | None = None):
