@@ -88,17 +88,26 @@ def draw(job: FigureJob) -> dict[str, bytes]:
 
 
 def _worker_init() -> None:
-    """In a fresh worker: leave Ctrl-C to the parent (which stops the workers) and import
-    matplotlib now, while the parent is busy, rather than with the first figure."""
+    """In a fresh worker: leave Ctrl-C to the parent (which stops the workers), exit when
+    the parent does, and import matplotlib now, while the parent is busy, rather than with
+    the first figure."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = multiprocessing.parent_process()
+    if parent is not None:  # a parent killed outright: do not linger waiting for jobs
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot
 
     import quadafc.plots  # noqa: F401
+
+
+def _exit_with(parent: Any) -> None:
+    parent.join()
+    os._exit(1)
 
 
 def _no_fork_reason() -> str | None:
