@@ -13,7 +13,7 @@ import the caller's ``__main__`` again, which a script without an ``if __name__ 
 "__main__"`` guard cannot survive). ``quadafc study`` makes its pool before the simulation,
 so the workers import matplotlib while the batch runs and draw the figures as soon as the
 batch is done, while this process computes the tables and writes the time series. Where a
-pool cannot be made (no ``fork``, a process that runs threads,
+pool cannot be made (not Linux, a process that runs threads,
 ``QUADAFC_FIGURE_WORKERS=0``), every figure is drawn in process, with the same result:
 the same bytes either way (tests/test_study_figures.py).
 
@@ -112,8 +112,13 @@ def _exit_with(parent: Any) -> None:
 
 def _no_fork_reason() -> str | None:
     """Why this process should not fork figure workers now, or None when it may."""
-    if "fork" not in multiprocessing.get_all_start_methods():
-        return "this platform has no fork"
+    if (
+        not sys.platform.startswith("linux")
+        or "fork" not in multiprocessing.get_all_start_methods()
+    ):
+        # macOS has fork, but system libraries (Accelerate, the Objective-C runtime) are not
+        # safe in a forked child: Python itself stopped forking there by default
+        return "forking is safe only on Linux"
     if threading.active_count() > 1:
         return "the process runs threads"
     par = sys.modules.get("numba.np.ufunc.parallel")
