@@ -74,8 +74,6 @@ def jerk(
     elif method == "central":
         j = np.gradient(a, h, axis=0, edge_order=2) if n >= 3 else np.gradient(a, h, axis=0)
     else:
-        from scipy import signal  # imported where needed: it costs ~1 s otherwise
-
         if savgol_window % 2 != 1 or savgol_window < 5:
             raise ConfigError("metrics.savgol_window", savgol_window, "an odd integer >= 5")
         from scipy import signal  # only where used: importing scipy.signal takes ~0.5 s
