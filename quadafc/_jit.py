@@ -99,10 +99,34 @@ def kernel(fn: Callable | None = None, *, nrt: bool = False, **options: Any) -> 
     return wrap(fn) if fn is not None else wrap
 
 
+@functools.cache
+def _entry_class(base: type) -> type:
+    """A dispatcher class whose calls from Python go through the kernel's disk-cached entry
+    module (compiled code calls the dispatcher itself, as ever)."""
+
+    class EntryDispatcher(base):  # type: ignore[misc, valid-type]
+        def __call__(self, *args: Any, **kwargs: Any) -> Any:
+            lk = self.__dict__.get("_quadafc_kernel")
+            if lk is None or kwargs:
+                return super().__call__(*args, **kwargs)
+            return lk(*args)
+
+    EntryDispatcher.__name__ = EntryDispatcher.__qualname__ = base.__name__
+    return EntryDispatcher
+
+
 def _bind(lk: LazyKernel) -> None:
     import numba
 
-    lk.dispatcher = numba.njit(**lk.options)(lk.py_func)
+    disp = numba.njit(**lk.options)(lk.py_func)
+    # materialize() puts the dispatcher in the module globals, where compiled callers need
+    # it; a Python caller reaching it there (disturbances.evaluate, the Python engine's
+    # batch kernels) would compile it afresh in every process (measured: ~1 s of a short
+    # `quadafc run`, ~1 s of `quadafc study`). Its class routes those calls to the cached
+    # entry instead.
+    disp.__class__ = _entry_class(type(disp))
+    disp.__dict__["_quadafc_kernel"] = lk
+    lk.dispatcher = disp
     mod = sys.modules[lk.py_func.__module__]
     if getattr(mod, lk.py_func.__name__, None) is lk:
         setattr(mod, lk.py_func.__name__, lk.dispatcher)

@@ -712,19 +712,12 @@ def _evaluate_full_many(segs, n, t, out):
         _reference_full(segs, n, t[k], out[k])
 
 
-# The kernels Python calls, held where materialize() does not rebind them: a LazyKernel
-# called from Python runs through a disk-cached entry module, while the bare dispatcher
-# materialize() puts in the module globals is compiled afresh in every process (~1 s of a
-# short 'quadafc run', which evaluates the reference for the metrics after simulating).
-_FROM_PYTHON = {"many": _evaluate_many, "full_many": _evaluate_full_many}
-
-
 def evaluate(ref: Reference, t: np.ndarray, start: Sequence[float] = (0, 0, 0, 0)) -> np.ndarray:
     """Reference at times ``t`` [s], shape (len(t), 4): x, y, z [m], psi [rad]."""
     t = np.ascontiguousarray(np.atleast_1d(t), dtype=np.float64)
     segs = np.ascontiguousarray(ref.segments(start), dtype=np.float64)
     out = np.empty((t.shape[0], 4))
-    _FROM_PYTHON["many"](segs, segs.shape[0], t, out)
+    _evaluate_many(segs, segs.shape[0], t, out)
     return out
 
 
@@ -739,5 +732,5 @@ def evaluate_with_derivatives(
     t = np.ascontiguousarray(np.atleast_1d(t), dtype=np.float64)
     segs = np.ascontiguousarray(ref.segments(start), dtype=np.float64)
     out = np.empty((t.shape[0], 16))
-    _FROM_PYTHON["full_many"](segs, segs.shape[0], t, out)
+    _evaluate_full_many(segs, segs.shape[0], t, out)
     return out[:, : 4 * (order + 1)].copy()
