@@ -51,6 +51,40 @@ def fresh_process_seconds(scheme: str = "pid") -> tuple[float, float]:
     return float(a), float(b)
 
 
+def command_seconds(args: list[str], reps: int) -> float:
+    """Best wall time of a whole ``quadafc`` command in a fresh process (cache warm: the
+    first call, not counted, loads or compiles what it needs)."""
+    cmd = [sys.executable, "-c", "import sys; from quadafc.cli import main; sys.exit(main())",
+           *args]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True)
+    return best_of(lambda: subprocess.run(cmd, check=True, capture_output=True), reps)
+
+
+def lanes_rows(big: int, reps: int) -> list[tuple[str, float, float]]:
+    """(case, scalar loop s, lane kernel s) at B = ``big``, 20 s with the paper's sine, both
+    kernels in this run: the recorded path (saved at 10 Hz) for PID, the sweep path
+    (metrics only, ``simulate_metrics``) for every scheme."""
+    from quadafc.control import SCHEMES
+    from quadafc.sim.engine import simulate_metrics
+
+    scn = Scenario(disturbances=paper_disturbance("sine"), duration=DURATION)
+    out = []
+    batch = [scn] * big
+    for k in ("scalar", "lanes"):
+        simulate(batch[:16], save_every=100, kernel=k)
+    ts = best_of(lambda: simulate(batch, save_every=100, kernel="scalar"), reps)
+    tl = best_of(lambda: simulate(batch, save_every=100, kernel="lanes"), reps)
+    out.append(("pid, saved at 10 Hz", ts, tl))
+    for name in SCHEMES:
+        b = [scn.replace(scheme=name)] * big
+        for k in ("scalar", "lanes"):
+            simulate_metrics(b[:16], kernel=k)
+        ts = best_of(lambda b=b: simulate_metrics(b, kernel="scalar"), reps)
+        tl = best_of(lambda b=b: simulate_metrics(b, kernel="lanes"), reps)
+        out.append((f"{name}, metrics only", ts, tl))
+    return out
+
+
 def _skfuzzy_seconds(system, x1, x2) -> float:
     """Seconds per evaluation of the same system with scikit-fuzzy (test dependency)."""
     import numpy as np
@@ -154,7 +188,16 @@ def main() -> None:
     t_ours = best_of(lambda: system(x1, x2), 5) / x1.size
     t_sk = _skfuzzy_seconds(system, x1[:50], x2[:50])
 
-    from quadafc.sim.loop import threads
+    lane_rows = lanes_rows(big, max(2, reps // 3))
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        t_study = command_seconds(["study", "--out", f"{tmp}/s", "-q"], 2 if args.quick else 3)
+        t_run = command_seconds(["run", "--duration", "1", "--out", f"{tmp}/r", "-q"], 3)
+        t_run_np = command_seconds(["run", "--duration", "1", "--out", f"{tmp}/q", "-q",
+                                    "--no-plot"], 3)  # fmt: skip
+
+    from quadafc.sim.loop import LANE_MIN_BATCH, LANE_WIDTH, threads
 
     print(f"# quadafc engine benchmark, {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} CPUs, {threads()} loop threads, "
@@ -182,6 +225,31 @@ def main() -> None:
         f"user compiled PD (examples/user_pd.py) / built-in PID throughput: "
         f"B=1 {t1n / t_pd1:.2f}, B={big} {min(tb, tb2) / t_pdb:.2f} (target >= 0.70)"
     )
+    print(f"lane kernel (width {LANE_WIDTH}, auto from B = {LANE_MIN_BATCH}) against the "
+          f"scalar loop, B={big}, 20 s, {threads()} threads:")  # fmt: skip
+    print(f"{'case':<46} {'scalar':>9} {'lanes':>9} {'x scalar':>9} {'x baseline':>11}")
+    for name, ts, tl in lane_rows:
+        rs, rl = DURATION * big / ts, DURATION * big / tl
+        print(f"{name:<46} {rs:>9,.0f} {rl:>9,.0f} {ts / tl:>9.2f} {rl / base:>11,.0f}")
+    rates = {name: DURATION * big / tl for name, _, tl in lane_rows}
+    st = dict(scheme_rows)
+    ilafc = rates.get("pid-ilafc, metrics only", float("nan"))
+    print("issue 9 table (this run; veh-s/s are vehicle-seconds per wall-second):")
+    table = [
+        ("20 s PID run, B = 1, saved at 10 Hz", f"{t1n * 1e3:.2f} ms", "<= 4.0 ms"),
+        (f"PID, B = {big}, veh-s/s", f"{rates['pid, saved at 10 Hz']:,.0f}", ">= 20,000"),
+        (f"PID-ILAFC, B = {big}, metrics only", f"{ilafc:,.0f}", ">= 12,000"),
+        (f"PID-FLAFC, B = {big}, metrics only",
+         f"{rates.get('pid-flafc, metrics only', float('nan')):,.0f}", ">= 8,000"),
+        ("ST-FPID / PID time at B = 1", f"{st['st-fpid'] / pid_t:.2f}x", "<= 2.0x"),
+        ("10,000-sample 20 s PID-ILAFC sweep (at the row above)",
+         f"{10_000 * DURATION / ilafc:.1f} s", "<= 20 s"),
+        ("quadafc study warm, whole command", f"{t_study:.2f} s", "<= 4 s"),
+        ("quadafc run of a 1 s scenario, warm (with figure / --no-plot)",
+         f"{t_run:.2f} / {t_run_np:.2f} s", "<= 1.5 s"),
+    ]  # fmt: skip
+    for name, now, target in table:
+        print(f"  {name:<62} {now:>16}  target {target}")
     imp, first = fresh_process_seconds("pid")
     _, first_user = fresh_process_seconds("user_pd:CascadedPD")
     print(

@@ -270,8 +270,14 @@ def _builtin(a, b):
     b[0] = len(a)
 
 
-def _returns(a):
-    return a[0]
+def _returns(a, b):
+    if a[0] > 0.0:
+        return  # an early return: the lanes would part ways
+    b[0] = a[1]
+
+
+def _final_return(a, k):
+    return k * a[0] + a[1]
 
 
 def test_lanify_refuses_what_it_cannot_rewrite():
@@ -282,7 +288,22 @@ def test_lanify_refuses_what_it_cannot_rewrite():
     with pytest.raises(NotLaneable, match="hands an array to 'len'"):
         lane_source(_builtin, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="return"):
-        lane_source(_returns, "f", ("a",))
+        lane_source(_returns, "f", ("a", "b"))
+
+
+def test_a_final_return_is_stored_in_a_row():
+    from quadafc.sim._lanify import Lanifier
+
+    lz = Lanifier()
+    lz.top(_final_return, "f", ("a",), options="")
+    text = lz.source()
+    ns = {"W": 4, "np": np}
+    exec(text.split("\n\n\n", 1)[1], ns)  # plain Python: the rewrite's semantics
+    z = np.zeros(4 * 4)
+    rows = z.reshape(-1, 4)
+    rows[0], rows[1], rows[2] = [1.0, 2, 3, 4], [10.0, 20, 30, 40], [2.0, 3, 4, 5]
+    ns["f"](z, 0, 2, 3)  # a at row 0, k at row 2, the result to row 3
+    np.testing.assert_array_equal(rows[3], rows[2] * rows[0] + rows[1])
 
 
 @numba.njit

@@ -35,7 +35,6 @@ from quadafc._layout import (
 from quadafc._math import sincos
 from quadafc.analysis.online import N_ACC, N_CFG
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV, N_MEAS, N_REF
-from quadafc.model.dynamics import _relative_rotor_speed
 from quadafc.signals.disturbances import _EDGE
 from quadafc.signals.references import _reference_at, _reference_full
 from quadafc.sim._loop_template import (
@@ -44,7 +43,6 @@ from quadafc.sim._loop_template import (
 
 # <stages>
 from quadafc.control._cascade_step import step as ctl_step
-from quadafc.sim.stages import ideal_actuators as actuator_step
 
 _CACHE = False
 NEEDS_ACCEL = True
@@ -63,6 +61,14 @@ def ctl_lanes(Z, o_p, o_x, o_meas, o_ref, o_u):
 
 
 def accumulate_lanes(Z, o_acc, o_ycfg, o_g, k, o_s, o_ref, o_accel, dt):
+    pass
+
+
+def squares_lanes(Z, o_u1, o_u2, o_u3, o_u4, o_vp, o_w2, o_result):
+    pass
+
+
+def omega_r_lanes(Z, o_w2, o_result):
     pass
 
 
@@ -88,7 +94,8 @@ Z_BOUND = 111  # divergence bounds (3)
 Z_LIVE = 114  # 1 running, 0 masked (diverged, finished before, or padding)
 Z_FLAG = 115  # set this step when the lane diverges
 Z_CLIP = 116  # clipped rotor-samples in this call
-Z_MEAS = 117  # the controller's measurement, reference and command records
+Z_NCLIP = 117  # rotors clipped at this sample
+Z_MEAS = 118  # the controller's measurement, reference and command records
 Z_REF = Z_MEAS + N_MEAS
 Z_UC = Z_REF + N_REF
 Z_ACC = Z_UC + 4  # the online metrics' accumulators (4 x N_ACC), settings (4 x 2, N_CFG)
@@ -120,7 +127,7 @@ def _disturbance_lanes(Z, DZ, ndmax, t, o_out):
             v_sine = amp * sv + DZ[(o + D_BIAS) * W + l]
             delay = DZ[(o + D_DELAY) * W + l]
             tau = (t - delay) / DZ[(o + D_PERIOD) * W + l]
-            kk = math.floor(tau + _EDGE)
+            kk = np.floor(tau + _EDGE)
             on = kk >= 0.0 and tau - kk < DZ[(o + D_WIDTH) * W + l] - _EDGE
             v_pulse = amp if on else 0.0
             v_step = amp if t >= delay - _EDGE else 0.0
@@ -214,7 +221,7 @@ def _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, full, shared):
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
             fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _control_lanes(Z, lanes, nl, P, X, t, ts, MEAS, REF, AP, AS, vp, UC, UL, W2L, empty):
+def _control_lanes(Z, lanes, nl, P, X, t, ts, MEAS, REF, UC):
     """One control sample of every live lane: the ideal sensors' record (alpha' in K2),
     the controller (rewritten for lanes with LANE_CTL, else called per lane on its own
     rows), then the actuators per lane. The reference is in REF / Z_REF already."""
@@ -234,28 +241,29 @@ def _control_lanes(Z, lanes, nl, P, X, t, ts, MEAS, REF, AP, AS, vp, UC, UL, W2L
             Z[(Z_UC + i) * W + l] = 0.0  # an output the step leaves unwritten is zero
     if LANE_CTL:
         ctl_lanes(Z, Z_P, Z_X, Z_MEAS, Z_REF, Z_UC)
-    for l in range(nl):
-        if Z[Z_LIVE * W + l] == 0.0:
-            continue
-        b = lanes[l]
-        uc = UC[l]
-        if LANE_CTL:
-            for i in range(4):
-                uc[i] = Z[(Z_UC + i) * W + l]
-        else:
+    else:
+        for l in range(nl):
+            if Z[Z_LIVE * W + l] == 0.0:
+                continue
+            b = lanes[l]
+            uc = UC[l]
             meas = MEAS[l]
             for i in range(N_MEAS):
                 meas[i] = Z[(Z_MEAS + i) * W + l]
             for i in range(4):
                 uc[i] = 0.0
             ctl_step(P[b], X[b], meas, REF[l], uc)
-        u = UL[l]
-        w2 = W2L[l]
-        Z[Z_CLIP * W + l] += actuator_step(AP[b], AS[b], uc, ts, u, w2, vp[b], empty)
-        for i in range(4):
-            Z[(Z_U + i) * W + l] = u[i]
-            Z[(Z_W2 + i) * W + l] = w2[i]
-        Z[Z_WR * W + l] = _relative_rotor_speed(w2)
+            for i in range(4):
+                Z[(Z_UC + i) * W + l] = uc[i]
+    # the ideal actuators (quadafc.sim.stages.ideal_actuators) across the chunk: the plant
+    # receives the command; the rotor speeds invert eq. (21), negative squares clipped
+    for i in range(4):
+        for l in range(W):
+            Z[(Z_U + i) * W + l] = Z[(Z_UC + i) * W + l]
+    squares_lanes(Z, Z_U, Z_U1, Z_U2, Z_U3, Z_VP, Z_W2, Z_NCLIP)
+    omega_r_lanes(Z, Z_W2, Z_WR)
+    for l in range(W):
+        Z[Z_CLIP * W + l] += Z[Z_NCLIP * W + l]
 
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
@@ -304,9 +312,9 @@ def _fail(Z, lanes, nl, carry, X, o_met, t_fail, j, n_valid):
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
             fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
 def _run_chunk(
-    lanes, nl, P, X, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
-    k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid, do_metrics,
-    ycfg, gcfg, o_met, Z, DZ, MEAS, REF, UC, UL, W2L, empty,
+    lanes, nl, P, X, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every, k0, k1,
+    carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid, do_metrics, ycfg,
+    gcfg, o_met, Z, DZ, MEAS, REF, UC,
 ):  # fmt: skip
     ndmax = dist.shape[1]
     nlive = 0
@@ -374,8 +382,7 @@ def _run_chunk(
             if NEEDS_ACCEL:  # the ideal sensors' alpha': the previous input still applied
                 derivative_lanes(Z, Z_S, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K2)
             _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, True, shared)
-            _control_lanes(Z, lanes, nl, P, X, t, ts, MEAS, REF, AP, AS, vp, UC, UL, W2L,
-                           empty)  # fmt: skip
+            _control_lanes(Z, lanes, nl, P, X, t, ts, MEAS, REF, UC)
         elif do_metrics or rec:
             # between control samples only the positions are wanted, once for both uses
             _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, False, shared)
@@ -439,16 +446,13 @@ def run_batch(
     MEAS = np.zeros((W, N_MEAS))
     REF = np.zeros((W, N_REF))
     UC = np.zeros((W, 4))
-    UL = np.zeros((W, 4))
-    W2L = np.zeros((W, 4))
-    empty = np.zeros(0)
     lanes = np.zeros(W, dtype=np.int64)
     for c0 in range(lo, hi, W):
         nl = min(W, hi - c0)
         for l in range(W):
             lanes[l] = c0 + l if l < nl else c0
         _run_chunk(
-            lanes, nl, P, X, AP, AS, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub,
-            save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx,
-            n_valid, do_metrics, ycfg, gcfg, o_met, Z, DZ, MEAS, REF, UC, UL, W2L, empty,
+            lanes, nl, P, X, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
+            k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid,
+            do_metrics, ycfg, gcfg, o_met, Z, DZ, MEAS, REF, UC,
         )  # fmt: skip

@@ -348,6 +348,18 @@ class Lanifier:
             raise NotLaneable(f"{fn.__name__}: no parameters {sorted(unknown)}")
         scalars = set(params) - set(arrays) - set(uniform)
         n_defs = len(self._order)
+        stmts = _body(tree)
+        returns = bool(stmts) and isinstance(stmts[-1], ast.Return) and stmts[-1].value is not None
+        if returns:  # a final ``return v`` stores v in the row o_result (the last argument)
+            ret = stmts[-1]
+            assert isinstance(ret, ast.Return) and ret.value is not None
+            store = ast.Subscript(ast.Name("result", ast.Load()), ast.Constant(0), ast.Store())
+            tree.body = [*stmts[:-1], ast.copy_location(ast.Assign([store], ret.value), ret)]
+            if "result" in params:
+                raise NotLaneable(f"{fn.__name__}: a parameter named 'result' and a return")
+            params = [*params, "result"]
+            arrays = (*arrays, "result")
+            tree.args.args.append(ast.arg("result"))
         offs = {p: ast.Name(f"o_{p}", ast.Load()) for p in arrays}
         rw = _Rewrite(self, fn, offs, dict(shapes or {}), scalars, top=True)
         rw.local = _stored(tree) - set(arrays)

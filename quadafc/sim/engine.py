@@ -310,11 +310,16 @@ def _online_metrics(sim: Simulation, j: int) -> dict | None:
     }
 
 
-def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> list[dict]:
+def simulate_metrics(
+    scenarios: Sequence[Scenario], controller: Any = None, kernel: str | None = None
+) -> list[dict]:
     """Outcome and per-axis metrics of each scenario without recording time series: the
     compiled loop accumulates the metrics as it goes (quadafc.analysis.online). The same
     numbers as ``simulate(s).metrics()``; requires metric settings the accumulators
-    support (y_final = reference, backward-difference jerk, no jerk filter)."""
+    support (y_final = reference, backward-difference jerk, no jerk filter). ``kernel`` as
+    in :func:`simulate`."""
+    if kernel is not None and kernel not in KERNELS:
+        raise ConfigError("kernel", kernel, "one of " + ", ".join(KERNELS))
     scenarios = _scenarios(list(scenarios))
     for i, s in enumerate(scenarios):
         if not supports(s):
@@ -335,7 +340,7 @@ def simulate_metrics(scenarios: Sequence[Scenario], controller: Any = None) -> l
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
         sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx),
-                         controllers=[ctrls[i] for i in idx])  # fmt: skip
+                         controllers=[ctrls[i] for i in idx], kernel=kernel)  # fmt: skip
         _configure_metrics(sim, sub)
         sim.advance(None, 0)
         status, t_fail, clipped, sat = sim.status, sim.failure_time, sim.clipped, sim.saturation

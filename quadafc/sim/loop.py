@@ -125,6 +125,8 @@ def lane_source(
     lz.top(online.accumulate, "accumulate_lanes", ("acc", "ycfg", "g", "s", "ref", "accel"),
            shapes={"acc": online.N_ACC, "ycfg": 2}, uniform=("k", "dt"),
            options=_LANE_OPTS)  # fmt: skip
+    lz.top(dynamics._rotor_speed_squares, "squares_lanes", ("vp", "w2"), options=_LANE_OPTS)
+    lz.top(dynamics._relative_rotor_speed, "omega_r_lanes", ("w2",), options=_LANE_OPTS)
     lane_ctl = False
     if sizes is not None and not injected:
         try:
@@ -136,7 +138,6 @@ def lane_source(
     np_, nx = sizes if lane_ctl and sizes is not None else (0, 0)
     header = [
         bind.rstrip("\n"),
-        "from quadafc.sim.stages import ideal_actuators as actuator_step",
         '_CACHE = globals().get("_CACHE", True)',
         f"NEEDS_ACCEL = {bool(getattr(controller, 'needs_accel', True))}",
         f"W = {int(width)}",
