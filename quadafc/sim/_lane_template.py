@@ -128,7 +128,7 @@ def _disturbance_lanes(Z, DZ, ndmax, t, o_out):
             delay = DZ[(o + D_DELAY) * W + l]
             tau = (t - delay) / DZ[(o + D_PERIOD) * W + l]
             kk = np.floor(tau + _EDGE)
-            on = kk >= 0.0 and tau - kk < DZ[(o + D_WIDTH) * W + l] - _EDGE
+            on = (kk >= 0.0) & (tau - kk < DZ[(o + D_WIDTH) * W + l] - _EDGE)  # (no branch)
             v_pulse = amp if on else 0.0
             v_step = amp if t >= delay - _EDGE else 0.0
             v = v_sine if kind == KIND_SINE else 0.0
@@ -199,19 +199,27 @@ def _rk4_lanes(Z, DZ, ndmax, t, t1, dt):
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
             fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
 def _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, full, shared):
-    """The reference of every live lane at ``t`` into REF (per lane) and the Z_REF rows:
-    with derivatives (``full``) or the positions only. ``shared``: every lane of the chunk
-    has lane 0's reference, which is then evaluated once."""
+    """The reference of every live lane at ``t`` into the Z_REF rows: with derivatives
+    (``full``) or the positions only. ``shared``: every lane of the chunk has lane 0's
+    reference, evaluated once and broadcast."""
     n = N_REF if full else 4
+    if shared:
+        ref = REF[0]
+        if full:
+            _reference_full(segs[lanes[0]], nseg[lanes[0]], t, ref)
+        else:
+            _reference_at(segs[lanes[0]], nseg[lanes[0]], t, ref)
+        for i in range(n):
+            v = ref[i]
+            for l in range(W):
+                Z[(Z_REF + i) * W + l] = v
+        return
     for l in range(nl):
-        if Z[Z_LIVE * W + l] == 0.0 and not shared:
+        if Z[Z_LIVE * W + l] == 0.0:
             continue
         b = lanes[l]
         ref = REF[l]
-        if shared and l > 0:
-            for i in range(n):
-                ref[i] = REF[0, i]
-        elif full:
+        if full:
             _reference_full(segs[b], nseg[b], t, ref)
         else:
             _reference_at(segs[b], nseg[b], t, ref)
@@ -252,7 +260,10 @@ def _control_lanes(Z, lanes, nl, P, X, t, ts, MEAS, REF, UC):
                 meas[i] = Z[(Z_MEAS + i) * W + l]
             for i in range(4):
                 uc[i] = 0.0
-            ctl_step(P[b], X[b], meas, REF[l], uc)
+            ref = REF[l]
+            for i in range(N_REF):
+                ref[i] = Z[(Z_REF + i) * W + l]
+            ctl_step(P[b], X[b], meas, ref, uc)
             for i in range(4):
                 Z[(Z_UC + i) * W + l] = uc[i]
     # the ideal actuators (quadafc.sim.stages.ideal_actuators) across the chunk: the plant
@@ -400,7 +411,7 @@ def _run_chunk(
                     continue
                 b = lanes[l]
                 for i in range(4):
-                    o_ref[b, jj, i] = REF[l, i]
+                    o_ref[b, jj, i] = Z[(Z_REF + i) * W + l]
                 for i in range(N_STATE):
                     o_x[b, jj, i] = Z[(Z_S + i) * W + l]
                 for i in range(4):
