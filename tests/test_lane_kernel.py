@@ -344,3 +344,16 @@ def test_paper_disturbances_through_lanes_match():
     scns = [s.replace(scheme=sch) for s in scns for sch in ("pid", "pid-afc")] * 4
     a, b = _both(scns, save_every=1)
     _same(a, b)
+
+
+def test_chunks_sharing_their_disturbance_and_reference():
+    """Lanes that differ only in their initial state and gains share the disturbance and
+    the reference, which the chunk then evaluates once (with the scalar loop's own libm
+    sine): to 1e-12 of the scalar loop, and a chunk mixing shared and own disturbances
+    too."""
+    base = Scenario(scheme="pid-afc", duration=2.0, disturbances=paper_disturbance("sine"))
+    scns = [s.replace(disturbances=base.disturbances, scheme="pid-afc")
+            for s in _batch("pid-afc", duration=2.0)]  # fmt: skip
+    scns[LANE_WIDTH + 2] = scns[LANE_WIDTH + 2].replace(disturbances=paper_disturbance("pulse"))
+    a, b = _both(scns)
+    _same(a, b)

@@ -35,7 +35,7 @@ from quadafc._layout import (
 from quadafc._math import sincos
 from quadafc.analysis.online import N_ACC, N_CFG
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV, N_MEAS, N_REF
-from quadafc.signals.disturbances import _EDGE
+from quadafc.signals.disturbances import _EDGE, _disturbance_at
 from quadafc.signals.references import _reference_at, _reference_full
 from quadafc.sim._loop_template import (
     CA_BAD, CA_CLIP, CA_D, CA_S, CA_STATUS, CA_TFAIL, CA_U, CA_W2, CA_WR,
@@ -141,6 +141,23 @@ def _disturbance_lanes(Z, DZ, ndmax, t, o_out):
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
             fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def _disturbances(Z, DZ, ndmax, t, o_out, shared, table, n, dbuf):
+    """The disturbance of every lane at ``t`` into rows ``o_out``: when the chunk's lanes
+    share one (``shared``: a sweep over gains or vehicles, a tuning population), the scalar
+    loop's own ``_disturbance_at`` once, broadcast (libm's sine: those lanes then see the
+    scalar loop's very numbers); else :func:`_disturbance_lanes`."""
+    if shared:
+        _disturbance_at(table, n, t, dbuf)
+        for i in range(6):
+            v = dbuf[i]
+            for l in range(W):
+                Z[(o_out + i) * W + l] = v
+    else:
+        _disturbance_lanes(Z, DZ, ndmax, t, o_out)
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
 def _nonfinite_accel(Z):
     """Z_FLAG: a non-finite acceleration in K1 (the scalar loop's first divergence test)."""
     for l in range(W):
@@ -169,14 +186,14 @@ def _diverged_lanes(Z):
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
             fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _rk4_lanes(Z, DZ, ndmax, t, t1, dt):
+def _rk4_lanes(Z, DZ, ndmax, t, t1, dt, shared, table, n, dbuf):
     """One RK4 step of every lane (the scalar ``_rk4_step``'s arithmetic); K1 holds f(t, s)
     on entry; leaves Z_D the disturbance at ``t1``."""
     h2 = 0.5 * dt
     for i in range(N_STATE):
         for l in range(W):
             Z[(Z_TMP + i) * W + l] = Z[(Z_S + i) * W + l] + h2 * Z[(Z_K1 + i) * W + l]
-    _disturbance_lanes(Z, DZ, ndmax, t + h2, Z_D)
+    _disturbances(Z, DZ, ndmax, t + h2, Z_D, shared, table, n, dbuf)
     derivative_lanes(Z, Z_TMP, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K2)
     for i in range(N_STATE):
         for l in range(W):
@@ -185,7 +202,7 @@ def _rk4_lanes(Z, DZ, ndmax, t, t1, dt):
     for i in range(N_STATE):
         for l in range(W):
             Z[(Z_TMP + i) * W + l] = Z[(Z_S + i) * W + l] + dt * Z[(Z_K3 + i) * W + l]
-    _disturbance_lanes(Z, DZ, ndmax, t1, Z_D)
+    _disturbances(Z, DZ, ndmax, t1, Z_D, shared, table, n, dbuf)
     derivative_lanes(Z, Z_TMP, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_D, Z_K4)
     h6 = dt / 6.0
     for i in range(N_STATE):
@@ -325,11 +342,12 @@ def _fail(Z, lanes, nl, carry, X, o_met, t_fail, j, n_valid):
 def _run_chunk(
     lanes, nl, P, X, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every, k0, k1,
     carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid, do_metrics, ycfg,
-    gcfg, o_met, Z, DZ, MEAS, REF, UC,
+    gcfg, o_met, Z, DZ, MEAS, REF, UC, dbuf,
 ):  # fmt: skip
     ndmax = dist.shape[1]
     nlive = 0
     shared = True  # every lane has lane 0's reference (a sweep's usual case)
+    dshared = True  # ... and its disturbance
     b0 = lanes[0]
     for l in range(W):  # gather (padding lanes repeat lanes[0], masked)
         b = lanes[l]
@@ -372,6 +390,13 @@ def _run_chunk(
             mask = int(dist[b, j, D_CHANNEL]) if use else 0
             for ch in range(6):
                 DZ[(o + N_DIST_FIELDS + ch) * W + l] = 1.0 if mask & (1 << ch) else 0.0
+        if nd[b] != nd[b0]:
+            dshared = False
+        else:
+            for r in range(ndmax):
+                for i in range(N_DIST_FIELDS):
+                    if dist[b, r, i] != dist[b0, r, i]:
+                        dshared = False
         if nseg[b] != nseg[b0]:
             shared = False
         else:
@@ -387,7 +412,7 @@ def _run_chunk(
     for k in range(k0, min(k1, n_steps + 1)):
         t = k * dt
         if k == 0:
-            _disturbance_lanes(Z, DZ, ndmax, t, Z_D)  # later steps reuse d(t) from the RK4 stage
+            _disturbances(Z, DZ, ndmax, t, Z_D, dshared, dist[b0], nd[b0], dbuf)  # (reused later)
         rec = save_every > 0 and k % save_every == 0
         if k % n_sub == 0:
             if NEEDS_ACCEL:  # the ideal sensors' alpha': the previous input still applied
@@ -430,7 +455,7 @@ def _run_chunk(
             j = jj + 1
         if k == n_steps:
             break
-        _rk4_lanes(Z, DZ, ndmax, t, (k + 1) * dt, dt)
+        _rk4_lanes(Z, DZ, ndmax, t, (k + 1) * dt, dt, dshared, dist[b0], nd[b0], dbuf)
         _diverged_lanes(Z)
         nlive -= _fail(Z, lanes, nl, carry, X, o_met, (k + 1) * dt, j, n_valid)
         if nlive == 0:
@@ -457,6 +482,7 @@ def run_batch(
     MEAS = np.zeros((W, N_MEAS))
     REF = np.zeros((W, N_REF))
     UC = np.zeros((W, 4))
+    dbuf = np.zeros(6)
     lanes = np.zeros(W, dtype=np.int64)
     for c0 in range(lo, hi, W):
         nl = min(W, hi - c0)
@@ -465,5 +491,5 @@ def run_batch(
         _run_chunk(
             lanes, nl, P, X, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub, save_every,
             k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, probe_idx, n_valid,
-            do_metrics, ycfg, gcfg, o_met, Z, DZ, MEAS, REF, UC,
+            do_metrics, ycfg, gcfg, o_met, Z, DZ, MEAS, REF, UC, dbuf,
         )  # fmt: skip
