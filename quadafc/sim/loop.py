@@ -156,6 +156,9 @@ def lane_source(
     return text, [*roots, dynamics, online], injected
 
 
+_LANE_TEXT: dict[tuple, tuple[str, list[Any], dict[str, Any]]] = {}
+
+
 def lane_module(
     controller: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
 ) -> Any:
@@ -163,7 +166,18 @@ def lane_module(
     ``sizes`` as in :func:`lane_source`)."""
     if isinstance(controller, CascadeScheme):
         controller.module()
-    text, roots, injected = lane_source(controller, width, sizes)
+    # The rewrite parses and rewrites the controller's call tree (~60 ms): once per step
+    # function and options in a process, not once per simulate() call.
+    fn = step_function(controller)
+    key = (fn, repr(compile_options(controller)), bool(getattr(controller, "needs_accel", True)),
+           int(width), sizes)  # fmt: skip
+    with _LOCK:
+        cached = _LANE_TEXT.get(key)
+    if cached is None:
+        cached = lane_source(controller, width, sizes)
+        with _LOCK:
+            _LANE_TEXT[key] = cached
+    text, roots, injected = cached
     stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
     return load_module(f"{stem}_w{int(width)}", text, roots, injected=injected)
 
