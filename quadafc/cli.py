@@ -749,16 +749,16 @@ def _writing(flag: str, out: Path) -> Iterator[None]:
         raise ConfigError(flag, str(out), f"a writable folder with free space ({what})") from None
 
 
-def _finite_prefix(df) -> tuple[object, float | None]:
-    """The rows of ``df`` before the first one holding a non-finite value, and that row's
-    time (None when every value is finite)."""
+def _finite_prefix(cols: dict) -> tuple[dict, float | None]:
+    """The rows of the columns ``cols`` before the first one holding a non-finite value,
+    and that row's time (None when every value is finite)."""
     import numpy as np
 
-    ok = np.isfinite(df.to_numpy(dtype=float)).all(axis=1)
+    ok = np.isfinite(np.column_stack(list(cols.values()))).all(axis=1)
     if ok.all():
-        return df, None
+        return cols, None
     first = int(np.argmin(ok))
-    return df.iloc[:first], float(df["t"].iloc[first])
+    return {k: v[:first] for k, v in cols.items()}, float(cols["t"][first])
 
 
 class _FigureWorker:
@@ -906,7 +906,7 @@ def _simulate_and_write(args: argparse.Namespace, scn, worker: _FigureWorker | N
     result = simulate(scn, engine=args.engine, save_every=args.save_every)
     log.debug("simulated %d steps in %.2f s", scn.n_steps, time.perf_counter() - t0)
     metrics = result.metrics(0)
-    df, bad_t = _finite_prefix(result.to_dataframe(0))
+    df, bad_t = _finite_prefix(result.columns(0))  # (no pandas: ~0.2 s of a short run)
     divergence = str(result.divergences[0]) if result.divergences[0] is not None else None
     if bad_t is not None and divergence is None:
         # The engine checks the state; a non-finite input or acceleration it recorded is a
@@ -914,7 +914,7 @@ def _simulate_and_write(args: argparse.Namespace, scn, worker: _FigureWorker | N
         divergence = f"diverged at t = {bad_t:.4f} s: a recorded value is not finite"
         metrics.update(outcome="diverged", divergence={"time": bad_t}, axes=None)
     if bad_t is not None:
-        metrics["divergence"]["recorded_until"] = float(df["t"].iloc[-1]) if len(df) else None
+        metrics["divergence"]["recorded_until"] = float(df["t"][-1]) if len(df["t"]) else None
     metrics["settings"] = {
         "dt": scn.dt,
         "control_dt": scn.control_sample_time,
@@ -1198,12 +1198,15 @@ def cmd_sweep_report(args: argparse.Namespace) -> int:
 def _write_run_mat(path: Path, df, metrics: dict) -> Path:
     """``quadafc run --mat``: the recorded frame (what timeseries.csv holds), the resolved
     scenario and metrics.json as the MATLAB struct ``run``."""
+    import pandas as pd
+
     from quadafc.export.matlab import renamed_cell, run_struct, write_mat
     from quadafc.io import json_safe
 
     renamed: list[tuple[str, str]] = []
-    run = run_struct(df, name=metrics["scenario"]["name"], scenario=metrics["scenario"],
-                     metrics=json_safe(metrics), path="run", renamed=renamed)  # fmt: skip
+    run = run_struct(pd.DataFrame(df), name=metrics["scenario"]["name"],
+                     scenario=metrics["scenario"], metrics=json_safe(metrics), path="run",
+                     renamed=renamed)  # fmt: skip
     return write_mat(path, {"run": run, "renamed": renamed_cell(renamed)})
 
 

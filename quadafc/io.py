@@ -169,8 +169,24 @@ def round_significant(values: Any, digits: int) -> Any:
 
 
 def _arrow_table(df: Any, digits: int | None = None) -> Any:
+    """A pyarrow table of a DataFrame or of a dict of equal-length NumPy columns."""
     import pyarrow as pa
 
+    if isinstance(df, dict):
+        import numpy as np
+
+        arrays = []
+        for v in df.values():
+            a = np.asarray(v)
+            if a.dtype.kind == "f" and digits is not None:
+                a = round_significant(a, digits)
+            if a.dtype in (np.float64, np.int64):  # wrapped as it is: pa.array() would
+                a = np.ascontiguousarray(a)  # import pandas (~0.2 s of a short run)
+                typ = pa.float64() if a.dtype == np.float64 else pa.int64()
+                arrays.append(pa.Array.from_buffers(typ, len(a), [None, pa.py_buffer(a)]))
+            else:
+                arrays.append(pa.array(a))
+        return pa.Table.from_arrays(arrays, names=list(df))
     if digits is not None:  # only the float columns; integers and names stay exact
         floats = [c for c in df.columns if df[c].dtype.kind == "f"]
         if floats:
@@ -181,8 +197,8 @@ def _arrow_table(df: Any, digits: int | None = None) -> Any:
 
 
 def write_csv(path: str | Path, df: Any, digits: int | None = None) -> Path:
-    """Atomically write a DataFrame as CSV with pyarrow's writer (about 7x faster than
-    pandas').
+    """Atomically write a DataFrame (or a dict of NumPy columns) as CSV with pyarrow's
+    writer (about 7x faster than pandas').
 
     The float format: by default every float in its shortest exact form, the shortest
     decimal that reads back as the same float64 (Python's ``repr``: ``0.1``, ``1e-05``,
@@ -198,8 +214,9 @@ def write_csv(path: str | Path, df: Any, digits: int | None = None) -> Path:
 
 
 def write_parquet(path: str | Path, df: Any) -> Path:
-    """Atomically write a DataFrame as a Parquet file (pyarrow, Snappy-compressed, every
-    float64 exact); ``pandas.read_parquet`` or ``pyarrow.parquet.read_table`` read it."""
+    """Atomically write a DataFrame (or a dict of NumPy columns) as a Parquet file
+    (pyarrow, Snappy-compressed, every float64 exact); ``pandas.read_parquet`` or
+    ``pyarrow.parquet.read_table`` read it."""
     import pyarrow.parquet as pq
 
     table = _arrow_table(df)

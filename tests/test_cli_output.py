@@ -198,7 +198,7 @@ def test_a_short_warm_run_compiles_nothing_and_imports_only_what_it_needs(tmp_pa
                      "--out", {str(tmp_path / "o")!r}])
         compiled = [repr(k) for k in _jit._LAZY if k.dispatcher is not None
                     and k.dispatcher.overloads]
-        heavy = [m for m in ("matplotlib", "scipy.signal", "scipy.stats", "dask")
+        heavy = [m for m in ("matplotlib", "pandas", "scipy.signal", "scipy.stats", "dask")
                  if m in sys.modules]
         print(json.dumps({{"code": code, "compiled": compiled, "heavy": heavy}}))
     """)

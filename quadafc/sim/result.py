@@ -306,6 +306,12 @@ class SimulationResult:
     def _frame(self, b: int) -> pd.DataFrame:
         import pandas as pd
 
+        return pd.DataFrame(self.columns(b))
+
+    def columns(self, b: int | None = None) -> dict[str, np.ndarray]:
+        """Run ``b``'s columns in :meth:`to_dataframe`'s order, as NumPy arrays (what
+        ``timeseries.csv`` holds; no pandas needed)."""
+        b = self._run(b, "columns")
         s = self.series(b)
         j = self.jerk(b)
         cols = np.column_stack(
@@ -314,14 +320,13 @@ class SimulationResult:
                 s["accel"][:, 3:], s["rotor_speed"], s["disturbance"],
             ]
         )  # fmt: skip
-        df = pd.DataFrame(cols, columns=list(COLUMNS))
-        names = self.probe_names[b]
+        out = {name: cols[:, i] for i, name in enumerate(COLUMNS)}
         n = int(self.n_valid[b])
-        for i, name in enumerate(names):  # the controller's probes (AFC: IN_x ... IN_psi)
-            df[name] = self.probes[b, :n, i]
+        for i, name in enumerate(self.probe_names[b]):  # the controller's probes (AFC: IN_*)
+            out[name] = self.probes[b, :n, i]
         for i, name in enumerate(self.aux_names[b]):  # the realistic stages' columns
-            df[name] = self.aux[b, :n, i]
-        return df
+            out[name] = self.aux[b, :n, i]
+        return out
 
     def metrics(self, b: int | None = None) -> dict[str, Any]:
         """Outcome and per-axis metrics (x, y, z, psi) of run ``b``.
