@@ -47,7 +47,7 @@ def main() -> None:
         for label, t in (("in process", t_in), ("Dask LocalCluster, 2 workers", t_dask)):
             print(f"{scheme + ', ' + label:<34} {t:>8.2f} {20 * n / t:>13,.0f} {t_in / t:>13.2f}")
     ten_k = 10_000 * 20 / (20 * n / t_in)
-    print(f"10,000-sample PID-ILAFC sweep in process, extrapolated: {ten_k:.0f} s (target < 40 s)")
+    print(f"10,000-sample PID-ILAFC sweep in process, extrapolated: {ten_k:.0f} s (target <= 20 s)")
     # Every sample's scenarios are built before a sweep runs (SweepSpec.check).
     example = load_spec(ROOT / "examples" / "robustness_sweep.toml")
     big = dataclasses.replace(example, samples=10_000)
