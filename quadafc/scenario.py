@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import math
+import threading
 import warnings
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +40,17 @@ from quadafc.signals.references import Reference, StepReference, reference_from_
 from quadafc.signals.wind import WindConfig
 
 __all__ = ["DivergenceCriteria", "Scenario", "check_table", "load_table", "paper_disturbance"]
+
+
+@functools.cache
+def _default(cls: type) -> Any:
+    """One default instance per settings class, shared by every scenario that keeps the
+    defaults (the settings are frozen dataclasses)."""
+    return cls()
+
+
+_TABLES: dict[tuple[type, str], Any] = {}
+_TABLES_LOCK = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -129,25 +143,25 @@ class Scenario:
     """
 
     scheme: str = "pid"
-    vehicle: VehicleParams = field(default_factory=VehicleParams)
-    pid: CascadePIDConfig = field(default_factory=CascadePIDConfig)
-    afc: AFCConfig = field(default_factory=AFCConfig)
-    learning: LearningConfig = field(default_factory=LearningConfig)
-    fuzzy_inertia: FuzzyInertiaConfig = field(default_factory=FuzzyInertiaConfig)
-    self_tuning: SelfTuningConfig = field(default_factory=SelfTuningConfig)
-    reference: Reference = field(default_factory=StepReference)
+    vehicle: VehicleParams = field(default_factory=partial(_default, VehicleParams))
+    pid: CascadePIDConfig = field(default_factory=partial(_default, CascadePIDConfig))
+    afc: AFCConfig = field(default_factory=partial(_default, AFCConfig))
+    learning: LearningConfig = field(default_factory=partial(_default, LearningConfig))
+    fuzzy_inertia: FuzzyInertiaConfig = field(default_factory=partial(_default, FuzzyInertiaConfig))
+    self_tuning: SelfTuningConfig = field(default_factory=partial(_default, SelfTuningConfig))
+    reference: Reference = field(default_factory=partial(_default, StepReference))
     disturbances: tuple[Disturbance, ...] = ()
     initial_state: tuple[float, ...] = (0.0,) * 12
     duration: float = 20.0
     dt: float = 1e-3
     control_dt: float | None = None
-    divergence: DivergenceCriteria = field(default_factory=DivergenceCriteria)
-    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    divergence: DivergenceCriteria = field(default_factory=partial(_default, DivergenceCriteria))
+    metrics: MetricsConfig = field(default_factory=partial(_default, MetricsConfig))
     name: str = "scenario"
     controller: dict[str, Any] = field(default_factory=dict)
-    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
-    sensors: SensorConfig = field(default_factory=SensorConfig)
-    wind: WindConfig = field(default_factory=WindConfig)
+    actuators: ActuatorConfig = field(default_factory=partial(_default, ActuatorConfig))
+    sensors: SensorConfig = field(default_factory=partial(_default, SensorConfig))
+    wind: WindConfig = field(default_factory=partial(_default, WindConfig))
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -280,9 +294,9 @@ class Scenario:
             if key in data:
                 kw[key] = data[key]
         if "vehicle" in data:
-            kw["vehicle"] = VehicleParams.from_dict(data["vehicle"])
+            kw["vehicle"] = _from_table(VehicleParams, data["vehicle"])
         if "pid" in data:
-            kw["pid"] = CascadePIDConfig.from_dict(data["pid"])
+            kw["pid"] = _from_table(CascadePIDConfig, data["pid"])
         for key, part in (
             ("afc", AFCConfig),
             ("learning", LearningConfig),
@@ -290,7 +304,7 @@ class Scenario:
             ("self_tuning", SelfTuningConfig),
         ):
             if key in data:
-                kw[key] = part.from_dict(data[key])
+                kw[key] = _from_table(part, data[key])
         if "reference" in data:
             kw["reference"] = reference_from_dict(data["reference"])
         if "disturbance" in data:
@@ -311,8 +325,25 @@ class Scenario:
         for key, part in (("actuators", ActuatorConfig), ("sensors", SensorConfig),
                           ("wind", WindConfig)):  # fmt: skip
             if key in data:
-                kw[key] = part.from_dict(data[key])
+                kw[key] = _from_table(part, data[key])
         return cls(**kw)
+
+
+def _from_table(part: type, data: Any) -> Any:
+    """``part.from_dict(data)``, the same instance again for a table seen before: the
+    settings are frozen, and a sweep builds every sample's scenario from the same base
+    tables (validating them anew cost ~0.4 ms per scenario, 60 % of building one)."""
+    key = (part, repr(data))
+    with _TABLES_LOCK:
+        hit = _TABLES.get(key)
+    if hit is not None:
+        return hit
+    made = part.from_dict(data)
+    with _TABLES_LOCK:
+        if len(_TABLES) >= 512:
+            _TABLES.clear()
+        _TABLES[key] = made
+    return made
 
 
 def _table(obj: Any) -> Any:
