@@ -356,6 +356,15 @@ def build_parser() -> argparse.ArgumentParser:
     )
     st.add_argument("--svg", action="store_true", help="also write every figure as SVG")
     st.add_argument(
+        "--csv-digits",
+        type=_digits,
+        default=None,
+        metavar="N",
+        help="round the time series' floats (timeseries/*.csv) to N significant digits "
+        "(1-17) for smaller files; default: each float's shortest exact form. The tables, "
+        "the figures and the report are computed from the full-precision runs either way",
+    )
+    st.add_argument(
         "--sensitivity",
         action="store_true",
         help="repeat the claims over the unstated choices and write sensitivity.csv",
@@ -1008,7 +1017,8 @@ def cmd_study(args: argparse.Namespace) -> int:
             _writing("--out", args.out),
             replacing(args.out, "study", args.argv, force=args.force) as tmp,
         ):
-            write_study(res, tmp, sensitivity=sens, progress=say, mat=args.mat, figures=figs)
+            write_study(res, tmp, sensitivity=sens, progress=say, mat=args.mat, figures=figs,
+                        csv_digits=args.csv_digits)  # fmt: skip
     print()
     for _, c in res.claims.iterrows():
         print(f"{c.verdict:>15}  {c.claim}: {c.ours}")

@@ -254,3 +254,20 @@ def test_closest_jerk_explanation_gives_the_documented_numbers():
     # The run's own metrics and the report's time series use the same logged jerk.
     assert r.metrics(0)["axes"]["z"]["rms_jerk"] == pytest.approx(_jerk_rms(r, 0, cfg)[2])
     assert rms(r.jerk(0)[::20, 2]) == pytest.approx(_jerk_rms(r, 0, cfg)[2])
+
+
+def test_csv_digits_rounds_the_time_series_only(study, tmp_path):
+    """quadafc study --csv-digits N: each time-series float has at most N significant
+    digits and is the float nearest to its N-digit rounding; the tables are unchanged."""
+    res, out = study
+    rounded = tmp_path / "r"
+    write_study(res, rounded, csv_digits=5)
+    name = res.names[0]
+    exact = pd.read_csv(out / "timeseries" / f"{name}.csv")
+    short = pd.read_csv(rounded / "timeseries" / f"{name}.csv")
+    assert list(short.columns) == list(exact.columns)
+    want = np.array([[float(f"{v:.5g}") for v in row] for row in exact.to_numpy()[:200]])
+    np.testing.assert_array_equal(short.to_numpy()[:200], want)
+    size = (rounded / "timeseries" / f"{name}.csv").stat().st_size
+    assert size < 0.7 * (out / "timeseries" / f"{name}.csv").stat().st_size
+    assert (rounded / "table5.csv").read_bytes() == (out / "table5.csv").read_bytes()

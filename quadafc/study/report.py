@@ -297,9 +297,11 @@ def write_study(
     progress: Callable[[str], None] | None = None,
     mat: bool = False,
     figures: StudyFigures | None = None,
+    csv_digits: int | None = None,
 ) -> Path:
     """Write time series, tables, figures, report.md and report.html under ``out`` (with
-    ``mat``, study.mat too: :func:`write_study_mat`).
+    ``mat``, study.mat too: :func:`write_study_mat`). ``csv_digits``: the time series'
+    floats rounded to that many significant digits (:func:`quadafc.io.write_csv`).
 
     ``figures``: the :class:`~quadafc.study.figures.StudyFigures` the study's figures were
     submitted to as it ran (``quadafc study`` draws them in worker processes, made before
@@ -320,7 +322,8 @@ def write_study(
         figs.submit_all(res)  # before the CSVs take the time of this process
         for b, name in enumerate(res.names):
             df = res.result.to_dataframe(b)
-            jobs.append(pool.submit(write_csv, out / "timeseries" / f"{name}.csv", df))
+            jobs.append(pool.submit(write_csv, out / "timeseries" / f"{name}.csv", df,
+                                    csv_digits))  # fmt: skip
         written = _write_rest(res, out, figs, sensitivity, say, mat)
     finally:
         pool.shutdown(wait=True)
