@@ -186,7 +186,13 @@ class _Rewrite(ast.NodeTransformer):
         if target is None:
             raise NotLaneable(f"{self._where()}: hands an array to {node.func.id!r}, which is "
                               "not a module-level function with Python source")  # fmt: skip
-        name = self.owner.inner(target, tuple(o is not None for o in offsets), self._where())
+        consts = []  # integer arguments known here (a set count): the callee's loops unroll
+        for i, (a, o) in enumerate(zip(node.args, offsets, strict=True)):
+            known, value = _static(a, self.glob) if o is None else (False, None)
+            if known and isinstance(value, int) and not isinstance(value, bool):
+                consts.append((i, value))
+        mask = tuple(o is not None for o in offsets)
+        name = self.owner.inner(target, mask, self._where(), tuple(consts))
         args: list[ast.expr] = [ast.Name("Z", ast.Load()), ast.Name("l", ast.Load())]
         for a, o in zip(node.args, offsets, strict=True):
             args.append(o if o is not None else self.visit(a))
@@ -306,12 +312,14 @@ class Lanifier:
         self._imports[alias] = f"from {fn.__module__} import {name} as {alias}"
         return alias
 
-    def inner(self, target: Any, mask: tuple[bool, ...], where: str) -> str:
-        """The name of ``target``'s rewrite without a loop, for array arguments ``mask``."""
+    def inner(self, target: Any, mask: tuple[bool, ...], where: str,
+              consts: tuple[tuple[int, int], ...] = ()) -> str:  # fmt: skip
+        """The name of ``target``'s rewrite without a loop, for array arguments ``mask`` and
+        the integer arguments ``consts`` ((position, value)) known at the call."""
         fn = getattr(target, "py_func", target)
         if not isinstance(fn, types.FunctionType):
             raise NotLaneable(f"{where}: calls {target!r} with an array")
-        key = (fn, mask)
+        key = (fn, mask, consts)
         if key in self._defs:
             return self._defs[key][0]
         tree = _source_tree(fn)
@@ -321,9 +329,16 @@ class Lanifier:
         name = f"_{fn.__module__.replace('.', '_')}__{fn.__name__}__L{len(self._defs)}"
         self._defs[key] = (name, "")  # (recursion guard)
         arrays = {p: ast.Name(f"o_{p}", ast.Load()) for p, m in zip(params, mask, strict=True) if m}
+        stmts = _body(tree)
+        for i, value in consts:  # the parameter's loads become the constant
+            stores = [n for st in stmts for n in ast.walk(st) if isinstance(n, ast.Name)
+                      and n.id == params[i] and not isinstance(n.ctx, ast.Load)]  # fmt: skip
+            if stores:
+                continue  # (assigned in the body: left as it is)
+            stmts = [_Substitute(params[i], value).visit(copy_tree(st)) for st in stmts]
         rw = _Rewrite(self, fn, arrays, {}, set(params) - set(arrays), top=False)
         rw.local = _stored(tree) - set(arrays)
-        body = [s for s in (rw.visit(stmt) for stmt in _body(tree)) if s is not None]
+        body = [s for s in (rw.visit(stmt) for stmt in stmts) if s is not None]
         body = [x for s in body for x in (s if isinstance(s, list) else [s])]
         sig = ["Z", "l"] + [f"o_{p}" if m else p for p, m in zip(params, mask, strict=True)]
         text = f"@numba.njit({_INNER_OPTS})\n" + ast.unparse(_function(name, sig, body)) + "\n"
