@@ -357,18 +357,19 @@ def test_precompile_workers_fill_the_cache(tmp_path):
         import quadafc as qa
         from quadafc._jit import is_compiled
         from quadafc.analysis.metrics import MetricsConfig
-        from quadafc.sim.loop import loop_module, precompile
+        from quadafc.sim.loop import _lane_module_for, loop_module, precompile
         from twoctl import CascadedPD, WithAccel
         scn = qa.Scenario(duration=2.0, metrics=MetricsConfig(window=(1.0, 2.0)))
-        pairs = [(CascadedPD(), scn), (WithAccel(), scn)]
+        pairs = [(CascadedPD(), scn), (WithAccel(), scn, True)]  # the second also in lanes
         precompile(pairs)
-        print(*[is_compiled(loop_module(c), "run_batch") for c, _ in pairs])
+        print(*[is_compiled(loop_module(p[0]), "run_batch") for p in pairs])
+        print(*[is_compiled(_lane_module_for(p[0], scn), "run_batch") for p in pairs])
         """)
     env = {**os.environ, "QUADAFC_CACHE_DIR": str(tmp_path / "cache"), "QUADAFC_NUM_THREADS": "2",
            "PYTHONPATH": os.pathsep.join([str(tmp_path), str(ROOT / "examples")])}  # fmt: skip
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                          check=True)  # fmt: skip
-    assert out.stdout.split() == ["True", "True"], out.stderr
+    assert out.stdout.split() == ["True", "True", "False", "True"], out.stderr
     assert "in 2 processes" in out.stderr
 
 

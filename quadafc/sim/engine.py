@@ -27,7 +27,14 @@ from quadafc.records import N_MEAS, N_REF
 from quadafc.scenario import Scenario
 from quadafc.signals.references import evaluate as reference_at
 from quadafc.sim import kernels
-from quadafc.sim.loop import KERNELS, Plant, Simulation, loop_module, precompile
+from quadafc.sim.loop import (
+    KERNELS,
+    LANE_MIN_BATCH,
+    Plant,
+    Simulation,
+    loop_module,
+    precompile,
+)
 from quadafc.sim.result import (
     INERTIA_PROBES,
     SimulationResult,
@@ -245,7 +252,8 @@ def _run_compiled(
     aux: list[tuple[str, ...]] = [()] * b
     saturation = np.zeros((b, 4), dtype=np.int64)
     if len(groups) > 1:
-        precompile([(ctrl, scenarios[idx[0]]) for ctrl, idx in groups])
+        precompile([(ctrl, scenarios[idx[0]], kernel != "scalar" and len(idx) >= LANE_MIN_BATCH)
+                    for ctrl, idx in groups])  # fmt: skip
     metrics: list[dict | None] = [None] * b
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
@@ -336,7 +344,8 @@ def simulate_metrics(
     out: list[dict | None] = [None] * len(scenarios)
     groups = _groups(ctrls, scenarios)
     if len(groups) > 1:
-        precompile([(ctrl, scenarios[idx[0]]) for ctrl, idx in groups])
+        precompile([(ctrl, scenarios[idx[0]], kernel != "scalar" and len(idx) >= LANE_MIN_BATCH)
+                    for ctrl, idx in groups])  # fmt: skip
     for ctrl, idx in groups:
         sub = [scenarios[i] for i in idx]
         sim = Simulation(sub, ctrl, metrics=True, plant=plant.take(idx),

@@ -264,20 +264,30 @@ def _run_threaded(run: Any, batch: int, args: tuple, align: int = 1) -> None:
 
 def _compile_main() -> None:
     """Entry of a compile worker (``python -c``): compile, and so cache on disk, the loops
-    of the pickled ``[(controller, scenario), ...]`` on stdin."""
-    for ctrl, scenario in pickle.loads(sys.stdin.buffer.read()):
+    of the pickled ``[(controller, scenario, lanes), ...]`` on stdin (with ``lanes``, the
+    lane kernel too)."""
+    for ctrl, scenario, lanes in pickle.loads(sys.stdin.buffer.read()):
         # one control sample is enough to compile; default metrics (a window would lie
         # beyond so short a run)
         tiny = scenario.replace(duration=scenario.control_sample_time, metrics=MetricsConfig())
-        Simulation([tiny], ctrl).advance(1, save_every=0)
+        Simulation([tiny], ctrl, kernel="scalar").advance(1, save_every=0)
+        if lanes:
+            Simulation([tiny] * LANE_MIN_BATCH, ctrl, kernel="lanes").advance(1, save_every=0)
 
 
-def precompile(pairs: list[tuple[Any, Any]]) -> None:
-    """Compile, in parallel worker processes, the loops of ``(controller, scenario)``
-    pairs that are not on disk yet, so a batch of several schemes pays about one compile
-    per core instead of one per scheme. The workers are fresh interpreters (``python -c``,
-    so a user's script is never re-run). Skipped, and the loops then compile in this
-    process one after the other, for fewer than two missing loops, one thread, or
+def _lane_module_for(ctrl: Any, scn: Any) -> Any:
+    """The lane kernel a batch of ``ctrl`` on scenarios like ``scn`` runs (its sizes)."""
+    sizes = (np.asarray(ctrl.params(scn)).size, np.asarray(ctrl.init_state(scn)).size)
+    return lane_module(ctrl, sizes=sizes)
+
+
+def precompile(pairs: list[tuple[Any, ...]]) -> None:
+    """Compile, in parallel worker processes, the loops of ``(controller, scenario)`` or
+    ``(controller, scenario, lanes)`` entries that are not on disk yet (with ``lanes`` true,
+    the lane kernel such a batch runs too), so a batch of several schemes pays about one
+    compile per core instead of one per scheme. The workers are fresh interpreters
+    (``python -c``, so a user's script is never re-run). Skipped, and the loops then compile
+    in this process one after the other, for fewer than two missing loops, one thread, or
     controllers that cannot be pickled or imported by name."""
     import subprocess
 
@@ -287,22 +297,31 @@ def precompile(pairs: list[tuple[Any, Any]]) -> None:
     if not sys.executable or not os.path.isfile(sys.executable):
         return
     todo = []
-    for ctrl, scn in pairs:
+    announce = []
+    for entry in pairs:
+        ctrl, scn = entry[0], entry[1]
         mod = loop_module(ctrl, stages_for(scn, ctrl))
-        if getattr(mod, "__file__", None) and not is_compiled(mod, "run_batch"):
+        lanes = bool(entry[2]) if len(entry) > 2 else False
+        lanes = lanes and stages_for(scn, ctrl).ideal and kernel_choice() != "scalar"
+        lmod = _lane_module_for(ctrl, scn) if lanes else None
+        need_lanes = lmod is not None and getattr(lmod, "__file__", None) is not None and (
+            not is_compiled(lmod, "run_batch"))  # fmt: skip
+        need = getattr(mod, "__file__", None) and not is_compiled(mod, "run_batch")
+        if need or need_lanes:
             try:
                 pickle.dumps((ctrl, scn))
             except Exception:  # an unpicklable controller compiles here instead
                 continue
-            todo.append((ctrl, scn))
+            todo.append((ctrl, scn, need_lanes))
+            announce += [mod.__name__] + ([lmod.__name__] if lmod is not None else [])
     if len(todo) < 2:
         return
     k = min(n, len(todo))
-    names = ", ".join(controller_name(c) + stages_for(s, c).label for c, s in todo)
+    names = ", ".join(controller_name(c) + stages_for(s, c).label for c, s, _ in todo)
     _note(f"compiling kernels for {names} in {k} processes (first run only)")
     log = logging.getLogger(__name__)
     with _LOCK:
-        _ANNOUNCED.update(loop_module(c, stages_for(s, c)).__name__ for c, s in pairs)
+        _ANNOUNCED.update(announce)
     env = {**os.environ, "QUADAFC_COMPILE_WORKER": "1", "QUADAFC_NUM_THREADS": "1",
            "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}  # fmt: skip
     code = "from quadafc.sim.loop import _compile_main; _compile_main()"
