@@ -1,25 +1,26 @@
 """The lane kernel (template): the loop of :mod:`quadafc.sim._loop_template` for chunks of
-``W`` scenarios in lock-step, with the plant vectorised across them.
+``W`` scenarios in lock-step, vectorised across them.
 
 :mod:`quadafc.sim.loop` writes a copy per controller with the block between the ``stages``
-markers replaced (the controller's step, the lane version of the plant's derivative that
-:mod:`quadafc.sim._lanify` writes from :func:`quadafc.model.dynamics._derivative`). It is
-used for the paper's (ideal) stages and a batch of at least ``LANE_MIN_BATCH`` lanes.
+markers replaced: the controller's step, and the lane versions :mod:`quadafc.sim._lanify`
+writes from the scalar kernels (the plant's derivative, eq. 21's inverse and omega_r, the
+online metrics and, where the rewrite applies, the controller's step as ``ctl_lanes``). It
+is used for the paper's (ideal) stages and a batch of at least ``LANE_MIN_BATCH`` lanes.
 
-Layout: a chunk's plant-side quantities live in one structure-of-arrays buffer ``Z``, row
-``r`` of lane ``l`` at ``Z[r * W + l]`` (the ``Z_*`` rows below), so every loop over ``l``
-(the RK4 stages, the derivative, the disturbances, the divergence test) is one LLVM
-vectorises. The controller is called per lane through the compiled-controller protocol,
-reading its own parameter and state rows (``P[b]``, ``X[b]``) as in the scalar loop, so any
-controller runs here unchanged; the reference, the online metrics and the recording are
-per lane too. Lanes that diverge are written back at once and then masked: their slot keeps
-computing (harmlessly, on inf/NaN) but is never read again. The carry, controller state and
-outputs are those of the scalar loop, so a run may switch kernels between segments.
+Layout: a chunk's quantities live in one structure-of-arrays buffer ``Z``, row ``r`` of lane
+``l`` at ``Z[r * W + l]`` (the ``Z_*`` rows below), the disturbance components in ``DZ``, so
+every loop over ``l`` is one LLVM can vectorise. A controller the rewrite cannot take
+(``LANE_CTL = False``) is called per lane through the compiled-controller protocol on its
+own rows (``P[b]``, ``X[b]``), as in the scalar loop. A reference or disturbance shared by
+every lane of a chunk is evaluated once. Lanes that diverge are written back at once and
+then masked: their slot keeps computing (harmlessly, on inf/NaN) but is never read again.
+The carry, controller state and outputs are those of the scalar loop, so a run may switch
+kernels between segments.
 
-It reproduces the scalar loop to roundoff, not to the bit: the disturbances' sine here is
-the package's polynomial ``sincos`` (libm's ``sin`` in the scalar loop cannot vectorise), and
-LLVM may contract the vector code differently; tests/test_lane_kernel.py measures the
-difference for every scheme.
+It reproduces the scalar loop to roundoff, not to the bit: a disturbance sine of a lane's
+own is the package's polynomial ``sincos`` (libm's ``sin`` cannot vectorise), and LLVM
+contracts vector code on its own terms; tests/test_lane_kernel.py measures the difference
+for every scheme.
 """
 
 # ruff: noqa: I001
