@@ -101,8 +101,9 @@ def _same(a, b, rtol: dict[str, float] | None = None) -> None:
 def _ulp_spread(scns: list[Scenario], a) -> dict[str, float]:
     """How far the scalar loop itself moves when every initial state moves by one ulp: per
     recorded quantity, the largest change over its scale. A scheme that amplifies roundoff
-    (ST-FPID's fuzzy gain schedule: 1.8e-11 of the state in 3 s, measured) cannot be held
-    closer than that by any other arithmetic."""
+    cannot be held closer than that by any other arithmetic (measured on the state in 3 s:
+    4.9e-15 for PID up to 4.5e-13 for ST-FPID-AFC; ST-FPID's was 1.8e-11 before its
+    faster inference)."""
     nudged = [s.replace(initial_state=tuple(np.nextafter(np.array(s.initial_state), np.inf)))
               for s in scns]  # fmt: skip
     c = simulate(nudged, save_every=7, kernel="scalar")
@@ -116,8 +117,8 @@ def _ulp_spread(scns: list[Scenario], a) -> dict[str, float]:
 @pytest.mark.parametrize("scheme", [*sorted(SCHEMES), "indi", "adrc", "smc"])
 def test_every_scheme_matches_the_scalar_loop(scheme):
     """To 1e-12, or to four times the scalar loop's own one-ulp spread where that is larger
-    (measured on the state: lanes - scalar equals the spread for every scheme, 3.5e-15 to
-    1.8e-11)."""
+    (measured on the state: lanes - scalar 2.3e-15 to 6.4e-14 of the scale, never more
+    than the spread)."""
     scns = _batch(scheme)
     a, b = _both(scns)
     _same(a, b, {k: max(RTOL, 4.0 * v) for k, v in _ulp_spread(scns, a).items()})
