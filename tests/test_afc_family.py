@@ -10,6 +10,7 @@ import pytest
 
 from quadafc import (
     AFCConfig,
+    CascadePIDConfig,
     Scenario,
     SchemeController,
     Step,
@@ -132,6 +133,26 @@ def test_st_fpid_schedule_at_the_origin_is_the_closed_form_centroids():
     assert ki == pytest.approx(kp**2 / (3.0 * kd), rel=1e-12)
     # A PD loop of Table 4 (Ki = 0) stays PD.
     assert scheduled_gains(scn, "phi", 0.0, 0.0)[1] == 0.0
+
+
+def test_table4_integral_keeps_the_configured_ki():
+    """self_tuning.integral = "table4" schedules Kp and Kd and keeps each loop's configured
+    Ki (Table 4's z: 4; a user's 2.5), as documented; before this was fixed it gave Ki = 0
+    on every scheduled loop."""
+    from quadafc.control.selftuning import SelfTuningConfig
+
+    scn = Scenario(scheme="st-fpid", self_tuning=SelfTuningConfig(integral="table4"))
+    _, ki, kd = scheduled_gains(scn, "z", 0.1, -0.3)
+    assert ki == 4.0 and kd > 0.0
+    assert scheduled_gains(scn, "phi", 0.0, 0.0)[1] == 0.0  # Table 4's PD loop
+    user = scn.replace(pid=CascadePIDConfig(gains={"z": {"ki": 2.5}}))
+    assert scheduled_gains(user, "z", 0.1, -0.3)[1] == 2.5
+    # and the run: its z loop integrates (a constant disturbance leaves no offset)
+    step = Step(amplitude=0.5, time=5.0, channels=("z",))
+    for mode in ("zhao", "table4"):
+        run = simulate(scn.replace(self_tuning=SelfTuningConfig(integral=mode), duration=15.0,
+                                   disturbances=(step,)))  # fmt: skip
+        assert abs(run.metrics()["axes"]["z"]["steady_state_error"]) < 5e-3, mode
 
 
 def test_st_fpid_gains_stay_in_range():

@@ -146,8 +146,8 @@ class SelfTuningConfig:
 
 # Parameter slots per loop, then the tables: 5 input sets on [-1, 1] (shared by e and
 # de/dt), 5 x 5 rules for Kp', Kd' (output sets S, B on [0, 1]) and alpha (sets 2..5).
-S_ON, S_KPMIN, S_KPMAX, S_KDMIN, S_KDMAX, S_ESCALE, S_DESCALE, S_KIMODE = range(8)
-S_PER = 8
+S_ON, S_KPMIN, S_KPMAX, S_KDMIN, S_KDMAX, S_ESCALE, S_DESCALE, S_KIMODE, S_KI = range(9)
+S_PER = 9
 ST_IN = 6 * S_PER
 ST_KP_RULES = ST_IN + 20
 ST_KD_RULES = ST_KP_RULES + 25
@@ -180,6 +180,9 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
         out[sb + S_ESCALE] = st.error_scale[name]
         out[sb + S_DESCALE] = st.rate_scale[name]
         out[sb + S_KIMODE] = 1.0 if st.integral == "zhao" and ki[name] > 0 else 0.0
+        # Ki when the schedule does not compute it: "table4" keeps the configured one, a
+        # PD loop under "zhao" stays PD
+        out[sb + S_KI] = ki[name] if st.integral == "table4" else 0.0
     out[ST_IN : ST_IN + 20] = np.ravel([as_trapezoid(m) for m in INPUT_SETS])
     out[ST_KP_RULES : ST_KP_RULES + 25] = np.ravel(st.kp_rules)
     out[ST_KD_RULES : ST_KD_RULES + 25] = np.ravel(st.kd_rules)
@@ -248,7 +251,7 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     kdn = _gain_centroid(p, o, o + ST_KD_RULES + r, s00, s01, s10, s11)
     kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
     kd = p[sb + S_KDMIN] + (p[sb + S_KDMAX] - p[sb + S_KDMIN]) * kdn
-    ki = 0.0
+    ki = p[sb + S_KI]  # "table4": the configured Ki; "zhao" on a PD loop: 0
     if p[sb + S_KIMODE] != 0.0 and kd > 0.0:  # alpha only where it is used (z by default)
         q = o + ST_AL_RULES + r
         for m in range(4):
