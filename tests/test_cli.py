@@ -181,3 +181,10 @@ def test_the_documented_csv_columns_are_the_columns():
             elif name:
                 names.append(name)
     assert tuple(names) == COLUMNS
+
+
+def test_python_dash_m_quadafc_is_the_command_line():
+    out = subprocess.run([sys.executable, "-m", "quadafc", "schemes"], capture_output=True,
+                         text=True, check=False)  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert "pid-afc" in out.stdout
