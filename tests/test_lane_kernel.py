@@ -32,7 +32,7 @@ from quadafc.model.params import VehicleParams
 from quadafc.model.sensors import SensorConfig
 from quadafc.records import M_STATE
 from quadafc.signals.disturbances import Pulse, Sine, Step, evaluate
-from quadafc.sim._lanify import NotLaneable, lane_source
+from quadafc.sim._lanify import Lanifier, NotLaneable
 from quadafc.sim.engine import controller_for
 from quadafc.sim.loop import LANE_MIN_BATCH, LANE_WIDTH, lane_module
 
@@ -283,18 +283,16 @@ def _final_return(a, k):
 
 def test_lanify_refuses_what_it_cannot_rewrite():
     with pytest.raises(NotLaneable, match="slice as a value"):
-        lane_source(_sliced, "f", ("a", "b"))
+        Lanifier().top(_sliced, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="used whole"):
-        lane_source(_whole, "f", ("a", "b"))
+        Lanifier().top(_whole, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="hands an array to 'len'"):
-        lane_source(_builtin, "f", ("a", "b"))
+        Lanifier().top(_builtin, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="return"):
-        lane_source(_returns, "f", ("a", "b"))
+        Lanifier().top(_returns, "f", ("a", "b"))
 
 
 def test_a_final_return_is_stored_in_a_row():
-    from quadafc.sim._lanify import Lanifier
-
     lz = Lanifier()
     lz.top(_final_return, "f", ("a",), options="")
     text = lz.source()

@@ -31,15 +31,18 @@ from __future__ import annotations
 
 import ast
 import builtins
+import copy
 import inspect
 import textwrap
 import types
 from typing import Any
 
-__all__ = ["Lanifier", "NotLaneable", "lane_source"]
+from quadafc._jit import KERNEL, options_source
 
-_INNER_OPTS = ('nogil=True, error_model="numpy", fastmath={"nsz", "arcp", "contract", '
-               '"reassoc"}, _nrt=False, forceinline=True, cache=_CACHE')  # fmt: skip
+__all__ = ["Lanifier", "NotLaneable"]
+
+# Callees of a rewritten kernel: the package kernels' options, inlined into the lane loop
+_INNER_OPTS = "cache=_CACHE, forceinline=True, " + options_source(KERNEL)
 
 
 class NotLaneable(ValueError):
@@ -167,8 +170,8 @@ class _Rewrite(ast.NodeTransformer):
                     out: list[ast.stmt] = []
                     for v in values:
                         for stmt in body:
-                            copy = _Substitute(node.target.id, v).visit(copy_tree(stmt))
-                            r = self.visit(copy)
+                            one = _Substitute(node.target.id, v).visit(copy.deepcopy(stmt))
+                            r = self.visit(one)
                             if r is None:
                                 continue
                             out.extend(r if isinstance(r, list) else [r])
@@ -236,12 +239,6 @@ def _without_continue(stmts: list[ast.stmt]) -> list[ast.stmt] | None:
         if _jumps([st]):
             return None
     return list(stmts)
-
-
-def copy_tree(node: ast.AST) -> ast.AST:
-    import copy
-
-    return copy.deepcopy(node)
 
 
 class _Substitute(ast.NodeTransformer):
@@ -335,7 +332,7 @@ class Lanifier:
                       and n.id == params[i] and not isinstance(n.ctx, ast.Load)]  # fmt: skip
             if stores:
                 continue  # (assigned in the body: left as it is)
-            stmts = [_Substitute(params[i], value).visit(copy_tree(st)) for st in stmts]
+            stmts = [_Substitute(params[i], value).visit(copy.deepcopy(st)) for st in stmts]
         rw = _Rewrite(self, fn, arrays, {}, set(params) - set(arrays), top=False)
         rw.local = _stored(tree) - set(arrays)
         body = [s for s in (rw.visit(stmt) for stmt in stmts) if s is not None]
@@ -407,13 +404,3 @@ class Lanifier:
         lines = sorted(self._imports.values())
         defs = [self._defs[k][1] for k in self._order]
         return "\n".join(lines) + "\n\n\n" + "\n\n".join(defs)
-
-
-def lane_source(kernel: Any, name: str, arrays: tuple[str, ...]) -> tuple[str, list[str]]:
-    """The lane version of one kernel (:meth:`Lanifier.top`) as source text, undecorated,
-    and its import lines."""
-    lz = Lanifier()
-    lz.top(kernel, name, arrays)
-    text = lz.source()
-    imports = sorted(lz._imports.values())
-    return text.split("\n\n\n", 1)[1], imports

@@ -325,9 +325,7 @@ def simulate_metrics(
     compiled loop accumulates the metrics as it goes (quadafc.analysis.online). The same
     numbers as ``simulate(s).metrics()``; requires metric settings the accumulators
     support (y_final = reference, backward-difference jerk, no jerk filter). ``kernel`` as
-    in :func:`simulate`."""
-    if kernel is not None and kernel not in KERNELS:
-        raise ConfigError("kernel", kernel, "one of " + ", ".join(KERNELS))
+    in :func:`simulate` (checked by :class:`~quadafc.sim.loop.Simulation`)."""
     scenarios = _scenarios(list(scenarios))
     for i, s in enumerate(scenarios):
         if not supports(s):

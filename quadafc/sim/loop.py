@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import is_compiled, load_module
+from quadafc._jit import KERNEL, is_compiled, load_module, options_source
 from quadafc._layout import N_DIST_FIELDS, N_STATE
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.analysis.online import N_CFG, init_accumulators
@@ -101,10 +101,7 @@ def loop_module(controller: Any, stages: Stages | None = None) -> Any:
     return load_module(stem + (stages.tag if stages else ""), text, roots, injected=injected)
 
 
-_LANE_OPTS = (
-    'cache=_CACHE, nogil=True, error_model="numpy", '
-    'fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False'
-)
+_LANE_OPTS = "cache=_CACHE, " + options_source(KERNEL)  # the package kernels' own options
 
 
 def lane_source(
