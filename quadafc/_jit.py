@@ -24,6 +24,7 @@ import functools
 import hashlib
 import importlib.util
 import inspect
+import linecache
 import os
 import re
 import sys
@@ -344,7 +345,11 @@ def load_module(
             mod = types.ModuleType(name)
             mod.__dict__["_CACHE"] = False
             mod.__dict__["_INJECTED"] = dict(injected or {})
-            exec(compile(source, f"<{name}>", "exec"), mod.__dict__)
+            filename = f"<{name}>"
+            # its source stays readable (inspect.getsource), as the lane rewrite needs
+            linecache.cache[filename] = (len(source), None, source.splitlines(True), filename)
+            mod.__file__ = None
+            exec(compile(source, filename, "exec"), mod.__dict__)
         else:
             path = folder / f"{stem}_{key}.py"
             if not path.exists():

@@ -26,7 +26,6 @@ from quadafc import (
     simulate,
 )
 from quadafc.control import SCHEMES
-from quadafc.model.actuators import ActuatorConfig
 from quadafc.model.dynamics import _derivative
 from quadafc.model.params import VehicleParams
 from quadafc.model.sensors import SensorConfig
@@ -186,21 +185,20 @@ def test_switching_kernels_between_segments():
     _close(ref["state"], np.concatenate([first["state"], rest["state"]], axis=1), "state")
 
 
-def test_auto_picks_lanes_for_large_ideal_batches_only():
+def test_auto_picks_lanes_for_large_batches_of_any_stages():
     scn = Scenario(duration=0.01)
     ctrl = controller_for(scn)
     assert not Simulation([scn] * (LANE_MIN_BATCH - 1), ctrl, kernel="auto").uses_lanes
     assert Simulation([scn] * LANE_MIN_BATCH, ctrl, kernel="auto").uses_lanes
     real = scn.replace(sensors=SensorConfig(model="imu"))
-    assert not Simulation([real] * 64, ctrl, kernel="auto").uses_lanes
+    assert Simulation([real] * LANE_MIN_BATCH, ctrl, kernel="auto").uses_lanes
+    assert not Simulation([real] * 64, ctrl, kernel="scalar").uses_lanes
 
 
 def test_refusals():
     scn = Scenario(duration=0.01)
     with pytest.raises(ConfigError, match=r"kernel.*one of auto, scalar, lanes"):
         simulate(scn, kernel="vector")
-    with pytest.raises(ConfigError, match=r"kernel.*ideal stages"):
-        simulate(scn.replace(actuators=ActuatorConfig(model="rotors")), kernel="lanes")
     with pytest.raises(ConfigError, match=r"kernel.*engine=.python."):
         simulate(scn, kernel="lanes", engine="python")
 
@@ -229,31 +227,31 @@ def test_lane_derivative_equals_the_scalar_kernel():
         np.testing.assert_allclose(rows[m.Z_K1 : m.Z_K1 + 12, lane], out, rtol=4e-16, atol=1e-15)
 
 
-def test_lane_disturbances_equal_the_scalar_evaluation():
-    """Pulse edges, steps and sines of every lane at times around their edges, against
-    quadafc.signals.disturbances.evaluate (libm's sin: to 1 ulp of the amplitude)."""
+@pytest.mark.parametrize("shared", [False, True])
+def test_lane_disturbances_equal_the_scalar_evaluation(shared):
+    """Pulse edges, steps and sines of every lane at times around their edges, through the
+    lane rewrite of the disturbance kernel (each lane its own components, or lane 0's for
+    all, evaluated once and broadcast), against quadafc.signals.disturbances.evaluate."""
+    from quadafc._layout import N_DIST_FIELDS
+    from quadafc.sim.loop import Plant
+
     m = lane_module(controller_for(Scenario()))
     w = m.W
     comps = [Sine(amplitude=2.0, frequency=1.5, phase=0.3, bias=0.1, channels=("x", "psi")),
              Pulse(amplitude=-1.5, period=0.4, width=25.0, delay=0.2, channels=("z",)),
              Step(amplitude=0.7, time=0.3, channels=("phi", "y"))]  # fmt: skip
-    scns = [Scenario(disturbances=tuple(comps[: 1 + lane % 3])) for lane in range(w)]
-    from quadafc.sim.loop import Plant
-
+    scns = [Scenario(disturbances=tuple(comps[: 1 + (0 if shared else lane) % 3]))
+            for lane in range(w)]  # fmt: skip
     plant = Plant(scns)
-    z = np.zeros(m.Z_END * w)
+    o_dist = m.Z_END
+    z = np.zeros((o_dist + plant.dist.shape[1] * N_DIST_FIELDS) * w)
     rows = z.reshape(-1, w)
-    dz = np.zeros(plant.dist.shape[1] * m.Z_PER_DIST * w)
-    drows = dz.reshape(-1, w)
     for lane in range(w):
-        for j in range(plant.nd[lane]):
-            o = j * m.Z_PER_DIST
-            drows[o : o + plant.dist.shape[2], lane] = plant.dist[lane, j]
-            mask = int(plant.dist[lane, j, 1])
-            drows[o + plant.dist.shape[2] : o + m.Z_PER_DIST, lane] = [
-                (mask >> c) & 1 for c in range(6)]  # fmt: skip
+        rows[m.Z_ND, lane] = plant.nd[lane]
+        rows[o_dist:, lane] = plant.dist[lane].ravel()
+    rows[m.Z_DSHARED, 0] = 1.0 if shared else 0.0
     for t in (0.0, 0.2, 0.2999999999, 0.3, 0.3000000001, 0.29, 0.3 + 1e-12, 0.6, 0.61, 7.3):
-        m._disturbance_lanes(z, dz, plant.dist.shape[1], t, m.Z_D)
+        m.signals_lanes(z, o_dist, m.Z_ND, t, m.Z_D)
         for lane in range(w):
             want = evaluate(scns[lane].disturbances, np.array([t]))[0]
             np.testing.assert_allclose(rows[m.Z_D : m.Z_D + 6, lane], want, rtol=0, atol=5e-16)

@@ -4,9 +4,15 @@ before the engine became a pipeline (tests/data/make_stages_reference.py builds 
 the one copy of them, imported here).
 
 Tolerance: as tests/test_engine_reference.py (``rtol = 1e-12`` with an absolute floor of
-1e-12 of each quantity's scale, per column of the last axis), and ``LANES_RTOL`` for the
-lane kernel, which reproduces the scalar loop to roundoff, not to the bit (its own test,
-tests/test_lane_kernel.py, says why); integer arrays exactly.
+1e-12 of each quantity's scale, per column of the last axis) for the scalar loop, and
+``LANES_RTOL`` for the lane kernel, which reproduces the scalar loop to roundoff, not to the
+bit (tests/test_lane_kernel.py says why): measured when engine v3 first ran the realistic
+stages in lanes, at most 4.3e-13 of a quantity's scale (PID-FLAFC under all of them, the
+stages' recorded columns), 2e-13 for PID-AFC; integer arrays exactly.
+
+The lane kernel runs the batches with every stage at once (``all_*``): each stage's lane
+code is in them, and each further combination would cost one more compile of about a
+minute on a cold cache for no code that ``all_*`` and the ideal-stage lane tests do not run.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ with np.load(ref_mod.REFERENCE_FILE) as _npz:
     REF = {k: _npz[k] for k in _npz.files}
 BATCHES = ref_mod.batches()
 RTOL = 1e-12
+LANES_RTOL = 2e-12  # about 5x the largest measured difference (see the module docstring)
 
 
 def _check(actual: np.ndarray, ref: np.ndarray, key: str, rtol: float) -> None:
@@ -57,6 +64,13 @@ def test_scalar_loop_reproduces_the_frozen_stages(batch: str) -> None:
     out = ref_mod.outputs(BATCHES[batch], "scalar")
     for name, v in out.items():
         _check(v, REF[f"{batch}_{name}"], f"{batch}_{name}", RTOL)
+
+
+@pytest.mark.parametrize("batch", sorted(b for b in BATCHES if b.startswith("all_")))
+def test_lane_kernel_reproduces_the_frozen_stages(batch: str) -> None:
+    out = ref_mod.outputs(BATCHES[batch], "lanes")
+    for name, v in out.items():
+        _check(v, REF[f"{batch}_{name}"], f"{batch}_{name}", LANES_RTOL)
 
 
 def test_the_reference_holds_what_it_says() -> None:

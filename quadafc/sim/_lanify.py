@@ -195,11 +195,17 @@ class _Rewrite(ast.NodeTransformer):
             if known and isinstance(value, int) and not isinstance(value, bool):
                 consts.append((i, value))
         mask = tuple(o is not None for o in offsets)
-        name = self.owner.inner(target, mask, self._where(), tuple(consts))
+        widths = tuple((i, self.shapes[a.id]) for i, a in enumerate(node.args)
+                       if isinstance(a, ast.Name) and a.id in self.shapes)  # fmt: skip
+        name = self.owner.inner(target, mask, self._where(), tuple(consts), widths)
         args: list[ast.expr] = [ast.Name("Z", ast.Load()), ast.Name("l", ast.Load())]
         for a, o in zip(node.args, offsets, strict=True):
             args.append(o if o is not None else self.visit(a))
-        return ast.Call(ast.Name(name, ast.Load()), args, [])
+        call = ast.Call(ast.Name(name, ast.Load()), args, [])
+        spec = self.owner.shared_spec(target)
+        if spec is not None:
+            self.owner.shared_calls[id(call)] = (spec, offsets[spec[0]])
+        return call
 
     def visit_Return(self, node: ast.Return) -> Any:
         if self.top:
@@ -239,6 +245,25 @@ def _without_continue(stmts: list[ast.stmt]) -> list[ast.stmt] | None:
         if _jumps([st]):
             return None
     return list(stmts)
+
+
+def _lane_loop(body: list[ast.stmt]) -> ast.For:
+    return ast.For(target=ast.Name("l", ast.Store()),
+                   iter=ast.Call(ast.Name("range", ast.Load()), [ast.Name("W", ast.Load())], []),
+                   body=body or [ast.Pass()], orelse=[])  # fmt: skip
+
+
+class _Replace(ast.NodeTransformer):
+    """Replace loads of a name by an expression."""
+
+    def __init__(self, name: str, expr: ast.expr) -> None:
+        self.name = name
+        self.expr = expr
+
+    def visit_Name(self, node: ast.Name) -> Any:
+        if node.id == self.name and isinstance(node.ctx, ast.Load):
+            return copy.deepcopy(self.expr)
+        return node
 
 
 class _Substitute(ast.NodeTransformer):
@@ -292,10 +317,20 @@ def _function(name: str, params: list[str], body: list[ast.stmt]) -> ast.Functio
 class Lanifier:
     """Collects the rewritten functions of one generated module (:meth:`source`)."""
 
-    def __init__(self) -> None:
+    def __init__(self, shared: dict[Any, tuple[int, int, str]] | None = None) -> None:
+        """``shared``: kernels whose value may be the same for every lane of a chunk, as
+        ``{kernel: (output argument position, its width, flag row)}``. In a distributed
+        kernel (:meth:`top` with ``distribute``) a call of one is evaluated for lane 0
+        alone and broadcast when row ``flag row`` (a name of the generated module) of lane
+        0 is non-zero, and for every lane otherwise."""
         self._imports: dict[str, str] = {}  # alias -> import line
         self._defs: dict[tuple, tuple[str, str]] = {}  # (function, array mask) -> (name, text)
         self._order: list[tuple] = []
+        self._shared = {getattr(k, "py_func", k): v for k, v in (shared or {}).items()}
+        self.shared_calls: dict[int, tuple[tuple[int, int, str], ast.expr]] = {}
+
+    def shared_spec(self, target: Any) -> tuple[int, int, str] | None:
+        return self._shared.get(getattr(target, "py_func", target))
 
     def global_name(self, fn: Any, name: str) -> str:
         """The generated module's name for global ``name`` of ``fn``'s module."""
@@ -310,13 +345,15 @@ class Lanifier:
         return alias
 
     def inner(self, target: Any, mask: tuple[bool, ...], where: str,
-              consts: tuple[tuple[int, int], ...] = ()) -> str:  # fmt: skip
-        """The name of ``target``'s rewrite without a loop, for array arguments ``mask`` and
-        the integer arguments ``consts`` ((position, value)) known at the call."""
+              consts: tuple[tuple[int, int], ...] = (),
+              widths: tuple[tuple[int, int], ...] = ()) -> str:  # fmt: skip
+        """The name of ``target``'s rewrite without a loop, for array arguments ``mask``,
+        the integer arguments ``consts`` ((position, value)) known at the call and the
+        widths of its 2-D array arguments ``widths`` ((position, columns))."""
         fn = getattr(target, "py_func", target)
         if not isinstance(fn, types.FunctionType):
             raise NotLaneable(f"{where}: calls {target!r} with an array")
-        key = (fn, mask, consts)
+        key = (fn, mask, consts, widths)
         if key in self._defs:
             return self._defs[key][0]
         tree = _source_tree(fn)
@@ -333,7 +370,8 @@ class Lanifier:
             if stores:
                 continue  # (assigned in the body: left as it is)
             stmts = [_Substitute(params[i], value).visit(copy.deepcopy(st)) for st in stmts]
-        rw = _Rewrite(self, fn, arrays, {}, set(params) - set(arrays), top=False)
+        shapes = {params[i]: n for i, n in widths}
+        rw = _Rewrite(self, fn, arrays, shapes, set(params) - set(arrays), top=False)
         rw.local = _stored(tree) - set(arrays)
         body = [s for s in (rw.visit(stmt) for stmt in stmts) if s is not None]
         body = [x for s in body for x in (s if isinstance(s, list) else [s])]
@@ -345,13 +383,21 @@ class Lanifier:
 
     def top(self, kernel: Any, name: str, arrays: tuple[str, ...],
             shapes: dict[str, int] | None = None, options: str = "",
-            uniform: tuple[str, ...] = (), loop_free: bool = False) -> None:  # fmt: skip
+            uniform: tuple[str, ...] = (), loop_free: bool = False,
+            distribute: bool = False) -> None:  # fmt: skip
         """Add ``name(Z, o_<param>...)``: ``kernel`` for every lane of a chunk (every
         parameter a row offset; ``arrays`` the array ones, ``uniform`` scalars shared by
         every lane, passed as they are, the others scalars read per lane; ``shapes`` the
         widths of 2-D arrays). ``loop_free``: refuse a kernel whose rewrite keeps a loop
         inside the lane loop (LLVM then cannot vectorise it, and the rewrite is slower than
-        calling the kernel per lane: measured 1.5-2x for the fuzzy schemes)."""
+        calling the kernel per lane: measured 1.5-2x for the fuzzy schemes).
+
+        ``distribute``: instead of one lane loop around the whole body, one per run of
+        statements between calls, one per call, and none for a local computed from
+        uniform values only (hoisted), so the calls that vectorise (the plant's derivative)
+        are not held back by the ones that do not (a disturbance's loop over its
+        components); a call of a ``shared`` kernel is evaluated once when its flag row
+        says so. A local assigned in one of those loops and read in another is refused."""
         fn = getattr(kernel, "py_func", kernel)
         tree = _source_tree(fn)
         params = [a.arg for a in tree.args.args]
@@ -390,14 +436,83 @@ class Lanifier:
                     head = ast.unparse(loops[0]).splitlines()[0]
                     raise NotLaneable(f"{fn.__name__}: keeps a loop inside the lane loop "
                                       f"({head!r})")  # fmt: skip
-        loop = ast.For(target=ast.Name("l", ast.Store()),
-                       iter=ast.Call(ast.Name("range", ast.Load()), [ast.Name("W", ast.Load())],
-                                     []), body=reads + body, orelse=[])  # fmt: skip
+        if distribute:
+            stmts = self._distribute(fn, body, params, scalars, set(uniform), rw.local)
+        else:
+            stmts = [_lane_loop(reads + body)]
         sig = ["Z"] + [p if p in uniform else f"o_{p}" for p in params]
-        out = _function(name, sig, [loop])
+        out = _function(name, sig, stmts)
         deco = f"@numba.njit({options})\n" if options else ""
         self._defs[(name,)] = (name, deco + ast.unparse(out) + "\n")
         self._order.append((name,))
+
+    def _distribute(self, fn: Any, body: list[ast.stmt], params: list[str], scalars: set[str],
+                    uniform: set[str], local: set[str]) -> list[ast.stmt]:  # fmt: skip
+        """The statements of a distributed kernel (see :meth:`top`)."""
+        hoisted: set[str] = set()
+        out: list[ast.stmt] = []
+        groups: list[list[ast.stmt]] = []
+        current: list[ast.stmt] = []
+
+        def close() -> None:
+            if current:
+                groups.append(list(current))
+                out.append(ast.Pass())  # placeholder, replaced by the group's loop below
+                current.clear()
+
+        for st in body:
+            plain = isinstance(st, ast.Assign) and len(st.targets) == 1
+            plain = plain and isinstance(st.targets[0], ast.Name)  # type: ignore[attr-defined]
+            if plain and not any(isinstance(n, ast.Subscript) for n in ast.walk(st.value)):
+                reads = {n.id for n in ast.walk(st.value) if isinstance(n, ast.Name)}
+                if not (reads & (scalars | (local - hoisted - uniform))) and "l" not in reads:
+                    close()
+                    hoisted.add(st.targets[0].id)
+                    out.append(st)
+                    continue
+            call = isinstance(st, ast.Expr) and isinstance(st.value, ast.Call)
+            if call:
+                close()
+                current.append(st)
+                close()
+            else:
+                current.append(st)
+        close()
+        owner: dict[str, int] = {}
+        for i, g in enumerate(groups):
+            for n in (n for st in g for n in ast.walk(st) if isinstance(n, ast.Name)):
+                if n.id in local and n.id not in hoisted and n.id not in params:
+                    if owner.setdefault(n.id, i) != i:
+                        raise NotLaneable(f"{fn.__name__}: the local {n.id!r} crosses the "
+                                          "distributed lane loops")  # fmt: skip
+        loops = iter(groups)
+        result: list[ast.stmt] = []
+        for st in out:
+            if not isinstance(st, ast.Pass):
+                result.append(st)
+                continue
+            g = next(loops)
+            used = {n.id for s in g for n in ast.walk(s) if isinstance(n, ast.Name)}
+            reads = [ast.parse(f"{p} = Z[o_{p} * W + l]").body[0] for p in params
+                     if p in scalars and p in used]  # fmt: skip
+            shared = None
+            if len(g) == 1 and isinstance(g[0], ast.Expr):
+                shared = self.shared_calls.get(id(g[0].value))
+            if shared is None:
+                result.append(_lane_loop(reads + g))
+                continue
+            (_, width, flag), o_out = shared
+            lane0 = [ast.parse("l = 0").body[0], *reads, *g]
+            bcast = ast.parse(
+                f"for i_ in range({width}):\n"
+                f"    v_ = Z[(o_ + i_) * W]\n"
+                f"    for l in range(1, W):\n"
+                f"        Z[(o_ + i_) * W + l] = v_\n"
+            ).body[0]
+            bcast = _Replace("o_", o_out).visit(bcast)
+            test = ast.parse(f"Z[{flag} * W] != 0.0", mode="eval").body
+            result.append(ast.If(test, [*lane0, bcast], [_lane_loop(reads + g)]))
+        return result
 
     def source(self) -> str:
         """Import lines, then every rewritten function (callees first)."""

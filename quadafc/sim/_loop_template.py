@@ -1,17 +1,20 @@
 """The compiled time loop (template): reference -> sensors -> controller -> actuators ->
 plant (RK4) -> record / online metrics.
 
-:mod:`quadafc.sim.loop` writes a copy of this file per controller with the block between
-the ``stages`` markers replaced: the controller's ``step`` (a scheme's generated step or a
-user's own function), and the sensor and actuator stages. Each generated copy is cached
-on disk. The loop advances a batch from step ``k0`` to ``k1`` and keeps everything it needs
-to continue in ``carry`` and the controller state ``X``, so a run in segments equals the
-run in one go to the bit.
+:mod:`quadafc.sim.loop` writes a copy of this file per controller and pipeline
+(:mod:`quadafc.sim.pipeline`) with the block between the ``stages`` markers replaced: the
+controller's ``step`` (a scheme's generated step or a user's own function) and every
+role's kernel bound under the role's name. Each generated copy is cached on disk. The loop
+advances a batch from step ``k0`` to ``k1`` and keeps everything it needs to continue in
+``carry`` and the controller state ``X``, so a run in segments equals the run in one go to
+the bit. The lane loop (:mod:`quadafc.sim._lane_template`) is generated from this module's
+own bindings and :func:`plant_step`, so the two never drift apart; they call the stages in
+the same order (tests/test_pipeline.py compares the two call sequences).
 
-Stage signatures (all arrays float64, one lane; :mod:`quadafc.sim.stages`):
+Stage signatures: :data:`quadafc.sim.pipeline.ROLES` (all arrays float64, one lane):
 
 - ``wind_step(wp, ws, k, t, vp, d, dtot, aux)``, every plant step: the total disturbance
-  ``dtot`` (6,) the plant sees at step ``k``: ``d`` (the disturbance signals at ``t``) and
+  ``dtot`` (6) the plant sees at step ``k``: ``d`` (the disturbance signals at ``t``) and
   the wind's drag (parameters ``wp``, state ``ws``).
 - ``sensor_step(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux)``, every control
   sample ``c``: fills the measurement record ``meas`` (:mod:`quadafc.records`) from the
@@ -24,8 +27,9 @@ Stage signatures (all arrays float64, one lane; :mod:`quadafc.sim.stages`):
   ``w2`` (4,), or into the motors' commands; returns how many rotors were clipped.
 - ``motor_step(ap, as_, u, w2, vp, wr)``, every plant step: advances the motors (if any),
   updating ``u`` and ``w2``; returns omega_r.
-- ``plant_step(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dtot)``: one
-  RK4 step from ``t`` to ``t1`` (``k1`` holds f(t, s)); leaves ``d`` the signals at ``t1``.
+- ``disturbance_at(table, n, t, out)``, ``wind_force(ws, vp, d, dtot)``, ``derivative(s,
+  u1, u2, u3, u4, omega_r, vp, d, out)``: what :func:`plant_step` integrates.
+- ``bad_accel(f)``, ``diverged(s, bounds)``: the divergence tests.
 
 Each stage writes the columns it records (``aux``, ``N_AUX`` wide) at its own offset.
 """
@@ -39,18 +43,20 @@ import numpy as np
 from quadafc._layout import N_STATE
 from quadafc.analysis.online import accumulate
 from quadafc.records import M_STATE, M_TS, N_MEAS, N_REF
-from quadafc.model.dynamics import _derivative, _relative_rotor_speed
-from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.references import _reference_at, _reference_full
-from quadafc.sim.kernels import _diverged
 
 # <stages>
 from quadafc.control._cascade_step import step as ctl_step
+from quadafc.model.dynamics import _derivative as derivative
+from quadafc.model.dynamics import _relative_rotor_speed as omega_r
+from quadafc.signals.disturbances import _disturbance_at as disturbance_at
+from quadafc.sim.kernels import _bad_accel as bad_accel
+from quadafc.sim.kernels import _diverged as diverged
 from quadafc.sim.stages import ideal_actuators as actuator_step
 from quadafc.sim.stages import ideal_sensors as sensor_step
 from quadafc.sim.stages import no_motors as motor_step
 from quadafc.sim.stages import no_wind as wind_step
-from quadafc.sim.stages import rk4 as plant_step
+from quadafc.sim.stages import no_wind_force as wind_force
 
 _CACHE = False
 NEEDS_ACCEL = False
@@ -71,6 +77,37 @@ N_CARRY = 42
 # Per-lane scratch (nothing persists): k1..k4, tmp, the sensors' scratch, meas, ref, the
 # command, the total disturbance.
 _SCRATCH = 10 * N_STATE + N_MEAS + N_REF + 4 + 6
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def plant_step(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dtot):
+    """One classical RK4 step of the plant from ``t`` to ``t1`` with U and the wind held;
+    ``k1`` holds f(t, s) on entry; leaves ``d`` the disturbance signals at ``t1``."""
+    h2 = 0.5 * dt
+    for i in range(N_STATE):
+        tmp[i] = s[i] + h2 * k1[i]
+    disturbance_at(dist, nd, t + h2, d)
+    wind_force(ws, vp, d, dtot)
+    derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, dtot, k2)
+    for i in range(N_STATE):
+        tmp[i] = s[i] + h2 * k2[i]
+    derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, dtot, k3)
+    for i in range(N_STATE):
+        tmp[i] = s[i] + dt * k3[i]
+    disturbance_at(dist, nd, t1, d)
+    wind_force(ws, vp, d, dtot)
+    derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, dtot, k4)
+    h6 = dt / 6.0
+    for i in range(N_STATE):
+        s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
+            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+def signals_at(dist, nd, t, d):
+    """The disturbance signals at ``t`` (the first step's; later steps reuse the RK4's)."""
+    disturbance_at(dist, nd, t, d)
 
 
 @numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
@@ -133,7 +170,7 @@ def _run_lane(
     for k in range(k0, min(k1, n_steps + 1)):
         t = k * dt
         if k == 0:
-            _disturbance_at(distb, ndb, t, d)  # later steps reuse d(t) from the RK4 stage
+            signals_at(distb, ndb, t, d)  # later steps reuse d(t) from the RK4 stage
         wind_step(wp, ws, k, t, vpb, d, dtot, auxb)
         if k % n_sub == 0:
             sensor_step(sp, ss, as_, k // n_sub, t, ts, s, u, wr, vpb, dtot, meas, sbuf, auxb)
@@ -142,13 +179,10 @@ def _run_lane(
                 ucmd[i] = 0.0
             ctl_step(p, x, meas, ref, ucmd)
             clipped += actuator_step(ap, as_, ucmd, ts, u, w2, vpb, auxb)
-            wr = _relative_rotor_speed(w2)
+            wr = omega_r(w2)
         wr = motor_step(ap, as_, u, w2, vpb, wr)
-        _derivative(s, u[0], u[1], u[2], u[3], wr, vpb, dtot, f1)
-        bad = False
-        for i in range(6, N_STATE):  # a finite state with non-finite accelerations (a
-            bad = bad or not math.isfinite(f1[i])  # vanishing mass) is divergence here
-        if bad:
+        derivative(s, u[0], u[1], u[2], u[3], wr, vpb, dtot, f1)
+        if bad_accel(f1):
             c[CA_STATUS] = 1.0
             c[CA_TFAIL] = t
             for i in range(N_STATE):
@@ -182,7 +216,7 @@ def _run_lane(
             break
         plant_step(s, u, wr, vpb, distb, ndb, t, (k + 1) * dt, dt, d, f1, f2, f3, f4, tmp, ws,
                    dtot)  # fmt: skip
-        if _diverged(s, bounds[b]):
+        if diverged(s, bounds[b]):
             c[CA_STATUS] = 1.0
             c[CA_TFAIL] = (k + 1) * dt
             for i in range(N_STATE):
@@ -227,8 +261,8 @@ def ivp_rhs(t, y, vp, p, x, o_rates, dist, nd, segs, nseg, meas, ref, out, u, w2
     _reference_full(segs, nseg, t, ref)
     ctl_evaluate(p, x, meas, ref, u, False)
     actuator_step(empty, empty, u, 1.0, u, w2, vp, empty)
-    wr = _relative_rotor_speed(w2)
-    _disturbance_at(dist, nd, t, d)
-    _derivative(y, u[0], u[1], u[2], u[3], wr, vp, d, out)
+    wr = omega_r(w2)
+    disturbance_at(dist, nd, t, d)
+    derivative(y, u[0], u[1], u[2], u[3], wr, vp, d, out)
     for i in range(12):
         out[N_STATE + i] = x[o_rates + i]

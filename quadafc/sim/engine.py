@@ -130,10 +130,10 @@ def simulate(
     kernel : {"auto", "scalar", "lanes"}, optional
         The compiled engine's loop (:class:`~quadafc.sim.loop.Simulation`): ``"auto"``
         (default, or ``$QUADAFC_KERNEL``) runs groups of at least
-        :data:`~quadafc.sim.loop.LANE_MIN_BATCH` lanes with the paper's ideal stages in the
-        lane kernel (the plant vectorised across chunks of scenarios) and the rest in the
-        scalar loop; the two agree to roundoff, not to the bit (docs/performance.md), so
-        ``"scalar"`` gives results independent of the batch's size and makeup.
+        :data:`~quadafc.sim.loop.LANE_MIN_BATCH` lanes (any stages) in the lane kernel
+        (every stage run across chunks of scenarios) and the rest in the scalar loop; the
+        two agree to roundoff, not to the bit (docs/performance.md), so ``"scalar"`` gives
+        results independent of the batch's size and makeup.
 
     Returns
     -------

@@ -22,15 +22,26 @@ __all__ = ["diverged_batch", "plant_step_batch", "signals_batch"]
 
 @kernel
 def _diverged(s, bounds):
+    """Whether state ``s`` has left the divergence bounds (non-finite, tilt, position or
+    rate): one flag, no early exit, so the lane kernel runs it as it is."""
+    bad = False
     for i in range(N_STATE):
-        if not math.isfinite(s[i]):
-            return True
-    if abs(s[PHI]) > bounds[B_TILT] or abs(s[THETA]) > bounds[B_TILT]:
-        return True
+        bad = bad | (not math.isfinite(s[i]))
+    tilt = bounds[B_TILT]
+    bad = bad | (abs(s[PHI]) > tilt) | (abs(s[THETA]) > tilt)
     for i in range(3):
-        if abs(s[i]) > bounds[B_POS] or abs(s[9 + i]) > bounds[B_RATE]:
-            return True
-    return False
+        bad = bad | (abs(s[i]) > bounds[B_POS]) | (abs(s[9 + i]) > bounds[B_RATE])
+    return bad
+
+
+@kernel
+def _bad_accel(f):
+    """Whether the accelerations in a state derivative ``f`` (12) are non-finite: a finite
+    state with non-finite accelerations (a vanishing mass) is divergence too."""
+    bad = False
+    for i in range(6, N_STATE):
+        bad = bad | (not math.isfinite(f[i]))
+    return bad
 
 
 @kernel

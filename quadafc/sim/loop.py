@@ -10,6 +10,7 @@ one segment, and what a Gymnasium environment or trial-to-trial learning steps t
 from __future__ import annotations
 
 import functools
+import inspect
 import itertools
 import logging
 import math
@@ -39,6 +40,7 @@ from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError
 from quadafc.model.actuators import AS_SAT, initial_forces
 from quadafc.signals.disturbances import pack as pack_disturbances
+from quadafc.sim.pipeline import ROLES, Pipeline
 from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
 from quadafc.sim.stages import Stages, pack_stages, stages_for
 
@@ -49,7 +51,7 @@ _LANE_TEMPLATE = Path(__file__).with_name("_lane_template.py")
 
 #: Lanes per chunk of the lane kernel (measured in benchmarks/bench_engine.py: 4, 8, 16).
 LANE_WIDTH = 8
-#: Smallest batch of one controller (ideal stages) the lane kernel runs; smaller batches
+#: Smallest batch of one controller the lane kernel runs (any stages); smaller batches
 #: run the scalar loop (docs/performance.md has the measurement behind it).
 LANE_MIN_BATCH = 16
 KERNELS = ("auto", "scalar", "lanes")
@@ -62,19 +64,29 @@ def _template_text(path: Path = _TEMPLATE) -> str:
     return path.read_text()
 
 
+def _pipeline(stages: Stages | Pipeline | None, controller: Any) -> Pipeline:
+    if isinstance(stages, Pipeline):
+        return stages
+    if stages is None:
+        needs_accel = bool(getattr(controller, "needs_accel", True))
+        stages = Stages("ideal" if needs_accel else "ideal_no_accel")
+    return Pipeline.of(stages)
+
+
 def loop_source(
-    controller: Any, stages: Stages | None = None
+    controller: Any, stages: Stages | Pipeline | None = None
 ) -> tuple[str, list[Any], dict[str, Any]]:
-    """The generated loop's text for ``controller`` with ``stages`` (the paper's when None),
-    its root modules and injected globals."""
+    """The generated loop's text for ``controller`` with ``stages`` (a :class:`Pipeline`,
+    or the package's pipeline of a stage choice; the paper's when None), its root modules
+    and injected globals."""
+    pipeline = _pipeline(stages, controller)
     fn = step_function(controller)
     bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
+    lines, proots, pinjected = pipeline.bindings()
     needs_accel = bool(getattr(controller, "needs_accel", True))
-    if stages is None:
-        stages = Stages("ideal" if needs_accel else "ideal_no_accel")
     header = [
         bind.rstrip("\n"),
-        *stages.imports(),
+        *lines,
         '_CACHE = globals().get("_CACHE", True)',
         f"NEEDS_ACCEL = {needs_accel}",
     ]
@@ -82,48 +94,89 @@ def loop_source(
         header.append(f"from {controller.module().__name__} import evaluate as ctl_evaluate")
     else:
         header.append("ctl_evaluate = None")
-    text = _template_text()
+    text = _splice(_template_text(), header)
+    text = f"# Generated loop for {controller_name(controller)!r}; do not edit.\n" + text
+    return text, [*roots, *proots], {**injected, **pinjected}
+
+
+def _splice(text: str, header: list[str]) -> str:
+    """A template's text with its block between the ``stages`` markers replaced."""
     a = text.index("# <stages>")
     b = text.index("# </stages>")
-    text = (
-        text[:a] + "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n" + text[b:]
-    )
-    text = f"# Generated loop for {controller_name(controller)!r}; do not edit.\n" + text
-    return text, roots, injected
+    block = "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n"
+    return text[:a] + block + text[b:]
 
 
-def loop_module(controller: Any, stages: Stages | None = None) -> Any:
-    """The generated, cached loop module for ``controller`` with ``stages``."""
+def loop_module(controller: Any, stages: Stages | Pipeline | None = None) -> Any:
+    """The generated, cached loop module for ``controller`` with ``stages`` (as in
+    :func:`loop_source`)."""
     if isinstance(controller, CascadeScheme):
         controller.module()  # generate the scheme's step first, so the loop can import it
-    text, roots, injected = loop_source(controller, stages)
+    pipeline = _pipeline(stages, controller)
+    text, roots, injected = loop_source(controller, pipeline)
     stem = "loop_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
-    return load_module(stem + (stages.tag if stages else ""), text, roots, injected=injected)
+    stem += pipeline.stages.tag + ("_custom" if pipeline.custom else "")
+    return load_module(stem, text, roots, injected=injected)
 
 
 _LANE_OPTS = "cache=_CACHE, " + options_source(KERNEL)  # the package kernels' own options
 
 
+def _role_args(fn: Any, role: str) -> dict[str, Any]:
+    """The :meth:`Lanifier.top` arguments of ``fn`` in ``role``: its own parameter names at
+    the role's array, uniform and 2-D positions."""
+    r = ROLES[role]
+    names = tuple(inspect.signature(getattr(fn, "py_func", fn)).parameters)
+    if len(names) != len(r.params):
+        raise ConfigError(f"pipeline.{role}", getattr(fn, "__name__", fn),
+                          f"a kernel of {len(r.params)} parameters "
+                          f"({', '.join(r.params)})")  # fmt: skip
+    pick = dict(zip(r.params, names, strict=True))
+    return {"arrays": tuple(pick[p] for p in r.arrays),
+            "uniform": tuple(pick[p] for p in r.uniform),
+            "shapes": {pick[p]: n for p, n in r.shapes.items()}}  # fmt: skip
+
+
+#: The lane kernels written from the scalar loop module: (its name, role or None, the
+#: Lanifier.top arguments of a non-role kernel).
+_LANE_STAGES = (
+    ("wind_step", "wind_lanes", "wind"),
+    ("sensor_step", "sensor_lanes", "sensors"),
+    ("actuator_step", "actuator_lanes", "actuators"),
+    ("motor_step", "motor_lanes", "motors"),
+    ("omega_r", "omega_r_lanes", "omega_r"),
+    ("derivative", "derivative_lanes", "derivative"),
+    ("bad_accel", "bad_accel_lanes", "bad_accel"),
+    ("diverged", "diverged_lanes", "diverged"),
+)
+
+
 def lane_source(
-    controller: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
+    controller: Any, loop: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
 ) -> tuple[str, list[Any], dict[str, Any]]:
-    """The generated lane kernel's text for ``controller`` (the paper's ideal stages), its
-    root modules and injected globals. With ``sizes`` (its parameter and state lengths) the
-    controller's step is rewritten for lanes when :mod:`quadafc.sim._lanify` can, else (or
-    without ``sizes``) it is called per lane."""
+    """The generated lane kernel's text for ``controller`` and its scalar loop module
+    ``loop`` (whose stage kernels and plant step it rewrites for lanes), its root modules
+    and injected globals. With ``sizes`` (the controller's parameter and state lengths)
+    the controller's step is rewritten for lanes when :mod:`quadafc.sim._lanify` can, else
+    (or without ``sizes``) it is called per lane."""
     from quadafc.analysis import online
-    from quadafc.model import dynamics
     from quadafc.sim._lanify import Lanifier, NotLaneable
 
     fn = step_function(controller)
     bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
-    lz = Lanifier()
-    lz.top(dynamics._derivative, "derivative_lanes", ("s", "vp", "d", "out"), options=_LANE_OPTS)
+    lz = Lanifier(shared={loop.disturbance_at: (3, 6, "Z_DSHARED")})
+    for alias, name, role in _LANE_STAGES:
+        kern = getattr(loop, alias)
+        lz.top(kern, name, options=_LANE_OPTS, **_role_args(kern, role))
+    plant = ("s", "u", "vp", "dist", "d", "k1", "k2", "k3", "k4", "tmp", "ws", "dtot")
+    dist = {"dist": N_DIST_FIELDS}
+    lz.top(loop.plant_step, "plant_lanes", plant, shapes=dist, uniform=("t", "t1", "dt"),
+           options=_LANE_OPTS, distribute=True)  # fmt: skip
+    lz.top(loop.signals_at, "signals_lanes", ("dist", "d"), shapes=dist, uniform=("t",),
+           options=_LANE_OPTS, distribute=True)  # fmt: skip
     lz.top(online.accumulate, "accumulate_lanes", ("acc", "ycfg", "g", "s", "ref", "accel"),
            shapes={"acc": online.N_ACC, "ycfg": 2}, uniform=("k", "dt"),
            options=_LANE_OPTS)  # fmt: skip
-    lz.top(dynamics._rotor_speed_squares, "squares_lanes", ("vp", "w2"), options=_LANE_OPTS)
-    lz.top(dynamics._relative_rotor_speed, "omega_r_lanes", ("w2",), options=_LANE_OPTS)
     lane_ctl = False
     if sizes is not None and not injected:
         try:
@@ -136,47 +189,43 @@ def lane_source(
     header = [
         bind.rstrip("\n"),
         '_CACHE = globals().get("_CACHE", True)',
-        f"NEEDS_ACCEL = {bool(getattr(controller, 'needs_accel', True))}",
         f"W = {int(width)}",
         f"LANE_CTL = {lane_ctl}",
         f"NP = {int(np_)}",
         f"NX = {int(nx)}",
         lz.source(),
     ]
-    text = _template_text(_LANE_TEMPLATE)
-    a = text.index("# <stages>")
-    b = text.index("# </stages>")
-    text = (
-        text[:a] + "# <stages>\nimport inspect as _inspect\n" + "\n".join(header) + "\n" + text[b:]
-    )
+    text = _splice(_template_text(_LANE_TEMPLATE), header)
     text = f"# Generated lane kernel for {controller_name(controller)!r}; do not edit.\n" + text
-    return text, [*roots, dynamics, online], injected
+    return text, [*roots, loop, online], injected
 
 
 _LANE_TEXT: dict[tuple, tuple[str, list[Any], dict[str, Any]]] = {}
 
 
 def lane_module(
-    controller: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
+    controller: Any,
+    stages: Stages | Pipeline | None = None,
+    width: int = LANE_WIDTH,
+    sizes: tuple[int, int] | None = None,
 ) -> Any:
-    """The generated, cached lane kernel for ``controller`` (the paper's ideal stages;
-    ``sizes`` as in :func:`lane_source`)."""
-    if isinstance(controller, CascadeScheme):
-        controller.module()
-    # The rewrite parses and rewrites the controller's call tree (~60 ms): once per step
-    # function and options in a process, not once per simulate() call.
+    """The generated, cached lane kernel for ``controller`` with ``stages`` (as in
+    :func:`loop_source`; ``sizes`` as in :func:`lane_source`)."""
+    loop = loop_module(controller, stages)
+    # The rewrite parses and rewrites the stages' and the controller's call trees (~0.1 s):
+    # once per loop module, options and sizes in a process, not once per simulate() call.
     fn = step_function(controller)
-    key = (fn, repr(compile_options(controller)), bool(getattr(controller, "needs_accel", True)),
-           int(width), sizes)  # fmt: skip
+    key = (loop.__name__, fn, repr(compile_options(controller)), int(width), sizes)
     with _LOCK:
         cached = _LANE_TEXT.get(key)
     if cached is None:
-        cached = lane_source(controller, width, sizes)
+        cached = lane_source(controller, loop, width, sizes)
         with _LOCK:
             _LANE_TEXT[key] = cached
     text, roots, injected = cached
     stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
-    return load_module(f"{stem}_w{int(width)}", text, roots, injected=injected)
+    return load_module(f"{stem}{_pipeline(stages, controller).stages.tag}_w{int(width)}", text,
+                       roots, injected=injected)  # fmt: skip
 
 
 def kernel_choice() -> str:
@@ -273,9 +322,10 @@ def _compile_main() -> None:
 
 
 def _lane_module_for(ctrl: Any, scn: Any) -> Any:
-    """The lane kernel a batch of ``ctrl`` on scenarios like ``scn`` runs (its sizes)."""
+    """The lane kernel a batch of ``ctrl`` on scenarios like ``scn`` runs (its stages and
+    sizes)."""
     sizes = (np.asarray(ctrl.params(scn)).size, np.asarray(ctrl.init_state(scn)).size)
-    return lane_module(ctrl, sizes=sizes)
+    return lane_module(ctrl, stages_for(scn, ctrl), sizes=sizes)
 
 
 def precompile(pairs: list[tuple[Any, ...]]) -> None:
@@ -299,7 +349,7 @@ def precompile(pairs: list[tuple[Any, ...]]) -> None:
         ctrl, scn = entry[0], entry[1]
         mod = loop_module(ctrl, stages_for(scn, ctrl))
         lanes = bool(entry[2]) if len(entry) > 2 else False
-        lanes = lanes and stages_for(scn, ctrl).ideal and kernel_choice() != "scalar"
+        lanes = lanes and kernel_choice() != "scalar"
         lmod = _lane_module_for(ctrl, scn) if lanes else None
         need_lanes = lmod is not None and getattr(lmod, "__file__", None) is not None and (
             not is_compiled(lmod, "run_batch"))  # fmt: skip
@@ -419,10 +469,12 @@ class Simulation:
         from a scenario's ``[controller]`` table): each lane's numbers come from its own.
     kernel : {"auto", "scalar", "lanes"}, optional
         The loop that runs the batch: the scalar loop (one lane after the other), the lane
-        kernel (chunks of ``LANE_WIDTH`` lanes with the plant vectorised across them; the
-        paper's ideal stages only), or ``"auto"``: lanes from ``LANE_MIN_BATCH`` lanes with
-        the ideal stages. Default ``$QUADAFC_KERNEL``, else auto. The two agree to
-        roundoff, not to the bit (docs/performance.md).
+        kernel (chunks of ``LANE_WIDTH`` lanes with every stage run across them), or
+        ``"auto"``: lanes from ``LANE_MIN_BATCH`` lanes. Default ``$QUADAFC_KERNEL``, else
+        auto. The two agree to roundoff, not to the bit (docs/performance.md).
+    pipeline : Pipeline, optional
+        The stages' kernels (:mod:`quadafc.sim.pipeline`); default the package's for the
+        scenarios' sensors, actuators and wind. Both kernels are generated from it.
     """
 
     def __init__(
@@ -433,6 +485,7 @@ class Simulation:
         plant: Plant | None = None,
         controllers: list[Any] | None = None,
         kernel: str | None = None,
+        pipeline: Pipeline | None = None,
     ) -> None:
         kernel = kernel_choice() if kernel is None else kernel
         if kernel not in KERNELS:
@@ -476,12 +529,11 @@ class Simulation:
         if self.probe_idx.size and (self.probe_idx.min() < 0 or
                                     self.probe_idx.max() >= self.X.shape[1]):  # fmt: skip
             raise ConfigError("controller.probes", probes, f"state indices < {self.X.shape[1]}")
-        if kernel == "lanes" and not self.stages.ideal:
-            raise ConfigError(
-                "kernel", kernel, "'auto' or 'scalar' for realistic stages"
-                f"{self.stages.label} (the lane kernel runs the paper's ideal stages)",
-            )  # fmt: skip
-        self.module = loop_module(controller, self.stages)
+        if pipeline is not None and pipeline.stages != self.stages:
+            raise ConfigError("pipeline", f"stages {tuple(pipeline.stages)}",
+                              f"the scenarios' stages {tuple(self.stages)}")  # fmt: skip
+        self.pipeline = pipeline or Pipeline.of(self.stages)
+        self.module = loop_module(controller, self.pipeline)
         self.name = name
         self.k = 0
         self._mod = self.module
@@ -503,7 +555,7 @@ class Simulation:
     def uses_lanes(self) -> bool:
         """Whether :meth:`advance` runs the lane kernel (see ``kernel``)."""
         if self.kernel == "auto":
-            return self.stages.ideal and self.P.shape[0] >= LANE_MIN_BATCH
+            return self.P.shape[0] >= LANE_MIN_BATCH
         return self.kernel == "lanes"
 
     @property
@@ -537,8 +589,8 @@ class Simulation:
         mod, align = self.module, 1
         if self.uses_lanes:
             if self._lanes is None:
-                self._lanes = lane_module(self.controller, sizes=(self.P.shape[1],
-                                                                  self.X.shape[1]))  # fmt: skip
+                self._lanes = lane_module(self.controller, self.pipeline,
+                                          sizes=(self.P.shape[1], self.X.shape[1]))  # fmt: skip
             mod, align = self._lanes, self._lanes.W
         _announce(mod, self.name + self.stages.label)
         args = (

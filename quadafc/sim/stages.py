@@ -22,11 +22,9 @@ from quadafc.model.actuators import rotor_advance, rotor_command
 from quadafc.model.dynamics import _derivative, _rotor_speed_squares
 from quadafc.model.sensors import imu_measure
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
-from quadafc.signals.disturbances import _disturbance_at
 from quadafc.signals.wind import WS_WIND, wind_update
 from quadafc.signals.wind import init_state as wind_init
 from quadafc.signals.wind import pack as wind_pack
-from quadafc.sim.kernels import _rk4_step
 
 __all__ = ["StageArrays", "Stages", "aux_names", "pack_stages", "stages_for"]
 
@@ -45,17 +43,16 @@ class Stages(NamedTuple):
     def ideal(self) -> bool:
         return self.sensors != "imu" and self.actuators == "ideal" and not self.wind
 
-    def imports(self) -> list[str]:
-        """The generated loop's import lines binding the stage names."""
+    def kernels(self) -> dict[str, str]:
+        """The names, in this module, of the kernels these stages are made of, by role
+        (:data:`quadafc.sim.pipeline.ROLES`)."""
         sensor = {"ideal": "ideal_sensors", "ideal_no_accel": "ideal_sensors_no_accel",
                   "imu": "imu_sensors"}[self.sensors]  # fmt: skip
         act, motor = ("rotor_actuators", "motors") if self.actuators == "rotors" else (
             "ideal_actuators", "no_motors")  # fmt: skip
-        wind, plant = ("wind", "rk4_wind") if self.wind else ("no_wind", "rk4")
-        m = "from quadafc.sim.stages import "
-        return [f"{m}{sensor} as sensor_step", f"{m}{act} as actuator_step",
-                f"{m}{motor} as motor_step", f"{m}{wind} as wind_step",
-                f"{m}{plant} as plant_step"]  # fmt: skip
+        wind, force = ("wind", "wind_force") if self.wind else ("no_wind", "no_wind_force")
+        return {"sensors": sensor, "actuators": act, "motors": motor, "wind": wind,
+                "wind_force": force}  # fmt: skip
 
     @property
     def label(self) -> str:
@@ -160,52 +157,31 @@ def no_wind(wp, ws, k, t, vp, d, dtot, aux):
 
 
 @kernel
-def _add_drag(ws, vp, d, dtot):
-    """dtot = d + the drag of the wind: the model's drag -K v acts on the airspeed
-    v - wind, which adds K wind to the disturbance accelerations."""
-    dtot[0] = d[0] + vp[V_K1] * ws[WS_WIND]
-    dtot[1] = d[1] + vp[V_K2] * ws[WS_WIND + 1]
-    dtot[2] = d[2] + vp[V_K3] * ws[WS_WIND + 2]
-    for i in range(3, 6):
-        dtot[i] = d[i]
-
-
-@kernel
 def wind(wp, ws, k, t, vp, d, dtot, aux):
     """The wind at step ``k`` (:func:`quadafc.signals.wind.wind_update`), held over the plant
     step, recorded as ``wind_x, wind_y, wind_z`` from ``aux[wp[0]]``."""
     o = int(wp[0])
     wind_update(wp[1:], ws, k, t, aux[o : o + 3])
-    _add_drag(ws, vp, d, dtot)
+    wind_force(ws, vp, d, dtot)
 
 
-# -- plant: plant_step(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dtot)
+# -- the wind's force, at each evaluation of the plant: wind_force(ws, vp, d, dtot) --------
 @kernel
-def rk4(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dtot):
-    """The paper's plant step (:func:`quadafc.sim.kernels._rk4_step`)."""
-    _rk4_step(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp)
+def no_wind_force(ws, vp, d, dtot):
+    """Without wind the plant sees the disturbance signals as they are."""
+    for i in range(6):
+        dtot[i] = d[i]
 
 
 @kernel
-def rk4_wind(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dtot):
-    """RK4 with the wind of this step held over it; leaves ``d`` the disturbance at ``t1``."""
-    h2 = 0.5 * dt
-    for i in range(12):
-        tmp[i] = s[i] + h2 * k1[i]
-    _disturbance_at(dist, nd, t + h2, d)
-    _add_drag(ws, vp, d, dtot)
-    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, dtot, k2)
-    for i in range(12):
-        tmp[i] = s[i] + h2 * k2[i]
-    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, dtot, k3)
-    for i in range(12):
-        tmp[i] = s[i] + dt * k3[i]
-    _disturbance_at(dist, nd, t1, d)
-    _add_drag(ws, vp, d, dtot)
-    _derivative(tmp, u[0], u[1], u[2], u[3], wr, vp, dtot, k4)
-    h6 = dt / 6.0
-    for i in range(12):
-        s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+def wind_force(ws, vp, d, dtot):
+    """dtot = d + the drag of the wind held in ``ws``: the model's drag -K v acts on the
+    airspeed v - wind, which adds K wind to the disturbance accelerations."""
+    dtot[0] = d[0] + vp[V_K1] * ws[WS_WIND]
+    dtot[1] = d[1] + vp[V_K2] * ws[WS_WIND + 1]
+    dtot[2] = d[2] + vp[V_K3] * ws[WS_WIND + 2]
+    for i in range(3, 6):
+        dtot[i] = d[i]
 
 
 def aux_names(stages: Stages) -> tuple[str, ...]:

@@ -1,0 +1,88 @@
+"""Engine v3 (the pipeline): the stages and schemes in the lane kernel, as ratios of one run.
+
+Usage: ``make bench`` (or ``python benchmarks/bench_pipeline.py [--quick]``).
+
+Every figure is the best of a few repetitions after a warm-up call that compiles (or loads
+from the disk cache); absolute speeds on a shared machine drift 2-3x between days, so the
+rows that matter are the ratios, each against a baseline measured in the same run:
+
+- ``examples/realistic.toml`` (PID-AFC with every realistic stage), the IMU and pose sensor
+  alone, the rotors alone, the wind alone: metrics only, B lanes, against the ideal stages'
+  PID-AFC;
+- PID-FLAFC, ST-FPID, ST-FPID-AFC against PID, metrics only, B lanes;
+- a sweep-like batch (every lane its own mass and disturbance phase, so no chunk shares
+  its disturbance) against the same batch with one scenario repeated (chunks share it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import os
+import time
+
+from quadafc import Scenario
+from quadafc.sim.engine import simulate_metrics
+
+EXAMPLES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples")
+
+
+def best_of(fn, reps: int) -> float:
+    best = float("inf")
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def rate(batch: list[Scenario], reps: int) -> float:
+    """Vehicle-seconds simulated per wall-second, metrics only (lane kernel: auto)."""
+    simulate_metrics(batch[:16])  # compile or load, and warm up
+    t = best_of(lambda: simulate_metrics(batch), reps)
+    return len(batch) * batch[0].duration / t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="B = 200, 2 s runs, one repetition")
+    args = ap.parse_args()
+    b, duration, reps = (200, 2.0, 1) if args.quick else (1000, 5.0, 2)
+
+    real = Scenario.from_toml(os.path.join(EXAMPLES, "realistic.toml")).replace(duration=duration)
+    ideal = Scenario(scheme=real.scheme, disturbances=real.disturbances, duration=duration)
+    rows = []
+    base = rate([ideal.replace(seed=i) for i in range(b)], reps)
+    rows.append(("PID-AFC, ideal stages (baseline)", base, 1.0, ""))
+    for label, scn, target in (
+        ("IMU and pose sensor", ideal.replace(sensors=real.sensors), ">= 0.7"),
+        ("rotors", ideal.replace(actuators=real.actuators), ""),
+        ("wind", ideal.replace(wind=real.wind), ""),
+        ("all of examples/realistic.toml", real, ">= 0.6"),
+    ):
+        r = rate([scn.replace(seed=i) for i in range(b)], reps)
+        rows.append((f"PID-AFC, {label}", r, r / base, target))
+
+    pid = Scenario(scheme="pid", disturbances=real.disturbances, duration=duration)
+    pid_rate = rate([pid] * b, reps)
+    rows.append(("PID, ideal (baseline)", pid_rate, 1.0, ""))
+    for scheme in ("pid-flafc", "st-fpid", "st-fpid-afc"):
+        r = rate([pid.replace(scheme=scheme)] * b, reps)
+        rows.append((scheme, r, r / pid_rate, ">= 0.6"))
+
+    own = []
+    for i in range(b):
+        d = real.disturbances[0]
+        own.append(pid.replace(disturbances=(dataclasses.replace(d, phase=0.001 * i),),
+                               vehicle=pid.vehicle.replace(mass=0.6 + 1e-4 * i)))  # fmt: skip
+    r = rate(own, reps)
+    rows.append(("PID, every lane its own mass and disturbance", r, r / pid_rate, ">= 0.9"))
+
+    print(f"B = {b}, {duration:g} s runs, metrics only, 2 threads unless QUADAFC_NUM_THREADS")
+    print(f"{'case':<52} {'veh-s/s':>10} {'ratio':>7} {'target':>8}")
+    for label, r, ratio, target in rows:
+        print(f"{label:<52} {r:>10,.0f} {ratio:>7.2f} {target:>8}")
+
+
+if __name__ == "__main__":
+    main()
