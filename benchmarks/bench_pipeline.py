@@ -19,21 +19,13 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import time
+
+from bench_engine import best_of
 
 from quadafc import Scenario
 from quadafc.sim.engine import simulate_metrics
 
 EXAMPLES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples")
-
-
-def best_of(fn, reps: int) -> float:
-    best = float("inf")
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def rate(batch: list[Scenario], reps: int) -> float:

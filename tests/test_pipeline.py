@@ -151,7 +151,7 @@ def _calls(path: Path, function: str, expand: dict[str, list[str]] | None = None
 def test_both_loops_call_the_stages_in_one_order():
     """The two templates are the only places the order is written: they must agree."""
     sim = Path(__file__).resolve().parents[1] / "quadafc" / "sim"
-    scalar = _calls(sim / "_loop_template.py", "_run_lane")
+    scalar = _calls(sim / "_loop_template.py", "run_lane")
     control = _calls(sim / "_lane_template.py", "_control_lanes")
     lanes = _calls(sim / "_lane_template.py", "_run_chunk", {"_control_lanes": control})
     assert scalar == lanes

@@ -3,7 +3,7 @@ each with its own step counter, advanced by a generated driver around the compil
 
 A :class:`Simulation` keeps one step counter for its whole batch; an environment's lanes
 end and restart at different times. The driver (generated per loop, disk-cached like the
-loop) calls the loop's own per-lane function ``_run_lane`` with each lane's counter, then
+loop) calls the loop's public per-lane entry ``run_lane`` with each lane's counter, then
 computes that lane's observation, reward and end flags in the same compiled pass, so a
 vector step is one call from Python whatever B is (no per-lane Python, no allocation).
 """
@@ -38,35 +38,31 @@ _DRIVER = """# Generated environment driver for {loop}; do not edit.
 import math
 import numba
 import numpy as np
-from {loop} import _run_lane, _SCRATCH, CA_S, CA_STATUS
+from {loop} import run_lane, _SCRATCH, CA_S, CA_STATUS
 from quadafc.signals.references import _reference_full
 _CACHE = globals().get("_CACHE", True)
 
 
 @numba.njit(cache=_CACHE, {opts})
-def step_lanes(
-    lo, hi, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps,
-    n_sub, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux, probe_idx, n_valid, ycfg,
-    gcfg, o_met, K, n, A, active, cfg, obs, rew, term, trunc,
-):
+def step_lanes(lo, hi, a, K, n, A, active, cfg, obs, rew, term, trunc):
     buf = np.empty(_SCRATCH)
     ref = np.empty(16)
+    carry = a.carry
+    X = a.X
+    n_steps = a.n_steps
+    dt = a.dt
     for b in range(lo, hi):
         effort = 0.0
         if active[b]:
             for i in range(4):
-                a = min(max(np.float64(A[b, i]), -1.0), 1.0)
-                X[b, i] = a
-                effort += a * a
+                v = min(max(np.float64(A[b, i]), -1.0), 1.0)
+                X[b, i] = v
+                effort += v * v
             k0 = K[b]
-            _run_lane(
-                b, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt,
-                n_steps, n_sub, 0, k0, k0 + n, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe,
-                o_aux, probe_idx, n_valid, False, ycfg, gcfg, o_met, buf,
-            )
+            run_lane(b, a, k0, k0 + n, 0, False, buf)
             K[b] = min(k0 + n, n_steps)
         s = carry[b, CA_S : CA_S + 12]
-        _reference_full(segs[b], nseg[b], K[b] * dt, ref)
+        _reference_full(a.segs[b], a.nseg[b], K[b] * dt, ref)
         o = obs[b]
         for i in range(3):
             o[i] = s[i] - ref[i]
@@ -178,13 +174,7 @@ class Lanes:
         out = empty_series(batch, 1, sim.probe_idx.size, len(sim.aux_names))
         self._n_valid = np.zeros(batch, dtype=np.int64)
         self._init = {k: getattr(sim, k).copy() for k in _ROWS}
-        p = sim.plant
-        self._head = (sim.P, sim.X, sim.SP, sim.SS, sim.AP, sim.AS, sim.WP, sim.WS, sim.AUX,
-                      p.vp, p.dist, p.nd, p.segs, p.nseg, p.bounds, p.dt, p.n_steps, p.n_sub,
-                      sim.carry, out["state"], out["reference"], out["u"], out["rotor_speed"],
-                      out["accel"], out["disturbance"], out["probes"], out["aux"], sim.probe_idx,
-                      self._n_valid, sim.ycfg, sim.gcfg, sim.acc, self.K, self.n_env,
-                      self.A)  # fmt: skip
+        self._head = (sim.record(out, self._n_valid), self.K, self.n_env, self.A)
         self._args_step = (*self._head, self.active, self.cfg, self.obs, self.rew, self.term,
                            self.trunc)  # fmt: skip
         self._args_look = (*self._head, self.idle, self.cfg, self.obs, self.rew, self.term,

@@ -42,9 +42,12 @@ from quadafc.sim._loop_template import (
 )  # fmt: skip
 
 # <stages>
+from quadafc._jit import JIT, KERNEL
 from quadafc.control._cascade_step import step as ctl_step
 
 _CACHE = False
+_KERNEL = KERNEL  # the package kernels' options (the generated copy holds them as text)
+_JIT = JIT
 W = 8
 LANE_CTL = False  # the controller's step rewritten for lanes (ctl_lanes), else per lane
 NP = 0  # its parameter and state rows (LANE_CTL)
@@ -141,8 +144,7 @@ Z_END = Z_X + NX  # the stage arrays and the disturbance table follow (offsets i
 O_SP, O_SS, O_AP, O_AS, O_WP, O_WS, O_AUX, O_DIST, O_END = 0, 1, 2, 3, 4, 5, 6, 7, 8
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
 def _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, full, shared):
     """The reference of every live lane at ``t`` into the Z_REF rows: with derivatives
     (``full``) or the positions only. ``shared``: every lane of the chunk has lane 0's
@@ -172,9 +174,8 @@ def _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, full, shared):
             Z[(Z_REF + i) * W + l] = ref[i]
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _control_lanes(Z, lanes, nl, P, X, ts, MEAS, REF, UC, off):
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off):
     """The controller and the actuators at a control sample of every live lane: the
     controller rewritten for lanes (LANE_CTL) or called per lane on its own rows; the
     measurement and the reference are in their rows already."""
@@ -197,7 +198,7 @@ def _control_lanes(Z, lanes, nl, P, X, ts, MEAS, REF, UC, off):
             ref = REF[l]
             for i in range(N_REF):
                 ref[i] = Z[(Z_REF + i) * W + l]
-            ctl_step(P[b], X[b], meas, ref, uc)
+            ctl_step(a.P[b], a.X[b], meas, ref, uc)
             for i in range(4):
                 Z[(Z_UC + i) * W + l] = uc[i]
     actuator_lanes(Z, off[O_AP], off[O_AS], Z_UC, ts, Z_U, Z_W2, Z_VP, off[O_AUX], Z_NCLIP)
@@ -206,28 +207,25 @@ def _control_lanes(Z, lanes, nl, P, X, ts, MEAS, REF, UC, off):
         Z[Z_CLIP * W + l] += Z[Z_NCLIP * W + l]
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
 def _rows_in(Z, o, A, b, l):
     """Row ``b`` of a (B, n) array into rows ``o``.. of lane ``l``."""
     for i in range(A.shape[1]):
         Z[(o + i) * W + l] = A[b, i]
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
 def _rows_out(Z, o, A, b, l):
     """Rows ``o``.. of lane ``l`` back into row ``b`` of a (B, n) array."""
     for i in range(A.shape[1]):
         A[b, i] = Z[(o + i) * W + l]
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _write_back(Z, l, b, carry, X, acc, SS, AS, WS, AUX, off):
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _write_back(Z, l, b, a, off):
     """Lane ``l``'s state into the batch's row ``b``: its carry, its metric accumulators,
     the stages' states and recorded columns and, with LANE_CTL, its controller state."""
-    c = carry[b]
+    c = a.carry[b]
     for i in range(N_STATE):
         c[CA_S + i] = Z[(Z_S + i) * W + l]
     for i in range(4):
@@ -237,57 +235,54 @@ def _write_back(Z, l, b, carry, X, acc, SS, AS, WS, AUX, off):
         c[CA_D + i] = Z[(Z_D + i) * W + l]
     c[CA_WR] = Z[Z_WR * W + l]
     c[CA_CLIP] += Z[Z_CLIP * W + l]
-    for a in range(4):
+    for m in range(4):
         for i in range(N_ACC):
-            acc[b, a, i] = Z[(Z_ACC + a * N_ACC + i) * W + l]
-    _rows_out(Z, off[O_SS], SS, b, l)
-    _rows_out(Z, off[O_AS], AS, b, l)
-    _rows_out(Z, off[O_WS], WS, b, l)
-    _rows_out(Z, off[O_AUX], AUX, b, l)
+            a.acc[b, m, i] = Z[(Z_ACC + m * N_ACC + i) * W + l]
+    _rows_out(Z, off[O_SS], a.SS, b, l)
+    _rows_out(Z, off[O_AS], a.AS, b, l)
+    _rows_out(Z, off[O_WS], a.WS, b, l)
+    _rows_out(Z, off[O_AUX], a.AUX, b, l)
     if LANE_CTL:
         for i in range(NX):
-            X[b, i] = Z[(Z_X + i) * W + l]
+            a.X[b, i] = Z[(Z_X + i) * W + l]
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _fail(Z, lanes, nl, carry, X, o_met, SS, AS, WS, AUX, off, t_fail, j, n_valid):
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _fail(Z, lanes, nl, a, off, t_fail, j):
     """Lanes flagged in Z_FLAG this step: written back as diverged at ``t_fail``, masked.
     Returns how many lanes were lost."""
     lost = 0
     for l in range(nl):
         if Z[Z_LIVE * W + l] != 0.0 and Z[Z_FLAG * W + l] != 0.0:
             b = lanes[l]
-            _write_back(Z, l, b, carry, X, o_met, SS, AS, WS, AUX, off)
-            c = carry[b]
+            _write_back(Z, l, b, a, off)
+            c = a.carry[b]
             c[CA_STATUS] = 1.0
             c[CA_TFAIL] = t_fail
             for i in range(N_STATE):
                 c[CA_BAD + i] = Z[(Z_S + i) * W + l]
-            n_valid[b] = j
+            a.n_valid[b] = j
             Z[Z_LIVE * W + l] = 0.0
             lost += 1
     return lost
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _gather(Z, lanes, nl, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds,
-            carry, n_valid, ycfg, gcfg, o_met, off):  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _gather(Z, lanes, nl, a, off):
     """A chunk's lanes into Z (padding lanes repeat lanes[0], masked). Returns the number
     of live lanes and whether every lane has lane 0's reference; Z_DSHARED of lane 0 says
     whether they have its disturbance."""
-    ndmax = dist.shape[1]
+    ndmax = a.dist.shape[1]
     nlive = 0
     shared = True  # every lane has lane 0's reference (a sweep's usual case)
     dshared = True  # ... and its disturbance
     b0 = lanes[0]
     for l in range(W):
         b = lanes[l]
-        c = carry[b]
+        c = a.carry[b]
         live = l < nl and c[CA_STATUS] == 0.0
         if l < nl and not live:
-            n_valid[b] = 0
+            a.n_valid[b] = 0
         nlive += 1 if live else 0
         Z[Z_LIVE * W + l] = 1.0 if live else 0.0
         Z[Z_CLIP * W + l] = 0.0
@@ -300,88 +295,85 @@ def _gather(Z, lanes, nl, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs,
             Z[(Z_D + i) * W + l] = c[CA_D + i]
         Z[Z_WR * W + l] = c[CA_WR]
         for i in range(N_VEHICLE):
-            Z[(Z_VP + i) * W + l] = vp[b, i]
+            Z[(Z_VP + i) * W + l] = a.vp[b, i]
         for i in range(3):
-            Z[(Z_BOUND + i) * W + l] = bounds[b, i]
-        for a in range(4):
+            Z[(Z_BOUND + i) * W + l] = a.bounds[b, i]
+        for m in range(4):
             for i in range(N_ACC):
-                Z[(Z_ACC + a * N_ACC + i) * W + l] = o_met[b, a, i]
-            Z[(Z_YCFG + 2 * a) * W + l] = ycfg[b, a, 0]
-            Z[(Z_YCFG + 2 * a + 1) * W + l] = ycfg[b, a, 1]
+                Z[(Z_ACC + m * N_ACC + i) * W + l] = a.acc[b, m, i]
+            Z[(Z_YCFG + 2 * m) * W + l] = a.ycfg[b, m, 0]
+            Z[(Z_YCFG + 2 * m + 1) * W + l] = a.ycfg[b, m, 1]
         for i in range(N_CFG):
-            Z[(Z_G + i) * W + l] = gcfg[b, i]
+            Z[(Z_G + i) * W + l] = a.gcfg[b, i]
         if LANE_CTL:
             for i in range(NP):
-                Z[(Z_P + i) * W + l] = P[b, i]
+                Z[(Z_P + i) * W + l] = a.P[b, i]
             for i in range(NX):
-                Z[(Z_X + i) * W + l] = X[b, i]
-        _rows_in(Z, off[O_SP], SP, b, l)
-        _rows_in(Z, off[O_SS], SS, b, l)
-        _rows_in(Z, off[O_AP], AP, b, l)
-        _rows_in(Z, off[O_AS], AS, b, l)
-        _rows_in(Z, off[O_WP], WP, b, l)
-        _rows_in(Z, off[O_WS], WS, b, l)
-        _rows_in(Z, off[O_AUX], AUX, b, l)
-        Z[Z_ND * W + l] = nd[b]
+                Z[(Z_X + i) * W + l] = a.X[b, i]
+        _rows_in(Z, off[O_SP], a.SP, b, l)
+        _rows_in(Z, off[O_SS], a.SS, b, l)
+        _rows_in(Z, off[O_AP], a.AP, b, l)
+        _rows_in(Z, off[O_AS], a.AS, b, l)
+        _rows_in(Z, off[O_WP], a.WP, b, l)
+        _rows_in(Z, off[O_WS], a.WS, b, l)
+        _rows_in(Z, off[O_AUX], a.AUX, b, l)
+        Z[Z_ND * W + l] = a.nd[b]
         for r in range(ndmax):
             for i in range(N_DIST_FIELDS):
-                Z[(off[O_DIST] + r * N_DIST_FIELDS + i) * W + l] = dist[b, r, i]
-                if dist[b, r, i] != dist[b0, r, i]:
+                Z[(off[O_DIST] + r * N_DIST_FIELDS + i) * W + l] = a.dist[b, r, i]
+                if a.dist[b, r, i] != a.dist[b0, r, i]:
                     dshared = False
-        dshared = dshared and nd[b] == nd[b0]
-        if nseg[b] != nseg[b0]:
-            shared = False
-        else:
-            for r in range(segs.shape[1]):
-                for i in range(segs.shape[2]):
-                    if segs[b, r, i] != segs[b0, r, i]:
-                        shared = False
+        dshared = dshared and a.nd[b] == a.nd[b0]
+        shared = shared and _same_reference(a.segs, a.nseg, b, b0)
     Z[Z_DSHARED * W] = 1.0 if dshared else 0.0
     return nlive, shared
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _record(Z, lanes, nl, X, jj, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux, probe_idx,
-            off):  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _same_reference(segs, nseg, b, b0):
+    if nseg[b] != nseg[b0]:
+        return False
+    for r in range(segs.shape[1]):
+        for i in range(segs.shape[2]):
+            if segs[b, r, i] != segs[b0, r, i]:
+                return False
+    return True
+
+
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _record(Z, lanes, nl, a, jj, off):
     """Sample ``jj`` of every live lane into the outputs."""
     for l in range(nl):
         if Z[Z_LIVE * W + l] == 0.0:
             continue
         b = lanes[l]
         for i in range(4):
-            o_ref[b, jj, i] = Z[(Z_REF + i) * W + l]
+            a.o_ref[b, jj, i] = Z[(Z_REF + i) * W + l]
         for i in range(N_STATE):
-            o_x[b, jj, i] = Z[(Z_S + i) * W + l]
+            a.o_x[b, jj, i] = Z[(Z_S + i) * W + l]
         for i in range(4):
-            o_u[b, jj, i] = Z[(Z_U + i) * W + l]
-            o_w[b, jj, i] = math.sqrt(Z[(Z_W2 + i) * W + l])
+            a.o_u[b, jj, i] = Z[(Z_U + i) * W + l]
+            a.o_w[b, jj, i] = math.sqrt(Z[(Z_W2 + i) * W + l])
         for i in range(6):
-            o_acc[b, jj, i] = Z[(Z_K1 + 6 + i) * W + l]
-            o_d[b, jj, i] = Z[(Z_D + i) * W + l]
-        if LANE_CTL:
-            for i in range(probe_idx.shape[0]):
-                o_probe[b, jj, i] = Z[(Z_X + probe_idx[i]) * W + l]
-        else:
-            x = X[b]
-            for i in range(probe_idx.shape[0]):
-                o_probe[b, jj, i] = x[probe_idx[i]]
-        for i in range(o_aux.shape[2]):
-            o_aux[b, jj, i] = Z[(off[O_AUX] + i) * W + l]
+            a.o_acc[b, jj, i] = Z[(Z_K1 + 6 + i) * W + l]
+            a.o_d[b, jj, i] = Z[(Z_D + i) * W + l]
+        for i in range(a.probe_idx.shape[0]):
+            if LANE_CTL:
+                a.o_probe[b, jj, i] = Z[(Z_X + a.probe_idx[i]) * W + l]
+            else:
+                a.o_probe[b, jj, i] = a.X[b, a.probe_idx[i]]
+        for i in range(a.o_aux.shape[2]):
+            a.o_aux[b, jj, i] = Z[(off[O_AUX] + i) * W + l]
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _run_chunk(
-    lanes, nl, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps,
-    n_sub, save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux,
-    probe_idx, n_valid, do_metrics, ycfg, gcfg, o_met, Z, MEAS, REF, UC, off,
-):  # fmt: skip
-    nlive, shared = _gather(Z, lanes, nl, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs,
-                            nseg, bounds, carry, n_valid, ycfg, gcfg, o_met, off)  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
+def _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, off):
+    nlive, shared = _gather(Z, lanes, nl, a, off)
     if nlive == 0:
         return
-    ts = dt * n_sub
+    dt = a.dt
+    n_steps = a.n_steps
+    ts = dt * a.n_sub
     j0 = (k0 + save_every - 1) // save_every if save_every > 0 else 0
     j = 0
     for k in range(k0, min(k1, n_steps + 1)):
@@ -390,62 +382,55 @@ def _run_chunk(
             signals_lanes(Z, off[O_DIST], Z_ND, t, Z_D)  # later steps reuse the RK4's
         wind_lanes(Z, off[O_WP], off[O_WS], k, t, Z_VP, Z_D, Z_DTOT, off[O_AUX])
         rec = save_every > 0 and k % save_every == 0
-        if k % n_sub == 0:
-            sensor_lanes(Z, off[O_SP], off[O_SS], off[O_AS], k // n_sub, t, ts, Z_S, Z_U, Z_WR,
-                         Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, off[O_AUX])  # fmt: skip
-            _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, True, shared)
-            _control_lanes(Z, lanes, nl, P, X, ts, MEAS, REF, UC, off)
+        if k % a.n_sub == 0:
+            sensor_lanes(Z, off[O_SP], off[O_SS], off[O_AS], k // a.n_sub, t, ts, Z_S, Z_U,
+                         Z_WR, Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, off[O_AUX])  # fmt: skip
+            _reference_lanes(Z, lanes, nl, a.segs, a.nseg, t, REF, True, shared)
+            _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off)
         elif do_metrics or rec:
             # between control samples only the positions are wanted, once for both uses
-            _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, False, shared)
+            _reference_lanes(Z, lanes, nl, a.segs, a.nseg, t, REF, False, shared)
         motor_lanes(Z, off[O_AP], off[O_AS], Z_U, Z_W2, Z_VP, Z_WR, Z_WR)
         derivative_lanes(Z, Z_S, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_DTOT, Z_K1)
         bad_accel_lanes(Z, Z_K1, Z_FLAG)
-        nlive -= _fail(Z, lanes, nl, carry, X, o_met, SS, AS, WS, AUX, off, t, j, n_valid)
+        nlive -= _fail(Z, lanes, nl, a, off, t, j)
         if nlive == 0:
             return
         if do_metrics:
             accumulate_lanes(Z, Z_ACC, Z_YCFG, Z_G, k, Z_S, Z_REF, Z_ACCEL, dt)
         if rec:
             jj = k // save_every - j0
-            _record(Z, lanes, nl, X, jj, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux,
-                    probe_idx, off)  # fmt: skip
+            _record(Z, lanes, nl, a, jj, off)
             j = jj + 1
         if k == n_steps:
             break
         plant_lanes(Z, Z_S, Z_U, Z_WR, Z_VP, off[O_DIST], Z_ND, t, (k + 1) * dt, dt, Z_D, Z_K1,
                     Z_K2, Z_K3, Z_K4, Z_TMP, off[O_WS], Z_DTOT)  # fmt: skip
         diverged_lanes(Z, Z_S, Z_BOUND, Z_FLAG)
-        nlive -= _fail(Z, lanes, nl, carry, X, o_met, SS, AS, WS, AUX, off, (k + 1) * dt, j,
-                       n_valid)  # fmt: skip
+        nlive -= _fail(Z, lanes, nl, a, off, (k + 1) * dt, j)
         if nlive == 0:
             return
     for l in range(nl):
         if Z[Z_LIVE * W + l] != 0.0:
             b = lanes[l]
-            _write_back(Z, l, b, carry, X, o_met, SS, AS, WS, AUX, off)
-            n_valid[b] = j
+            _write_back(Z, l, b, a, off)
+            a.n_valid[b] = j
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"})  # fmt: skip
-def run_batch(
-    lo, hi, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps,
-    n_sub, save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux,
-    probe_idx, n_valid, do_metrics, ycfg, gcfg, o_met,
-):  # fmt: skip
+@numba.njit(cache=_CACHE, **_JIT)
+def run_batch(lo, hi, a, k0, k1, save_every, do_metrics):
     """The scalar loop's ``run_batch`` (same arguments and results) in chunks of ``W``
     lanes; releases the GIL."""
     off = np.zeros(O_END + 1, dtype=np.int64)
     off[O_SP] = Z_END
-    off[O_SS] = off[O_SP] + SP.shape[1]
-    off[O_AP] = off[O_SS] + SS.shape[1]
-    off[O_AS] = off[O_AP] + AP.shape[1]
-    off[O_WP] = off[O_AS] + AS.shape[1]
-    off[O_WS] = off[O_WP] + WP.shape[1]
-    off[O_AUX] = off[O_WS] + WS.shape[1]
-    off[O_DIST] = off[O_AUX] + AUX.shape[1]
-    off[O_END] = off[O_DIST] + dist.shape[1] * N_DIST_FIELDS
+    off[O_SS] = off[O_SP] + a.SP.shape[1]
+    off[O_AP] = off[O_SS] + a.SS.shape[1]
+    off[O_AS] = off[O_AP] + a.AP.shape[1]
+    off[O_WP] = off[O_AS] + a.AS.shape[1]
+    off[O_WS] = off[O_WP] + a.WP.shape[1]
+    off[O_AUX] = off[O_WS] + a.WS.shape[1]
+    off[O_DIST] = off[O_AUX] + a.AUX.shape[1]
+    off[O_END] = off[O_DIST] + a.dist.shape[1] * N_DIST_FIELDS
     Z = np.zeros(off[O_END] * W)
     MEAS = np.zeros((W, N_MEAS))
     REF = np.zeros((W, N_REF))
@@ -455,9 +440,4 @@ def run_batch(
         nl = min(W, hi - c0)
         for l in range(W):
             lanes[l] = c0 + l if l < nl else c0
-        _run_chunk(
-            lanes, nl, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt,
-            n_steps, n_sub, save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d,
-            o_probe, o_aux, probe_idx, n_valid, do_metrics, ycfg, gcfg, o_met, Z, MEAS, REF, UC,
-            off,
-        )  # fmt: skip
+        _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, off)

@@ -247,6 +247,63 @@ def _without_continue(stmts: list[ast.stmt]) -> list[ast.stmt] | None:
     return list(stmts)
 
 
+def _segments(body: list[ast.stmt], scalars: set[str], uniform: set[str],
+              local: set[str]) -> tuple[list[Any], set[str]]:  # fmt: skip
+    """A distributed body's items in order: hoisted assignments (statements: a local from
+    uniform values and constants only) and groups (lists) of statements for one lane loop
+    each, every call statement a group of its own; and the hoisted names."""
+    hoisted: set[str] = set()
+    items: list[Any] = []
+    current: list[ast.stmt] = []
+    for st in body:
+        target = st.targets[0] if isinstance(st, ast.Assign) and len(st.targets) == 1 else None
+        if isinstance(target, ast.Name) and isinstance(st, ast.Assign):
+            inside = list(ast.walk(st.value))
+            reads = {n.id for n in inside if isinstance(n, ast.Name)}
+            lane = reads & (scalars | (local - hoisted - uniform)) or "l" in reads
+            if not lane and not any(isinstance(n, ast.Subscript) for n in inside):
+                items += [current] if current else []
+                current = []
+                hoisted.add(target.id)
+                items.append(st)
+                continue
+        if isinstance(st, ast.Expr) and isinstance(st.value, ast.Call):
+            items += [current] if current else []
+            items.append([st])
+            current = []
+        else:
+            current.append(st)
+    items += [current] if current else []
+    return items, hoisted
+
+
+def _check_crossing(fn: Any, groups: list[list[ast.stmt]], names: set[str]) -> None:
+    """Refuse a local of ``names`` that two lane loops of a distributed kernel share."""
+    owner: dict[str, int] = {}
+    for i, g in enumerate(groups):
+        for n in (n for st in g for n in ast.walk(st) if isinstance(n, ast.Name)):
+            if n.id in names and owner.setdefault(n.id, i) != i:
+                raise NotLaneable(f"{fn.__name__}: the local {n.id!r} crosses the "
+                                  "distributed lane loops")  # fmt: skip
+
+
+def _shared_evaluation(g: list[ast.stmt], reads: list[ast.stmt],
+                       shared: tuple[tuple[int, int, str], ast.expr]) -> ast.If:  # fmt: skip
+    """A shared kernel's call ``g``: for lane 0 and broadcast when its flag row says every
+    lane of the chunk has lane 0's inputs, else for every lane."""
+    (_, width, flag), o_out = shared
+    bcast = ast.parse(
+        f"for i_ in range({width}):\n"
+        f"    v_ = Z[(o_ + i_) * W]\n"
+        f"    for l in range(1, W):\n"
+        f"        Z[(o_ + i_) * W + l] = v_\n"
+    ).body[0]
+    bcast = _Replace("o_", o_out).visit(bcast)
+    lane0 = [ast.parse("l = 0").body[0], *reads, *copy.deepcopy(g)]
+    test = ast.parse(f"Z[{flag} * W] != 0.0", mode="eval").body
+    return ast.If(test, [*lane0, bcast], [_lane_loop(reads + g)])
+
+
 def _lane_loop(body: list[ast.stmt]) -> ast.For:
     return ast.For(target=ast.Name("l", ast.Store()),
                    iter=ast.Call(ast.Name("range", ast.Load()), [ast.Name("W", ast.Load())], []),
@@ -448,70 +505,24 @@ class Lanifier:
 
     def _distribute(self, fn: Any, body: list[ast.stmt], params: list[str], scalars: set[str],
                     uniform: set[str], local: set[str]) -> list[ast.stmt]:  # fmt: skip
-        """The statements of a distributed kernel (see :meth:`top`)."""
-        hoisted: set[str] = set()
-        out: list[ast.stmt] = []
-        groups: list[list[ast.stmt]] = []
-        current: list[ast.stmt] = []
-
-        def close() -> None:
-            if current:
-                groups.append(list(current))
-                out.append(ast.Pass())  # placeholder, replaced by the group's loop below
-                current.clear()
-
-        for st in body:
-            plain = isinstance(st, ast.Assign) and len(st.targets) == 1
-            plain = plain and isinstance(st.targets[0], ast.Name)  # type: ignore[attr-defined]
-            if plain and not any(isinstance(n, ast.Subscript) for n in ast.walk(st.value)):
-                reads = {n.id for n in ast.walk(st.value) if isinstance(n, ast.Name)}
-                if not (reads & (scalars | (local - hoisted - uniform))) and "l" not in reads:
-                    close()
-                    hoisted.add(st.targets[0].id)
-                    out.append(st)
-                    continue
-            call = isinstance(st, ast.Expr) and isinstance(st.value, ast.Call)
-            if call:
-                close()
-                current.append(st)
-                close()
-            else:
-                current.append(st)
-        close()
-        owner: dict[str, int] = {}
-        for i, g in enumerate(groups):
-            for n in (n for st in g for n in ast.walk(st) if isinstance(n, ast.Name)):
-                if n.id in local and n.id not in hoisted and n.id not in params:
-                    if owner.setdefault(n.id, i) != i:
-                        raise NotLaneable(f"{fn.__name__}: the local {n.id!r} crosses the "
-                                          "distributed lane loops")  # fmt: skip
-        loops = iter(groups)
+        """The statements of a distributed kernel (see :meth:`top`): hoisted uniform
+        assignments, and a lane loop (or a shared evaluation) per group of statements."""
+        items, hoisted = _segments(body, scalars, uniform, local)
+        groups = [g for g in items if isinstance(g, list)]
+        _check_crossing(fn, groups, local - hoisted - set(params))
         result: list[ast.stmt] = []
-        for st in out:
-            if not isinstance(st, ast.Pass):
-                result.append(st)
+        for g in items:
+            if not isinstance(g, list):
+                result.append(g)
                 continue
-            g = next(loops)
-            used = {n.id for s in g for n in ast.walk(s) if isinstance(n, ast.Name)}
+            used = {n.id for st in g for n in ast.walk(st) if isinstance(n, ast.Name)}
             reads = [ast.parse(f"{p} = Z[o_{p} * W + l]").body[0] for p in params
                      if p in scalars and p in used]  # fmt: skip
             shared = None
             if len(g) == 1 and isinstance(g[0], ast.Expr):
                 shared = self.shared_calls.get(id(g[0].value))
-            if shared is None:
-                result.append(_lane_loop(reads + g))
-                continue
-            (_, width, flag), o_out = shared
-            lane0 = [ast.parse("l = 0").body[0], *reads, *g]
-            bcast = ast.parse(
-                f"for i_ in range({width}):\n"
-                f"    v_ = Z[(o_ + i_) * W]\n"
-                f"    for l in range(1, W):\n"
-                f"        Z[(o_ + i_) * W + l] = v_\n"
-            ).body[0]
-            bcast = _Replace("o_", o_out).visit(bcast)
-            test = ast.parse(f"Z[{flag} * W] != 0.0", mode="eval").body
-            result.append(ast.If(test, [*lane0, bcast], [_lane_loop(reads + g)]))
+            result.append(_lane_loop(reads + g) if shared is None
+                          else _shared_evaluation(g, reads, shared))  # fmt: skip
         return result
 
     def source(self) -> str:

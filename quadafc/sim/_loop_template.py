@@ -46,6 +46,7 @@ from quadafc.records import M_STATE, M_TS, N_MEAS, N_REF
 from quadafc.signals.references import _reference_at, _reference_full
 
 # <stages>
+from quadafc._jit import JIT, KERNEL
 from quadafc.control._cascade_step import step as ctl_step
 from quadafc.model.dynamics import _derivative as derivative
 from quadafc.model.dynamics import _relative_rotor_speed as omega_r
@@ -59,6 +60,8 @@ from quadafc.sim.stages import no_wind as wind_step
 from quadafc.sim.stages import no_wind_force as wind_force
 
 _CACHE = False
+_KERNEL = KERNEL  # the package kernels' options (the generated copy holds them as text)
+_JIT = JIT
 NEEDS_ACCEL = False
 ctl_evaluate = None
 # </stages>
@@ -79,8 +82,7 @@ N_CARRY = 42
 _SCRATCH = 10 * N_STATE + N_MEAS + N_REF + 4 + 6
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
 def plant_step(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dtot):
     """One classical RK4 step of the plant from ``t`` to ``t1`` with U and the wind held;
     ``k1`` holds f(t, s) on entry; leaves ``d`` the disturbance signals at ``t1``."""
@@ -103,23 +105,22 @@ def plant_step(s, u, wr, vp, dist, nd, t, t1, dt, d, k1, k2, k3, k4, tmp, ws, dt
         s[i] += h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
+@numba.njit(cache=_CACHE, **_KERNEL)
 def signals_at(dist, nd, t, d):
     """The disturbance signals at ``t`` (the first step's; later steps reuse the RK4's)."""
     disturbance_at(dist, nd, t, d)
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"}, _nrt=False)  # fmt: skip
-def _run_lane(
-    b, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps, n_sub,
-    save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux, probe_idx,
-    n_valid, do_metrics, ycfg, gcfg, o_met, buf,
-):  # fmt: skip
-    c = carry[b]
+@numba.njit(cache=_CACHE, **_KERNEL)
+def run_lane(b, a, k0, k1, save_every, do_metrics, buf):
+    """Advance lane ``b`` of the batch ``a`` (a :class:`~quadafc.sim.loop_record.LoopRecord`)
+    from step ``k0`` to ``k1`` (exclusive), recording every ``save_every``-th step and
+    accumulating the online metrics when ``do_metrics``; ``buf`` is ``_SCRATCH`` floats of
+    scratch. The per-lane entry of the loop (the Gymnasium driver calls it with each
+    lane's own step counter)."""
+    c = a.carry[b]
     if c[CA_STATUS] != 0.0:
-        n_valid[b] = 0
+        a.n_valid[b] = 0
         return
     o = 0
     f1 = buf[o : o + N_STATE]
@@ -147,21 +148,24 @@ def _run_lane(
     u = c[CA_U : CA_U + 4]
     w2 = c[CA_W2 : CA_W2 + 4]
     d = c[CA_D : CA_D + 6]
-    p = P[b]
-    x = X[b]
-    sp = SP[b]
-    ss = SS[b]
-    ap = AP[b]
-    as_ = AS[b]
-    wp = WP[b]
-    ws = WS[b]
-    auxb = AUX[b]
-    n_aux = o_aux.shape[2]
-    vpb = vp[b]
-    distb = dist[b]
-    segb = segs[b]
-    ndb = nd[b]
-    nsb = nseg[b]
+    p = a.P[b]
+    x = a.X[b]
+    sp = a.SP[b]
+    ss = a.SS[b]
+    ap = a.AP[b]
+    as_ = a.AS[b]
+    wp = a.WP[b]
+    ws = a.WS[b]
+    auxb = a.AUX[b]
+    n_aux = a.o_aux.shape[2]
+    vpb = a.vp[b]
+    distb = a.dist[b]
+    segb = a.segs[b]
+    ndb = a.nd[b]
+    nsb = a.nseg[b]
+    dt = a.dt
+    n_steps = a.n_steps
+    n_sub = a.n_sub
     ts = dt * n_sub
     wr = c[CA_WR]
     clipped = 0
@@ -194,29 +198,29 @@ def _run_lane(
             # (the controller reads ref only at its samples, where the stage refills it)
             _reference_at(segb, nsb, t, ref)
         if do_metrics:
-            accumulate(o_met[b], ycfg[b], gcfg[b], k, s, ref, f1[6:], dt)
+            accumulate(a.acc[b], a.ycfg[b], a.gcfg[b], k, s, ref, f1[6:], dt)
         if rec:
             jj = k // save_every - j0
             for i in range(4):
-                o_ref[b, jj, i] = ref[i]
+                a.o_ref[b, jj, i] = ref[i]
             for i in range(N_STATE):
-                o_x[b, jj, i] = s[i]
+                a.o_x[b, jj, i] = s[i]
             for i in range(4):
-                o_u[b, jj, i] = u[i]
-                o_w[b, jj, i] = math.sqrt(w2[i])
+                a.o_u[b, jj, i] = u[i]
+                a.o_w[b, jj, i] = math.sqrt(w2[i])
             for i in range(6):
-                o_acc[b, jj, i] = f1[6 + i]
-                o_d[b, jj, i] = d[i]
-            for i in range(probe_idx.shape[0]):
-                o_probe[b, jj, i] = x[probe_idx[i]]
+                a.o_acc[b, jj, i] = f1[6 + i]
+                a.o_d[b, jj, i] = d[i]
+            for i in range(a.probe_idx.shape[0]):
+                a.o_probe[b, jj, i] = x[a.probe_idx[i]]
             for i in range(n_aux):
-                o_aux[b, jj, i] = auxb[i]
+                a.o_aux[b, jj, i] = auxb[i]
             j = jj + 1
         if k == n_steps:
             break
         plant_step(s, u, wr, vpb, distb, ndb, t, (k + 1) * dt, dt, d, f1, f2, f3, f4, tmp, ws,
                    dtot)  # fmt: skip
-        if diverged(s, bounds[b]):
+        if diverged(s, a.bounds[b]):
             c[CA_STATUS] = 1.0
             c[CA_TFAIL] = (k + 1) * dt
             for i in range(N_STATE):
@@ -224,31 +228,22 @@ def _run_lane(
             break
     c[CA_WR] = wr
     c[CA_CLIP] += clipped
-    n_valid[b] = j
+    a.n_valid[b] = j
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"})  # fmt: skip
-def run_batch(
-    lo, hi, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps,
-    n_sub, save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux,
-    probe_idx, n_valid, do_metrics, ycfg, gcfg, o_met,
-):  # fmt: skip
-    """Advance lanes ``lo``..``hi - 1`` from step ``k0`` to ``k1`` (exclusive); outputs are
-    preallocated for the samples this call records. It releases the GIL: the caller runs
-    chunks of lanes on threads (quadafc.sim.loop), which costs none of the compile time of
-    Numba's ``parallel=True`` (measured: 2.4 s of 6 s per loop)."""
+@numba.njit(cache=_CACHE, **_JIT)
+def run_batch(lo, hi, a, k0, k1, save_every, do_metrics):
+    """Advance lanes ``lo``..``hi - 1`` of the batch ``a`` (a
+    :class:`~quadafc.sim.loop_record.LoopRecord`) from step ``k0`` to ``k1`` (exclusive);
+    its outputs are preallocated for the samples this call records. It releases the GIL:
+    the caller runs chunks of lanes on threads (quadafc.sim.loop), which costs none of the
+    compile time of Numba's ``parallel=True`` (measured: 2.4 s of 6 s per loop)."""
     buf = np.empty(_SCRATCH)
     for b in range(lo, hi):
-        _run_lane(
-            b, P, X, SP, SS, AP, AS, WP, WS, AUX, vp, dist, nd, segs, nseg, bounds, dt, n_steps,
-            n_sub, save_every, k0, k1, carry, o_x, o_ref, o_u, o_w, o_acc, o_d, o_probe, o_aux,
-            probe_idx, n_valid, do_metrics, ycfg, gcfg, o_met, buf,
-        )  # fmt: skip
+        run_lane(b, a, k0, k1, save_every, do_metrics, buf)
 
 
-@numba.njit(cache=_CACHE, nogil=True, error_model="numpy",
-            fastmath={"nsz", "arcp", "contract", "reassoc"})  # fmt: skip
+@numba.njit(cache=_CACHE, **_JIT)
 def ivp_rhs(t, y, vp, p, x, o_rates, dist, nd, segs, nseg, meas, ref, out, u, w2, d, empty):
     """Continuous-time closed loop for solve_ivp: plant (12) + the cascade's 12 PID
     integrator and filter states (at the start of ``x``; their rates at ``x[o_rates:]``)

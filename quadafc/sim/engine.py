@@ -140,17 +140,43 @@ def simulate(
     SimulationResult
     """
     scenarios = _scenarios(scenarios)
-    if isinstance(save_every, bool) or not isinstance(save_every, (int, np.integer)):
-        raise ConfigError("save_every", save_every, "an integer >= 1")
-    save_every = int(save_every)
-    if save_every < 1:
-        raise ConfigError("save_every", save_every, "an integer >= 1")
+    save_every = _check_save_every(save_every)
     if engine is not None and engine not in ("compiled", "python", "ivp"):
         raise ConfigError("engine", engine, "one of 'compiled', 'python', 'ivp'")
     if controller is not None:
         ctrls = [controller] * len(scenarios)
     else:
         ctrls = [controller_for(s) for s in scenarios]
+    engine = _engine_for(ctrls, scenarios, engine, kernel)
+    plant = Plant(scenarios)
+    if not isinstance(metrics, bool):
+        raise ConfigError("metrics", metrics, "True or False")
+    if engine == "compiled" and not (metrics and records_full_rate(scenarios, engine)):
+        result = _run_compiled(plant, scenarios, ctrls, save_every, metrics, kernel)
+    elif not metrics:
+        run = {"python": _run_python, "ivp": _run_ivp}[engine]
+        result = run(plant, scenarios, ctrls, save_every)
+    else:
+        result = _full_rate(plant, scenarios, ctrls, engine, kernel).thinned(save_every)
+    if raise_on_divergence:
+        for i, d in enumerate(result.divergences):
+            if d is not None:
+                raise SimulationDiverged(f"{scenarios[i].name}: {d}")
+    return result
+
+
+def _check_save_every(save_every: Any) -> int:
+    if isinstance(save_every, bool) or not isinstance(save_every, (int, np.integer)):
+        raise ConfigError("save_every", save_every, "an integer >= 1")
+    if int(save_every) < 1:
+        raise ConfigError("save_every", save_every, "an integer >= 1")
+    return int(save_every)
+
+
+def _engine_for(ctrls: list[Any], scenarios: list[Scenario], engine: Engine | None,
+                kernel: str | None) -> str:  # fmt: skip
+    """The engine that runs ``ctrls`` (``engine`` when given, checked against them, the
+    scenarios' stages and ``kernel``)."""
     compiled = all(is_compiled_controller(c) for c in ctrls)
     if engine is None:
         engine = "compiled" if compiled else "python"
@@ -175,30 +201,23 @@ def simulate(
     if engine != "compiled" and kernel not in (None, "auto"):
         raise ConfigError("kernel", kernel, f"'auto' (or none) with engine={engine!r}: the "
                           "kernels are the compiled engine's")  # fmt: skip
-    plant = Plant(scenarios)
-    if not isinstance(metrics, bool):
-        raise ConfigError("metrics", metrics, "True or False")
-    if engine == "compiled" and not (metrics and records_full_rate(scenarios, engine)):
-        result = _run_compiled(plant, scenarios, ctrls, save_every, metrics, kernel)
-    elif not metrics:
-        run = {"python": _run_python, "ivp": _run_ivp}[engine]
-        result = run(plant, scenarios, ctrls, save_every)
-    else:  # metrics from a full-rate recording, then every save_every-th sample kept
-        if engine == "compiled":
-            result = _run_compiled(plant, scenarios, ctrls, 1, True, kernel)
-        else:
-            result = {"python": _run_python, "ivp": _run_ivp}[engine](plant, scenarios, ctrls, 1)
-        online = result.run_metrics
-        result.run_metrics = [
-            None if d is not None else online[b] if online[b] is not None
-            else result._series_metrics(b)
-            for b, d in enumerate(result.divergences)
-        ]  # fmt: skip
-        result = result.thinned(save_every)
-    if raise_on_divergence:
-        for i, d in enumerate(result.divergences):
-            if d is not None:
-                raise SimulationDiverged(f"{scenarios[i].name}: {d}")
+    return engine
+
+
+def _full_rate(plant: Plant, scenarios: list[Scenario], ctrls: list[Any], engine: str,
+               kernel: str | None) -> SimulationResult:  # fmt: skip
+    """A run recorded at every plant step, its metrics from the online accumulators where
+    they apply and from the series elsewhere (the caller thins it)."""
+    if engine == "compiled":
+        result = _run_compiled(plant, scenarios, ctrls, 1, True, kernel)
+    else:
+        result = {"python": _run_python, "ivp": _run_ivp}[engine](plant, scenarios, ctrls, 1)
+    online = result.run_metrics
+    result.run_metrics = [
+        None if d is not None else online[b] if online[b] is not None
+        else result._series_metrics(b)
+        for b, d in enumerate(result.divergences)
+    ]  # fmt: skip
     return result
 
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import KERNEL, is_compiled, load_module, options_source
+from quadafc._jit import JIT, KERNEL, is_compiled, load_module, options_source
 from quadafc._layout import N_DIST_FIELDS, N_STATE
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.analysis.online import N_CFG, init_accumulators
@@ -40,6 +40,7 @@ from quadafc.control.schemes import CascadeScheme
 from quadafc.errors import ConfigError
 from quadafc.model.actuators import AS_SAT, initial_forces
 from quadafc.signals.disturbances import pack as pack_disturbances
+from quadafc.sim.loop_record import LoopRecord
 from quadafc.sim.pipeline import ROLES, Pipeline
 from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
 from quadafc.sim.stages import Stages, pack_stages, stages_for
@@ -87,7 +88,7 @@ def loop_source(
     header = [
         bind.rstrip("\n"),
         *lines,
-        '_CACHE = globals().get("_CACHE", True)',
+        *_OPTIONS,
         f"NEEDS_ACCEL = {needs_accel}",
     ]
     if isinstance(controller, CascadeScheme):
@@ -97,6 +98,14 @@ def loop_source(
     text = _splice(_template_text(), header)
     text = f"# Generated loop for {controller_name(controller)!r}; do not edit.\n" + text
     return text, [*roots, *proots], {**injected, **pinjected}
+
+
+#: The generated loops' compile options, from the package's (quadafc._jit): the one source.
+_OPTIONS = (
+    '_CACHE = globals().get("_CACHE", True)',
+    f"_KERNEL = dict({options_source(KERNEL)})",
+    f"_JIT = dict({options_source(JIT)})",
+)
 
 
 def _splice(text: str, header: list[str]) -> str:
@@ -188,7 +197,7 @@ def lane_source(
     np_, nx = sizes if lane_ctl and sizes is not None else (0, 0)
     header = [
         bind.rstrip("\n"),
-        '_CACHE = globals().get("_CACHE", True)',
+        *_OPTIONS,
         f"W = {int(width)}",
         f"LANE_CTL = {lane_ctl}",
         f"NP = {int(np_)}",
@@ -593,13 +602,7 @@ class Simulation:
                                           sizes=(self.P.shape[1], self.X.shape[1]))  # fmt: skip
             mod, align = self._lanes, self._lanes.W
         _announce(mod, self.name + self.stages.label)
-        args = (
-            self.P, self.X, self.SP, self.SS, self.AP, self.AS, self.WP, self.WS, self.AUX,
-            p.vp, p.dist, p.nd, p.segs, p.nseg, p.bounds, p.dt, p.n_steps, p.n_sub, save_every,
-            k0, k1, self.carry, out["state"], out["reference"], out["u"], out["rotor_speed"],
-            out["accel"], out["disturbance"], out["probes"], out["aux"], self.probe_idx,
-            n_valid, self.do_metrics, self.ycfg, self.gcfg, self.acc,
-        )  # fmt: skip
+        args = (self.record(out, n_valid), k0, k1, save_every, self.do_metrics)
         try:
             _run_threaded(mod.run_batch, b, args, align)
         except Exception as e:
@@ -617,6 +620,20 @@ class Simulation:
         out["n_valid"] = n_valid
         out["steps"] = (np.arange(nrec) + j0) * save_every if save_every > 0 else np.zeros(0, int)
         return out
+
+    def record(self, out: dict[str, np.ndarray], n_valid: np.ndarray) -> LoopRecord:
+        """The loop's argument record: this batch's arrays, and ``out`` (arrays of
+        :func:`~quadafc.sim.result.empty_series`) and ``n_valid`` for the outputs."""
+        p = self.plant
+        return LoopRecord(
+            P=self.P, SP=self.SP, AP=self.AP, WP=self.WP, vp=p.vp, dist=p.dist, nd=p.nd,
+            segs=p.segs, nseg=p.nseg, bounds=p.bounds, probe_idx=self.probe_idx,
+            ycfg=self.ycfg, gcfg=self.gcfg, dt=float(p.dt), n_steps=int(p.n_steps),
+            n_sub=int(p.n_sub), carry=self.carry, X=self.X, SS=self.SS, AS=self.AS,
+            WS=self.WS, AUX=self.AUX, acc=self.acc, o_x=out["state"], o_ref=out["reference"],
+            o_u=out["u"], o_w=out["rotor_speed"], o_acc=out["accel"], o_d=out["disturbance"],
+            o_probe=out["probes"], o_aux=out["aux"], n_valid=n_valid,
+        )  # fmt: skip
 
     def result(self, segments: list[dict[str, Any]], save_every: int = 1) -> SimulationResult:
         """A :class:`SimulationResult` from the segments :meth:`advance` returned (in order,
