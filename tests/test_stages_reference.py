@@ -81,3 +81,33 @@ def test_the_reference_holds_what_it_says() -> None:
     for b in BATCHES:
         assert REF[f"{b}_outcome"].all(), b
         assert REF[f"{b}_aux"].shape[2] > 0, b  # every combination records columns
+
+
+def test_lanes_diverging_at_different_times_under_every_stage() -> None:
+    """Some lanes of the all-stages PID-AFC batch leave a tight position bound at different
+    times (their bound differs), the others run on: outcomes, failure times and states, the
+    stage states written back and the samples before each failure are the scalar loop's."""
+    from quadafc import simulate
+    from quadafc.scenario import DivergenceCriteria
+
+    scns = list(BATCHES["all_pid_afc"])
+    for i in (0, 3, 8, 9, 17):
+        scns[i] = scns[i].replace(divergence=DivergenceCriteria(max_position=0.4 + 0.1 * i))
+    a = simulate(scns, save_every=10, kernel="scalar")
+    b = simulate(scns, save_every=10, kernel="lanes")
+    lost = [i for i, d in enumerate(a.divergences) if d is not None]
+    assert len(lost) >= 3, lost  # the bounds are tight enough to be crossed
+    assert len({a.divergences[i].time for i in lost}) == len(lost)  # at different times
+    np.testing.assert_array_equal(a.n_valid, b.n_valid)
+    for i in range(len(scns)):
+        da, db = a.divergences[i], b.divergences[i]
+        assert (da is None) == (db is None), i
+        if da is not None:
+            assert da.time == db.time, i
+            np.testing.assert_allclose(db.state, da.state, rtol=LANES_RTOL, atol=1e-12)
+        n = a.n_valid[i]
+        for key in ("state", "u", "aux"):
+            x, y = getattr(a, key)[i, :n], getattr(b, key)[i, :n]
+            scale = max(float(np.abs(x).max(initial=0.0)), 1e-300)
+            np.testing.assert_allclose(y, x, rtol=LANES_RTOL, atol=LANES_RTOL * scale,
+                                       err_msg=f"{key} of lane {i}")  # fmt: skip
