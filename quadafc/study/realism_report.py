@@ -238,7 +238,9 @@ def _val(res: RealismResult, name: str, label: str, col: str, scheme: str = "pid
 def _mechanism(res: RealismResult, name: str) -> str:
     cfg = res.config
     f = next(f for f in res.factors if f.name == name)
-    ts = 1e-3  # the paper's control sample time (the study's scenarios keep it)
+    base = cfg.base("pid")  # the study's scenario: its vehicle and control sample time
+    veh = base.vehicle
+    ts = base.control_sample_time
     fs = 1 / ts
     if name == "accel_noise":
         sig = IMU_TYPICAL * math.sqrt(fs)
@@ -246,11 +248,11 @@ def _mechanism(res: RealismResult, name: str) -> str:
             f"A density N gives a per-sample standard deviation N sqrt(f_s) at the {fs:g} Hz "
             f"control rate: {sig:.3g} m/s² at the typical {IMU_TYPICAL:.2g} (m/s²)/√Hz, "
             f"{10 * sig:.3g} m/s² at 10x. AFC adds IN alpha' to the thrust command every sample, "
-            f"unfiltered, so the thrust command carries m x that: {0.65 * sig:.2g} N (hover "
-            "needs 6.37 N). The vehicle's mass filters it before it reaches z, so the error "
-            "grows slowly while the jerk (the derivative of the acceleration) takes the noise "
-            "at full rate. The paper's PID reads position and attitude (the pose sensor, ideal "
-            "here), never the IMU: its rows do not change."
+            f"unfiltered, so the thrust command carries m x that: {veh.mass * sig:.2g} N (hover "
+            f"needs {veh.hover_thrust:.3g} N). The vehicle's mass filters it before it reaches "
+            "z, so the error grows slowly while the jerk (the derivative of the acceleration) "
+            "takes the noise at full rate. The paper's PID reads position and attitude (the "
+            "pose sensor, ideal here), never the IMU: its rows do not change."
         )
     if name == "gyro_noise":
         n_rotor = 4 * (round(cfg.duration / ts) + 1)
@@ -264,7 +266,7 @@ def _mechanism(res: RealismResult, name: str) -> str:
             "AFC's angular acceleration is the backward difference of the measured rate over "
             f"one {1e3 * ts:g} ms sample, so white rate noise N becomes sqrt(2) N sqrt(f_s) / Ts: "
             f"{sig:.3g} rad/s² per sample at the typical {GYRO_TYPICAL:.3g} (rad/s)/√Hz, a torque "
-            f"noise of Ixx x that = {7.5e-3 * sig:.2g} N m on roll and pitch. It acts on the "
+            f"noise of Ixx x that = {veh.ixx * sig:.2g} N m on roll and pitch. It acts on the "
             "attitude channels, not on z: read the attitude panel. The vehicle's inertia "
             "integrates white torque noise twice, so the attitude hardly moves; the command "
             "does: with the paper's ideal actuators a rotor whose commanded speed squared is "
