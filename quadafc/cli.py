@@ -14,9 +14,11 @@ the ``quadafc`` logger to stderr. ``--quiet`` keeps only the results, warnings a
 ``--verbose`` adds the resolved settings, timings and every file written with its size.
 Errors are printed directly, whatever the level.
 
-Results folders: ``run`` and ``study`` write into a temporary folder and replace ``--out`` as a
-whole when every file is written (:mod:`quadafc.results_folder`); an ``--out`` that the same
-command did not write is refused unless ``--force``.
+Results folders: ``run``, ``study``, ``benchmark``, ``analyze-loops`` and ``tune`` write into a
+temporary folder and replace ``--out`` as a whole, with a manifest
+(:mod:`quadafc.results_folder`); an ``--out`` that the same command did not write, or that
+holds anything its manifest does not list, is refused unless ``--force``; ``sweep`` writes
+only into a new or empty folder; no command writes inside another command's results.
 """
 
 from __future__ import annotations
@@ -418,7 +420,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="DIR",
-        help="output folder (default results/sweep-NAME)",
+        help="output folder (default results-sweep-NAME), new or empty",
     )
     sw.add_argument(
         "--resume",
@@ -486,11 +488,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tn.add_argument("spec", type=Path, metavar="SPEC.toml")
     tn.add_argument("--out", type=Path, default=None, metavar="DIR",
-                    help="output folder (default results/tune-NAME)")  # fmt: skip
+                    help="output folder (default results-tune-NAME), replaced as a whole "
+                    "after every generation, with a manifest.json; it must be new or empty, "
+                    "or --resume, or --force")  # fmt: skip
     tn.add_argument("--resume", action="store_true",
-                    help="continue from DIR/population.npz")  # fmt: skip
+                    help="continue the tuning in DIR (same spec only; a raised "
+                    "optimizer.maxiter runs more generations), or finish one killed after "
+                    "its last generation")  # fmt: skip
     tn.add_argument("--force", action="store_true",
-                    help="start afresh in a folder an earlier tuning wrote")  # fmt: skip
+                    help="start afresh in DIR: an earlier tuning, or anything else, is "
+                    "replaced (deleted) at the first generation")  # fmt: skip
 
     sub.add_parser("schemes", parents=[talk], help="list the control schemes",
                    description="List the schemes.")  # fmt: skip
@@ -507,7 +514,11 @@ def build_parser() -> argparse.ArgumentParser:
     al.add_argument("scenario", nargs="?", type=Path, metavar="SCENARIO.toml",
                     help="scenario file (default: the paper's scenario)")  # fmt: skip
     al.add_argument("--out", type=Path, default=Path("results-loops"), metavar="DIR",
-                    help="output folder (default results-loops)")  # fmt: skip
+                    help="output folder (default results-loops), replaced as a whole, with "
+                    "a manifest.json; if it exists it must be one 'quadafc analyze-loops' "
+                    "wrote, or empty, or --force")  # fmt: skip
+    al.add_argument("--force", action="store_true",
+                    help="replace --out even when analyze-loops did not write it")  # fmt: skip
     # -- export: --mat on run, study and sweep-report; the animate command (docs/export.md)
     mat_help = {
         r: "also write DIR/run.mat: the run as a MATLAB struct (docs/export.md)",
@@ -1125,46 +1136,43 @@ def cmd_tune(args: argparse.Namespace) -> int:
     """``quadafc tune``: differential evolution over a tuning spec (quadafc/sweeps/tune.py)."""
     import json
 
-    from quadafc import _toml
-    from quadafc.errors import ConfigError
-    from quadafc.io import atomic_write, write_csv, write_json
     from quadafc.sweeps.tune import load_tune_spec, tune
 
     spec = load_tune_spec(args.spec)
-    out: Path = args.out or Path("results") / f"tune-{spec.name}"
+    out: Path = args.out or Path(f"results-tune-{spec.name}")
     check_output_folder(out)
-    state = out / "population.npz"
-    if out.exists() and any(out.iterdir()) and not (args.resume or args.force):
-        raise ConfigError("--out", str(out), "an empty or new folder (or --resume to continue "
-                          "the tuning saved there, --force to start afresh)")  # fmt: skip
-    if args.force and state.exists() and not args.resume:
-        state.unlink()
-    out.mkdir(parents=True, exist_ok=True)
-    res = tune(spec, out, resume=args.resume, progress=lambda m: log.info("%s", m))
+    with _writing("--out", out):
+        res = tune(spec, out, resume=args.resume, force=args.force, argv=args.argv,
+                   source=str(args.spec), progress=lambda m: log.info("%s", m))  # fmt: skip
     if res.objective >= spec.diverged:
         print(f"quadafc: {spec.name}: every candidate diverged on some case (objective "
               f"{res.objective:g} = objective.diverged); nothing tuned, see {out}",
               file=sys.stderr)  # fmt: skip
         return EXIT_DIVERGED
-    fragment = spec.fragment(res.best)
-    text = _toml.dumps(fragment, header=f"Tuned by quadafc tune {args.spec} (objective "
-                       f"{res.objective:.6g}); merge into a scenario file.")  # fmt: skip
-    atomic_write(out / "best.toml", lambda p: p.write_text(text, encoding="utf-8"))
-    import pandas as pd
-
-    write_csv(out / "history.csv", pd.DataFrame(res.history))
-    write_json(out / "result.json", {"objective": res.objective, "best": dict(zip(
-        (p[0] for p in spec.parameters), map(float, res.best), strict=True)),
-        "evaluations": res.evaluations, "seconds": res.seconds,
-        "generations": len(res.history)})  # fmt: skip
-    from quadafc.plots import save_figure, tuning_figure
-
-    save_figure(tuning_figure(res.history, spec.name), out / "convergence", ["png"])
     print(f"{spec.name}: objective {res.objective:.6g} after {len(res.history)} generations "
           f"({res.evaluations} candidates, {res.seconds:.1f} s)")  # fmt: skip
     print(json.dumps(dict(zip((p[0] for p in spec.parameters), map(float, res.best),
                               strict=True)), indent=1))  # fmt: skip
     log.info("wrote %s", out / "best.toml")
+    return EXIT_OK
+
+
+def cmd_analyze_loops(args: argparse.Namespace) -> int:
+    """``quadafc analyze-loops``: the loop margins into --out, replaced as a whole."""
+    from quadafc.linear import loop_analysis
+    from quadafc.results_folder import check_replaceable, replacing
+    from quadafc.scenario import Scenario
+
+    scn = Scenario.from_toml(args.scenario) if args.scenario else None
+    check_output_folder(args.out)
+    check_replaceable(args.out, "analyze-loops", force=args.force)
+    with (
+        _writing("--out", args.out),
+        replacing(args.out, "analyze-loops", args.argv, force=args.force) as tmp,
+    ):
+        res = loop_analysis(scn, tmp)
+    print(res.markdown(), end="")
+    log.info("wrote %s", ", ".join(str(args.out / f.relative_to(tmp)) for f in res.files))
     return EXIT_OK
 
 
@@ -1177,7 +1185,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     spec = load_spec(args.spec)
     if args.resume is not None and args.out is not None and args.out != args.resume:
         raise ConfigError("--out", str(args.out), "the same folder as --resume, or nothing")
-    out = args.resume or args.out or Path("results") / f"sweep-{spec.name}"
+    out = args.resume or args.out or Path(f"results-sweep-{spec.name}")
     check_output_folder(out, "--resume" if args.resume is not None else "--out")
     log.debug("%s: %d samples x %d schemes (%s), seed %s, chunks of %d, into %s", spec.name,
               spec.samples, len(spec.schemes), ", ".join(spec.schemes), spec.seed,
@@ -1230,6 +1238,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
 
     from quadafc.errors import ConfigError
     from quadafc.export import animate as anim
+    from quadafc.results_folder import check_outside_results
 
     d: Path = args.dir
     if not d.is_dir():
@@ -1248,6 +1257,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
         if out.suffix.lower() != ".png":
             raise ConfigError("--out", str(out), "a .png file name with --frame")
         check_output_folder(out.parent, "--out")
+        check_outside_results(out)
         with _writing("--out", out):
             anim.render_frame(tracks, out, args.frame, overlay=args.overlay)
         print(f"wrote {out}: the frame at t = {args.frame:g} s")
@@ -1257,6 +1267,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
     else:
         out = args.out
     check_output_folder(out.parent, "--out")
+    check_outside_results(out)
     log.debug("%s: %s, %g fps, %s", d, ", ".join(t.name for t in tracks), args.fps,
               f"every {args.every} samples" if args.every else f"speed {args.speed:g}")  # fmt: skip
 
@@ -1329,15 +1340,7 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if args.command == "tune":
         return cmd_tune(args)
     if args.command == "analyze-loops":
-        from quadafc.linear import loop_analysis
-        from quadafc.scenario import Scenario
-
-        check_output_folder(args.out)
-        res = loop_analysis(Scenario.from_toml(args.scenario) if args.scenario else None,
-                            args.out)  # fmt: skip
-        print(res.markdown(), end="")
-        log.info("wrote %s", ", ".join(str(f) for f in res.files))
-        return EXIT_OK
+        return cmd_analyze_loops(args)
     if args.command == "animate":
         return cmd_animate(args)
     if args.command == "schemes":

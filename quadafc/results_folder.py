@@ -19,10 +19,12 @@ the next run into the same parent removes: only names of that pattern, made on t
 (``HOST``) by a process (``PID``) that is no longer alive.
 
 Which existing folders may be replaced (:func:`check_replaceable`): a new or empty one, or
-one whose ``manifest.json`` says the same command wrote it and which holds no other results
-folder. Anything else -- a folder of other files, another command's results, a folder from
-a quadafc before manifests -- is refused unless ``force``: nothing that is not ours is
-deleted without being asked.
+one whose ``manifest.json`` says the same command wrote it and which holds nothing its
+manifest does not list. Anything else -- a folder of other files, another command's
+results, one of those nested at any depth, a folder from a quadafc before manifests -- is
+refused unless ``force``: nothing that is not ours is deleted without being asked. And no
+command writes inside another command's results folder (:func:`check_outside_results`):
+what it wrote there would go when that folder is replaced.
 """
 
 from __future__ import annotations
@@ -47,10 +49,19 @@ from typing import Any
 from quadafc.errors import ConfigError
 from quadafc.io import checkpoint
 
+try:
+    import fcntl
+except ImportError:  # not POSIX: no lock (the checks before each swap remain)
+    fcntl = None  # type: ignore[assignment]
+
 __all__ = [
     "MANIFEST",
+    "check_outside_results",
     "check_replaceable",
     "clean_leftovers",
+    "holder",
+    "locked",
+    "owner",
     "read_manifest",
     "replacing",
     "verify",
@@ -63,6 +74,8 @@ _FORMAT = "quadafc-results"
 _LEFTOVER = re.compile(
     r"\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<host>[A-Za-z0-9-]*)-(?P<pid>\d+)-[0-9a-f]{8}"
 )
+#: The lock file beside a folder a long command (``tune``) holds: ``.NAME.quadafc-lock``.
+_LOCK = ".quadafc-lock"
 
 
 def _host() -> str:
@@ -157,12 +170,82 @@ def write_manifest(folder: str | Path, command: str, argv: Sequence[str]) -> Pat
     return folder / MANIFEST
 
 
+def owner(folder: str | Path, legacy: bool = True) -> str | None:
+    """The quadafc command whose results ``folder`` holds, or None: a results folder's
+    manifest names it; a sweep folder has a ``manifest.json`` of its own kind (``"sweep"``);
+    with ``legacy``, a tuning folder from before tunings wrote a manifest holds
+    ``population.npz`` (``"tune"``). A ``manifest.json`` of another program's (a web app's)
+    is not ours: None.
+    """
+    folder = Path(folder)
+    m = read_manifest(folder)
+    if m is not None:
+        return str(m.get("command"))
+    try:
+        raw = json.loads((folder / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raw = None
+    if isinstance(raw, dict) and isinstance(raw.get("format"), int) and "spec_sha256" in raw:
+        return "sweep"
+    with contextlib.suppress(OSError):
+        if legacy and (folder / "population.npz").is_file():
+            return "tune"
+    return None
+
+
+def holder(path: str | Path) -> tuple[Path, str] | None:
+    """The nearest folder above ``path`` (not ``path`` itself) that holds a quadafc
+    command's results, with that command (:func:`owner`); None when there is none. Results
+    written inside another command's folder would be deleted when that command replaces its
+    folder as a whole, and would make its manifest wrong: they are refused."""
+    try:
+        real = Path(path).resolve()
+    except (OSError, RuntimeError):
+        return None
+    for up in real.parents:
+        cmd = owner(up, legacy=False)  # only a manifest: a population.npz may be anyone's
+        if cmd is not None:
+            return up, cmd
+    return None
+
+
+def check_outside_results(out: str | Path, flag: str = "--out") -> None:
+    """Refuse (:class:`ConfigError` naming ``flag``) an ``out`` inside a folder that holds a
+    quadafc command's results (:func:`holder`)."""
+    h = holder(out)
+    if h is not None:
+        up, cmd = h
+        raise ConfigError(flag, str(out), f"a path outside other results ({up} holds the "
+                          f"results of 'quadafc {cmd}', which are replaced as a whole): a "
+                          f"folder beside it, e.g. {up.name}-{Path(out).name}")  # fmt: skip
+
+
+def _foreign(out: Path, listed: dict) -> Path | None:
+    """The first entry under ``out`` that its manifest does not list (a file, a symbolic
+    link, a special file; the manifest itself aside), or None."""
+    for root, dirs, names in os.walk(out):
+        dirs.sort()
+        here = Path(root)
+        for n in sorted(names) + [d for d in dirs if (here / d).is_symlink()]:
+            rel = (here / n).relative_to(out).as_posix()
+            if rel == MANIFEST:
+                continue
+            if rel not in listed or not stat.S_ISREG((here / n).lstat().st_mode):
+                return here / n
+    return None
+
+
 def check_replaceable(out: str | Path, command: str, *, force: bool = False,
                       flag: str = "--out") -> None:  # fmt: skip
-    """Refuse (:class:`ConfigError` naming ``flag``) an existing ``out`` that ``quadafc
-    command`` must not replace: one holding files quadafc did not write for this command
-    (unless ``force``), or, even with ``force``, the current folder or one that holds it."""
+    """Refuse (:class:`ConfigError` naming ``flag``) an ``out`` that ``quadafc command``
+    must not write: inside another command's results folder (:func:`holder`, even with
+    ``force``); the current folder or one that holds it (even with ``force``); or, unless
+    ``force``, an existing non-empty folder that is not this command's results or that
+    holds anything its manifest does not list: a file of the user's, another results folder
+    nested at any depth. Nothing quadafc did not write for this command is deleted without
+    being asked."""
     out = Path(out)
+    check_outside_results(out, flag)
     if not out.is_dir():
         return  # new (or a file, which check_output_folder refuses)
     real, here = out.resolve(), Path.cwd().resolve()
@@ -174,16 +257,28 @@ def check_replaceable(out: str | Path, command: str, *, force: bool = False,
     m = read_manifest(out)
     again = f"a new folder, or one that 'quadafc {command}' wrote (it is replaced as a whole)"
     if m is None:
+        cmd = owner(out)
+        if cmd is not None:
+            raise ConfigError(flag, str(out), f"{again}; this folder holds the results of "
+                              f"'quadafc {cmd}': --force replaces it")  # fmt: skip
         raise ConfigError(flag, str(out), f"{again}; this folder has no quadafc {MANIFEST}, "
                           "so it is left alone: --force replaces it and all it holds")  # fmt: skip
     if m.get("command") != command:
         raise ConfigError(flag, str(out), f"{again}; this folder holds the results of "
                           f"'quadafc {m.get('command')}': --force replaces it")  # fmt: skip
-    for root, dirs, names in os.walk(out):
-        if Path(root) != out and MANIFEST in names:
-            raise ConfigError(flag, str(out), f"{again}; {Path(root)} inside it holds other "
-                              "results: --force replaces them too")  # fmt: skip
-        dirs.sort()
+    listed = m.get("files")
+    extra = _foreign(out, listed if isinstance(listed, dict) else {})
+    if extra is None:
+        return
+    for up in [extra, *extra.parents]:
+        if up == out:
+            break
+        cmd = owner(up) if up.is_dir() else None
+        if cmd is not None:
+            raise ConfigError(flag, str(out), f"{again}; {up} inside it holds the results of "
+                              f"'quadafc {cmd}': --force replaces them too")  # fmt: skip
+    raise ConfigError(flag, str(out), f"{again}; {extra} inside it is not a file 'quadafc "
+                      f"{command}' wrote there: --force replaces it too")  # fmt: skip
 
 
 def _alive(pid: int) -> bool:
@@ -210,6 +305,9 @@ def clean_leftovers(parent: str | Path) -> list[Path]:
     except OSError:
         return done
     for p in entries:
+        if p.name.startswith(".") and p.name.endswith(_LOCK) and _drop_stale_lock(p):
+            done.append(p)
+            continue
         m = _LEFTOVER.fullmatch(p.name)
         if not m or m["host"] != host or _alive(int(m["pid"])):
             continue
@@ -226,6 +324,76 @@ def clean_leftovers(parent: str | Path) -> list[Path]:
         except OSError:
             continue
     return done
+
+
+def _take(lock: Path) -> int | None:
+    """An open descriptor holding ``lock``'s flock, the file still at that path; None when
+    another process holds it. A lock file removed (by its holder's release) between the
+    open and the flock is opened again, so two processes never hold two inodes of it."""
+    while True:
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            return None
+        try:
+            if os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino:
+                return fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+def _drop_stale_lock(lock: Path) -> bool:
+    """Remove a lock file no process holds (its holder was killed); False if it is held or
+    not a regular file of this user's."""
+    if fcntl is None:
+        return False
+    try:
+        st = lock.lstat()
+        if not stat.S_ISREG(st.st_mode) or st.st_uid != os.geteuid():
+            return False
+        fd = _take(lock)
+    except OSError:
+        return False
+    if fd is None:
+        return False
+    try:
+        lock.unlink()
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    return True
+
+
+@contextlib.contextmanager
+def locked(out: str | Path, flag: str = "--out") -> Iterator[None]:
+    """Hold ``out`` exclusively for the block: a ``flock`` on ``.NAME.quadafc-lock`` beside
+    it (the folder itself is replaced, so it cannot hold the lock), released when the block
+    ends or the process dies (even by SIGKILL; the next command into the parent removes the
+    file). A second holder gets a :class:`ConfigError` naming ``flag`` at once."""
+    target = Path(out).resolve()
+    if fcntl is None:
+        yield
+        return
+    target.parent.mkdir(parents=True, exist_ok=True)
+    lock = target.parent / f".{target.name}{_LOCK}"
+    try:
+        fd = _take(lock)
+    except OSError as e:
+        why = f"a folder whose parent is writable ({e.strerror})"
+        raise ConfigError(flag, str(out), why) from None
+    if fd is None:
+        raise ConfigError(flag, str(out), "a folder no other quadafc command is writing "
+                          f"(another one holds {lock.name})")  # fmt: skip
+    try:
+        yield
+    finally:
+        with contextlib.suppress(OSError):
+            lock.unlink()  # while held: a waiter that opened it finds another inode, retries
+        os.close(fd)
 
 
 _RENAME_EXCHANGE = 2

@@ -143,7 +143,8 @@ def test_a_run_killed_between_the_two_renames_of_the_fallback_keeps_the_old(tmp_
 
 def test_a_killed_study_leaves_the_old_report_with_its_own_time_series(tmp_path, capsys):
     """The study writes ~30 files; killed after its new report.md, the old folder (with its
-    extra file) is untouched, and the next run into the parent removes the leftover."""
+    extra file, which only --force lets it replace) is untouched, and the next run into the
+    parent removes the leftover."""
     out, log = tmp_path / "s", tmp_path / "stderr.txt"
     (out / "timeseries").mkdir(parents=True)
     (out / "timeseries" / "pid_sine.csv").write_text("t,z\n0,0\n")
@@ -151,7 +152,7 @@ def test_a_killed_study_leaves_the_old_report_with_its_own_time_series(tmp_path,
     write_manifest(out, "study", ["study", "--out", str(out)])
     (out / "notes.txt").write_text("a file the old study did not write\n")
     old = _files(out)
-    w = Writer(["study", "--out", str(out)], log)
+    w = Writer(["study", "--out", str(out), "--force"], log)
     w.run_to("wrote report.md")
     (tmp,) = _leftovers(tmp_path)
     assert (tmp_path / tmp / "timeseries" / "pid_sine.csv").stat().st_size > 1000
@@ -185,12 +186,25 @@ def test_a_folder_quadafc_did_not_write_is_refused_without_force(tmp_path, capsy
 def test_a_folder_of_the_same_command_is_replaced_whole(tmp_path, capsys):
     out = tmp_path / "r"
     assert main([*OLD, "--out", str(out)]) == 0
-    (out / "extra.txt").write_text("x")
-    (out / "sub").mkdir()
-    (out / "sub" / "more.txt").write_text("y")
     assert main([*OLD, "--no-plot", "--out", str(out)]) == 0  # no figure this time
     assert sorted(_files(out)) == ["metrics.json", "timeseries.csv"] and verify(out) == []
     assert _leftovers(tmp_path) == []
+
+
+@pytest.mark.parametrize("extra", ["notes.txt", "sub/more.txt", "deep/er/x.csv"])
+def test_a_file_the_manifest_does_not_list_is_refused_without_force(tmp_path, capsys, extra):
+    """The user's own file inside a results folder, at any depth, is not deleted silently."""
+    out = tmp_path / "r"
+    assert main([*OLD, "--no-plot", "--out", str(out)]) == 0
+    (out / extra).parent.mkdir(parents=True, exist_ok=True)
+    (out / extra).write_text("mine\n")
+    capsys.readouterr()
+    assert main([*OLD, "--no-plot", "--out", str(out)]) == 2
+    line = _one_line(capsys)
+    assert "--out" in line and extra in line and "--force" in line
+    assert (out / extra).read_text() == "mine\n" and _leftovers(tmp_path) == []
+    assert main([*OLD, "--no-plot", "--out", str(out), "--force"]) == 0
+    assert not (out / extra).exists() and verify(out) == []
 
 
 @pytest.mark.parametrize("case", ["other-command", "holds-results", "sweep", "old-quadafc"])

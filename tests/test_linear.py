@@ -193,9 +193,13 @@ def test_loop_analysis_and_cli(tmp_path):
     assert main(["analyze-loops", "--out", str(tmp_path / "loops"), "-q"]) == 0
     names = sorted(p.name for p in (tmp_path / "loops").iterdir())
     assert names == sorted(
-        ["loops.csv", "loops.md", "poles.csv", "poles.png"]
+        ["loops.csv", "loops.md", "poles.csv", "poles.png", "manifest.json"]
         + [f"loop_{lp}.png" for lp in ("x", "y", "z", "phi", "theta", "psi")]
     )
+    from quadafc.results_folder import read_manifest, verify
+
+    assert verify(tmp_path / "loops") == []  # replaced as a whole, with its manifest
+    assert read_manifest(tmp_path / "loops")["command"] == "analyze-loops"
     assert "| x | measurement |" in (tmp_path / "loops" / "loops.md").read_text()
 
 

@@ -378,6 +378,30 @@ class _Folder:
         }
 
 
+def _check_folder(out: Path, field: str, resume: bool) -> None:
+    """Refuse an ``out`` a sweep must not write into: inside another command's results
+    folder, or (unless ``resume``) an existing folder holding anything; with ``resume``, a
+    folder that is not a sweep's. A sweep adds files to its folder and never deletes one."""
+    from quadafc.results_folder import check_outside_results, owner
+
+    check_outside_results(out, field)
+    kind = owner(out) if out.is_dir() else None
+    if resume:
+        if kind != "sweep":
+            raise ConfigError("--resume", str(out), "a folder written by quadafc sweep")
+        return
+    if out.is_dir() and any(out.iterdir()):
+        why = (
+            "it holds a sweep: use --resume to continue it"
+            if kind == "sweep"
+            else f"it holds the results of 'quadafc {kind}'"
+            if kind
+            else "it holds other files"
+        )
+        raise ConfigError("--out", str(out), f"a new or empty folder ({why}; a sweep adds its "
+                          "files to the folder, so it never shares one)")  # fmt: skip
+
+
 @contextmanager
 def _owned(out: Path):
     """Hold ``out`` exclusively (a flock on out/.lock) for the duration of the block."""
@@ -552,6 +576,7 @@ def run_sweep(
     folder = _Folder(outp)
     field = "--resume" if resume else "--out"
     header = _Folder.header_of(spec)
+    _check_folder(outp, field, resume)  # before the lock file is created in it
     with _owned(outp):
         man = folder.header(field)
         if man is not None and not resume:

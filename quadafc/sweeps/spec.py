@@ -108,7 +108,7 @@ class SweepSpec:
     security: dict[str, str] | None = None  # Dask TLS files ([dask] security); not in digest
 
     def __post_init__(self) -> None:
-        # The name becomes a folder name (results/sweep-NAME): it must not leave that folder.
+        # The name becomes a folder name (results-sweep-NAME): it must not leave that folder.
         if (
             not isinstance(self.name, str)
             or not self.name

@@ -41,6 +41,8 @@ result: ``OUT/best.toml`` (the tuned values as a scenario fragment), ``OUT/histo
 from __future__ import annotations
 
 import copy
+import hashlib
+import json
 import math
 import time
 from collections.abc import Callable
@@ -144,6 +146,23 @@ class TuneSpec:
             seed=require_int("optimizer.seed", opt.get("seed", 0), minimum=0),
         )  # fmt: skip
 
+    def digest(self) -> str:
+        """SHA-256 of what the search depends on, which ``--resume`` must match: not the
+        ``name`` (a label) nor ``optimizer.maxiter`` (raised to run more generations)."""
+        data = {
+            "scheme": self.scheme,
+            "base": self.base,
+            "cases": list(self.cases),
+            "parameters": [list(p) for p in self.parameters],
+            "window": list(self.window),
+            "terms": [list(t) for t in self.terms],
+            "diverged": self.diverged,
+            "popsize": self.popsize,
+            "seed": self.seed,
+        }
+        text = json.dumps(data, sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()
+
     def scenario(self, values: np.ndarray, case: int) -> Scenario:
         """The scenario of candidate ``values`` on case ``case``."""
         d = _merged(self.base, self.cases[case])
@@ -212,65 +231,194 @@ def evaluate(spec: TuneSpec, population: np.ndarray) -> np.ndarray:
     return out
 
 
-def tune(
-    spec: TuneSpec,
-    out: Path | None = None,
-    resume: bool = False,
-    progress: Callable[[str], None] | None = None,
-) -> TuneResult:
-    """Run differential evolution on ``spec``; save the population to ``out`` each
-    generation when given (``resume``: start from it)."""
+#: The search's state in a tuning folder, replaced with the folder after every generation.
+STATE = "population.npz"
+#: Written with the final outputs: a folder holding it is a finished tuning.
+RESULT = "result.json"
+
+
+def _history(rows: Any) -> list[dict[str, float]]:
+    return [{"generation": int(g), "best": float(b), "mean": float(m)} for g, b, m in rows]
+
+
+def _read_state(out: Path) -> dict[str, Any]:
+    """The saved search of the tuning folder ``out`` (:data:`STATE`)."""
+    try:
+        with np.load(out / STATE, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError) as e:
+        raise ConfigError("--resume", str(out / STATE),
+                          f"a readable {STATE} ({type(e).__name__})") from None  # fmt: skip
+
+
+def _save(folder: Path, state: dict[str, Any], history: list[dict[str, float]]) -> None:
+    """The search's state and history into the (temporary) folder ``folder``."""
+    import pandas as pd
+
+    from quadafc.io import write_csv
+
+    hist = np.array([[h["generation"], h["best"], h["mean"]] for h in history]).reshape(-1, 3)
+    with (folder / STATE).open("wb") as f:
+        np.savez(f, **state, history=hist)
+    write_csv(folder / "history.csv", pd.DataFrame(history, columns=["generation", "best", "mean"]))
+
+
+def _write_outputs(folder: Path, res: TuneResult, source: str) -> None:
+    """best.toml (unless every candidate diverged), result.json and convergence.png."""
+    from quadafc import _toml
+    from quadafc.io import write_json
+    from quadafc.plots import save_figure, tuning_figure
+
+    spec = res.spec
+    best = dict(zip((p[0] for p in spec.parameters), map(float, res.best), strict=True))
+    if res.objective < spec.diverged:
+        head = (f"Tuned by quadafc tune {source} (objective {res.objective:.6g}); merge into "
+                "a scenario file.")  # fmt: skip
+        text = _toml.dumps(spec.fragment(res.best), header=head)
+        (folder / "best.toml").write_text(text, encoding="utf-8")
+    write_json(folder / RESULT, {"objective": res.objective, "best": best,
+                                 "evaluations": res.evaluations, "seconds": res.seconds,
+                                 "generations": len(res.history)})  # fmt: skip
+    save_figure(tuning_figure(res.history, spec.name), folder / "convergence", ["png"])
+
+
+def _start(spec: TuneSpec, out: Path, resume: bool, force: bool) -> dict[str, Any] | None:
+    """The saved search to continue in ``out`` (``resume``), checked against ``spec``; None
+    for a fresh search, after refusing a non-empty ``out`` without ``force``."""
+    from quadafc.results_folder import owner
+
+    if not resume:
+        if out.is_dir() and any(out.iterdir()) and not force:
+            raise ConfigError("--out", str(out), "an empty or new folder (or --resume to "
+                              "continue the tuning saved there, --force to start "
+                              "afresh)")  # fmt: skip
+        return None
+    if owner(out) != "tune" or not (out / STATE).is_file():
+        raise ConfigError("--resume", str(out), f"a folder 'quadafc tune' wrote, with {STATE}")
+    state = _read_state(out)
+    digest = str(state["spec_sha256"]) if "spec_sha256" in state else None
+    if digest != spec.digest():
+        raise ConfigError("--resume", str(out), "the spec that started this tuning (the SHA-256 "
+                          "of its scheme, base, cases, parameters, objective, popsize and seed "
+                          "differs; only name and optimizer.maxiter may change)")  # fmt: skip
+    pop, dim = state.get("population"), len(spec.parameters)
+    lo = np.array([b[1] for b in spec.parameters])
+    hi = np.array([b[2] for b in spec.parameters])
+    if pop is None or pop.ndim != 2 or pop.shape[1] != dim or (pop < lo).any() or (pop > hi).any():
+        raise ConfigError("--resume", str(out / STATE), f"a population of {dim} parameters "
+                          "within the spec's bounds")  # fmt: skip
+    done = len(state["history"])
+    if done >= spec.maxiter and (out / RESULT).is_file():
+        raise ConfigError("--resume", str(out), f"a tuning with generations left (it has "
+                          f"{done} of optimizer.maxiter = {spec.maxiter}: raise maxiter to go "
+                          "on)")  # fmt: skip
+    return state
+
+
+def _search(spec: TuneSpec, init: Any, history: list[dict[str, float]], evals: int,
+            seconds: float, say: Callable[[str], None], out: Path | None = None,
+            argv: list[str] | None = None,
+            force: bool = False) -> tuple[TuneResult, dict[str, Any]]:  # fmt: skip
+    """Differential evolution from ``init`` (None: a Latin hypercube) for the generations
+    ``history`` leaves; with ``out``, the folder replaced after each generation."""
     from scipy.optimize import differential_evolution
 
-    say = progress or (lambda _m: None)
+    from quadafc.results_folder import replacing
+
     lo = np.array([b[1] for b in spec.parameters])
     hi = np.array([b[2] for b in spec.parameters])
     dim = lo.size
-    init: Any = "latinhypercube"
-    state = out / "population.npz" if out is not None else None
-    history: list[dict[str, float]] = []
-    if resume:
-        if state is None or not state.is_file():
-            raise ConfigError("--resume", str(out), "a folder with population.npz")
-        saved = np.load(state)
-        init = saved["population"]
-        if init.ndim != 2 or init.shape[1] != dim or (init < lo).any() or (init > hi).any():
-            why = f"a population of {dim} parameters within the spec's bounds (the spec changed)"
-            raise ConfigError("--resume", str(state), why)
-        history = [dict(zip(("generation", "best", "mean"), row, strict=True))
-                   for row in saved["history"]]  # fmt: skip
-        if len(history) >= spec.maxiter:
-            raise ConfigError("--resume", str(out), f"a tuning with generations left (it has "
-                              f"{len(history)} of optimizer.maxiter = {spec.maxiter})")  # fmt: skip
-    evals = 0
+    state: dict[str, Any] = {}
+    counted = {"evals": evals, "first": True}
     t0 = time.perf_counter()
 
     def objective(xt: np.ndarray) -> np.ndarray:  # scipy passes (dim, S)
-        nonlocal evals
         pop = np.atleast_2d(xt.T) if xt.ndim == 2 else xt[None, :]
-        evals += pop.shape[0]
+        counted["evals"] += pop.shape[0]
         return evaluate(spec, pop)
 
     def callback(intermediate_result: Any) -> None:
         res = intermediate_result
-        pop, energies = res.population, res.population_energies
+        energies = np.asarray(res.population_energies, dtype=float)
         gen = len(history)
         history.append({"generation": gen, "best": float(res.fun),
                         "mean": float(np.mean(energies))})  # fmt: skip
         say(f"generation {gen}: best {res.fun:.6g}, mean {np.mean(energies):.6g}")
-        if state is not None:
-            hist = np.array([[h["generation"], h["best"], h["mean"]] for h in history])
-            tmp = state.with_suffix(".tmp.npz")
-            np.savez(tmp, population=pop, energies=energies, history=hist)
-            tmp.replace(state)
+        state.update(population=np.array(res.population, dtype=float), energies=energies,
+                     evaluations=np.int64(counted["evals"]),
+                     seconds=np.float64(seconds + time.perf_counter() - t0),
+                     spec_sha256=np.array(spec.digest()))  # fmt: skip
+        if out is not None:
+            first, counted["first"] = counted["first"], False
+            with replacing(out, "tune", argv or ["tune"], force=force and first) as tmp:
+                _save(tmp, state, history)
 
     # A resumed search runs the generations left, from the saved population, with the random
     # stream restarted from the seed (scipy keeps no generator state to save): the result is
     # a continuation, not the bits an uninterrupted run would give.
     res = differential_evolution(
         objective, list(zip(lo, hi, strict=True)), popsize=spec.popsize,
-        maxiter=spec.maxiter - len(history), seed=spec.seed + len(history), init=init,
+        maxiter=spec.maxiter - len(history), seed=spec.seed + len(history),
+        init="latinhypercube" if init is None else init,
         polish=False, vectorized=True, updating="deferred", callback=callback, tol=0.0,
     )  # fmt: skip
-    say(f"{evals} candidates evaluated in {time.perf_counter() - t0:.1f} s; {dim} parameters")
-    return TuneResult(spec, res.x, float(res.fun), history, evals, time.perf_counter() - t0)
+    spent = time.perf_counter() - t0
+    say(f"{counted['evals'] - evals} candidates evaluated in {spent:.1f} s; {dim} parameters")
+    result = TuneResult(spec, np.asarray(res.x), float(res.fun), history, counted["evals"],
+                        seconds + spent)  # fmt: skip
+    return result, state
+
+
+def tune(
+    spec: TuneSpec,
+    out: str | Path | None = None,
+    resume: bool = False,
+    progress: Callable[[str], None] | None = None,
+    *,
+    force: bool = False,
+    argv: list[str] | None = None,
+    source: str | None = None,
+) -> TuneResult:
+    """Run differential evolution on ``spec``. With ``out``, a tuning folder (docs/tuning.md):
+    held exclusively for the whole search (:func:`quadafc.results_folder.locked`), replaced
+    as a whole after every generation (the population, its energies, the history) and at the
+    end (with ``best.toml``, ``result.json`` and ``convergence.png``), each time with a
+    manifest: a search killed at any moment leaves a complete folder
+    (:func:`quadafc.results_folder.verify` passes), which ``resume`` continues, or finishes
+    when its last generation was saved.
+
+    ``out`` must be new or empty; a tuning folder with ``resume`` (started from a spec with
+    the same :meth:`TuneSpec.digest`) or ``force`` (started afresh); or, with ``force``, any
+    folder (replaced: all it holds is deleted). ``argv``: the command line for the manifest;
+    ``source``: the spec file named in ``best.toml``."""
+    from quadafc.results_folder import check_replaceable, locked, replacing
+
+    say = progress or (lambda _m: None)
+    if out is None:
+        if resume:
+            raise ConfigError("--resume", None, "a tuning folder to resume (out)")
+        return _search(spec, None, [], 0, 0.0, say)[0]
+    out = Path(out)
+    argv = list(argv) if argv is not None else ["tune"]
+    check_replaceable(out, "tune", force=force and not resume)
+    with locked(out):
+        check_replaceable(out, "tune", force=force and not resume)  # again, holding it
+        saved = _start(spec, out, resume, force)
+        if saved is None:
+            res, state = _search(spec, None, [], 0, 0.0, say, out, argv, force)
+        else:
+            history = _history(saved["history"])
+            evals, secs = int(saved["evaluations"]), float(saved["seconds"])
+            if len(history) >= spec.maxiter:  # killed after its last generation: finish it
+                say(f"all {len(history)} generations were saved: writing the outputs")
+                i = int(np.argmin(saved["energies"]))
+                res = TuneResult(spec, saved["population"][i], float(saved["energies"][i]),
+                                 history, evals, secs)  # fmt: skip
+                state = {k: v for k, v in saved.items() if k != "history"}
+            else:
+                res, state = _search(spec, saved["population"], history, evals, secs, say,
+                                     out, argv)  # fmt: skip
+        with replacing(out, "tune", argv) as tmp:
+            _save(tmp, state, res.history)
+            _write_outputs(tmp, res, source or spec.name)
+    return res
