@@ -291,3 +291,23 @@ def test_a_failed_write_leaves_the_old_folder_and_no_temporary(tmp_path, capsys,
     assert main([*NEW, "--out", str(out)]) == 2
     assert "--out" in _one_line(capsys)
     assert _files(out) == old and verify(out) == [] and _leftovers(tmp_path) == []
+
+
+def test_verify_names_a_file_changed_without_changing_its_size(tmp_path):
+    """The SHA-256 comparison is what catches it: the size is the same."""
+    out = tmp_path / "r"
+    (out / "sub").mkdir(parents=True)
+    (out / "metrics.json").write_text('{"outcome": "completed"}\n')
+    (out / "sub" / "data.bin").write_bytes(bytes(range(256)) * 4)
+    write_manifest(out, "run", ["run"])
+    assert verify(out) == []
+    data = bytearray((out / "sub" / "data.bin").read_bytes())
+    data[513] ^= 0x01  # one bit of one byte
+    (out / "sub" / "data.bin").write_bytes(bytes(data))
+    assert (out / "sub" / "data.bin").stat().st_size == 1024
+    assert verify(out) == ["sub/data.bin: not the file the manifest lists"]
+    (out / "metrics.json").write_text('{"outcome": "diverged!"}\n')  # same length again
+    assert verify(out) == [
+        "metrics.json: not the file the manifest lists",
+        "sub/data.bin: not the file the manifest lists",
+    ]
