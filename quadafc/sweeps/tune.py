@@ -32,10 +32,13 @@ saturation, divergence) and is in SciPy, already a dependency; CMA-ES would add 
 for a similar result. ``polish`` is off (a gradient method on this objective would spend
 serial runs for little). The search is seeded: same spec, same result.
 
-Resumable: after every generation the population and its energies go to
-``OUT/population.npz``; ``--resume`` starts from it (``init=`` the saved population). The
-result: ``OUT/best.toml`` (the tuned values as a scenario fragment), ``OUT/history.csv``
-(best and mean objective per generation), ``OUT/convergence.png``, ``OUT/result.json``.
+The spec is checked whole before anything runs (:meth:`TuneSpec.check`). Resumable: after
+every generation the folder ``OUT`` is replaced as a whole (a manifest, the population, its
+energies and the spec's :meth:`TuneSpec.digest` in ``OUT/population.npz``); ``--resume``
+starts from it (``init=`` the saved population) when the digest matches, or only writes
+the outputs when every generation ran. The result: ``OUT/best.toml`` (the tuned values as
+a scenario fragment), ``OUT/history.csv`` (best and mean objective per generation),
+``OUT/convergence.png``, ``OUT/result.json``.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ import copy
 import hashlib
 import json
 import math
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -53,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from quadafc.analysis.metrics import WINDOW_METRICS
-from quadafc.control.registry import get_scheme
+from quadafc.control.registry import get_scheme, make_controller
 from quadafc.errors import ConfigError, require_int, require_number
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario
@@ -62,6 +66,17 @@ from quadafc.sweeps.spec import base_table
 __all__ = ["TuneResult", "TuneSpec", "load_tune_spec", "tune"]
 
 _AXES = ("x", "y", "z", "psi")
+#: A parameter path: dotted names, each with at most one [index].
+_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*")
+#: Seeds are 64-bit: numpy's SeedSequence would take more bits, a wrapped value would not.
+_SEED_LIMIT = 2**64
+
+
+def _seed(value: Any) -> int:
+    v = require_int("optimizer.seed", value, minimum=0)
+    if v >= _SEED_LIMIT:
+        raise ConfigError("optimizer.seed", value, "an integer with 0 <= seed < 2**64")
+    return v
 
 
 @dataclass(frozen=True)
@@ -87,6 +102,10 @@ class TuneSpec:
         for k in data:
             if k not in allowed:
                 raise ConfigError(k, data[k], "a tuning key: " + ", ".join(sorted(allowed)))
+        name = data.get("name", "tune")
+        # The name becomes a folder name (results-tune-NAME): it must not leave that folder.
+        if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or ".." in name:
+            raise ConfigError("name", name, "a non-empty name without '/', '\\' or '..'")
         base = base_table(data, base_dir)
         scheme = data.get("scheme", base.get("scheme", "pid"))
         get_scheme(scheme, "scheme")
@@ -102,6 +121,9 @@ class TuneSpec:
             f = f"parameters.{path}"
             if not isinstance(b, list) or len(b) != 2:
                 raise ConfigError(f, b, "[low, high]")
+            if not _PATH.fullmatch(path):
+                raise ConfigError(f, b, 'a dotted scenario path such as "pid.gains.z.kp" or '
+                                  '"disturbance[0].amplitude"')  # fmt: skip
             lo, hi = require_number(f"{f}[0]", b[0]), require_number(f"{f}[1]", b[1])
             if not lo < hi:
                 raise ConfigError(f, b, "low < high")
@@ -133,8 +155,12 @@ class TuneSpec:
         for k in opt:
             if k not in ("popsize", "maxiter", "seed"):
                 raise ConfigError(f"optimizer.{k}", opt[k], "one of popsize, maxiter, seed")
+        for w in (0, 1):
+            require_number(f"objective.window[{w}]", window[w], nonneg=True)
+        if not 0 <= window[0] < window[1]:
+            raise ConfigError("objective.window", window, "[t0, t1] in s with 0 <= t0 < t1")
         return cls(
-            name=str(data.get("name", "tune")), scheme=scheme, base=base, cases=tuple(cases),
+            name=name, scheme=scheme, base=base, cases=tuple(cases),
             parameters=tuple(bounds),
             window=(require_number("objective.window[0]", window[0], nonneg=True),
                     require_number("objective.window[1]", window[1], positive=True)),
@@ -143,8 +169,40 @@ class TuneSpec:
                                     positive=True),
             popsize=require_int("optimizer.popsize", opt.get("popsize", 10), minimum=2),
             maxiter=require_int("optimizer.maxiter", opt.get("maxiter", 30), minimum=1),
-            seed=require_int("optimizer.seed", opt.get("seed", 0), minimum=0),
+            seed=_seed(opt.get("seed", 0)),
         )  # fmt: skip
+
+    def check(self) -> None:
+        """Build every scenario the search can make before anything runs or is written: each
+        case as given, then each parameter at its low and at its high bound (the others at
+        their midpoints), and the scheme's controller on the first; the objective window
+        inside every case's run. Raises :class:`ConfigError` naming the spec's own key
+        (``case[1].bogus``, ``parameters.pid.gains.z.kpp``, ``objective.window``)."""
+        mid = np.array([(lo + hi) / 2 for _, lo, hi in self.parameters])
+        for c, case in enumerate(self.cases):
+            d = _merged(self.base, case)
+            d["scheme"] = self.scheme
+            try:
+                scn = Scenario.from_dict(d, name=f"{self.name}-{c}")
+            except ConfigError as e:
+                top = e.field.split(".")[0].split("[")[0]
+                where = f"case[{c}]" if top in case else "base"
+                raise ConfigError(f"{where}.{e.field}", e.value, e.allowed) from None
+            if self.window[1] > scn.duration:
+                why = f"[t0, t1] inside every case's run (case {c} lasts {scn.duration:g} s)"
+                raise ConfigError("objective.window", list(self.window), why)
+            for i, (path, lo, hi) in enumerate(self.parameters):
+                for v in (lo, hi):
+                    x = mid.copy()
+                    x[i] = v
+                    try:
+                        scn = self.scenario(x, c)
+                    except ConfigError as e:
+                        why = (f"bounds every case takes (at {v:g} on case {c}: {e.field}: "
+                               f"got {e.value!r}; allowed: {e.allowed})")  # fmt: skip
+                        raise ConfigError(f"parameters.{path}", [lo, hi], why) from None
+            if c == 0:
+                make_controller(scn.scheme, scn.controller).params(scn)
 
     def digest(self) -> str:
         """SHA-256 of what the search depends on, which ``--resume`` must match: not the
@@ -356,12 +414,17 @@ def _search(spec: TuneSpec, init: Any, history: list[dict[str, float]], evals: i
     # A resumed search runs the generations left, from the saved population, with the random
     # stream restarted from the seed (scipy keeps no generator state to save): the result is
     # a continuation, not the bits an uninterrupted run would give.
-    res = differential_evolution(
-        objective, list(zip(lo, hi, strict=True)), popsize=spec.popsize,
-        maxiter=spec.maxiter - len(history), seed=spec.seed + len(history),
-        init="latinhypercube" if init is None else init,
-        polish=False, vectorized=True, updating="deferred", callback=callback, tol=0.0,
-    )  # fmt: skip
+    try:
+        res = differential_evolution(
+            objective, list(zip(lo, hi, strict=True)), popsize=spec.popsize,
+            maxiter=spec.maxiter - len(history), seed=(spec.seed + len(history)) % _SEED_LIMIT,
+            init="latinhypercube" if init is None else init,
+            polish=False, vectorized=True, updating="deferred", callback=callback, tol=0.0,
+        )  # fmt: skip
+    except RuntimeError as e:  # scipy wraps what the objective raised: say that instead
+        if isinstance(e.__cause__, ConfigError | OSError | MemoryError):
+            raise e.__cause__ from None
+        raise
     spent = time.perf_counter() - t0
     say(f"{counted['evals'] - evals} candidates evaluated in {spent:.1f} s; {dim} parameters")
     result = TuneResult(spec, np.asarray(res.x), float(res.fun), history, counted["evals"],
@@ -394,6 +457,7 @@ def tune(
     from quadafc.results_folder import check_replaceable, locked, replacing
 
     say = progress or (lambda _m: None)
+    spec.check()  # the whole spec, before anything runs or is written
     if out is None:
         if resume:
             raise ConfigError("--resume", None, "a tuning folder to resume (out)")
