@@ -211,13 +211,24 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also print the resolved settings, timings and every file written",
     )
+    trust = argparse.ArgumentParser(add_help=False)
+    trust.add_argument(
+        "--allow-import",
+        type=_names,
+        default=(),
+        metavar="MODULE,...",
+        help="let the files this command reads name import-path schemes (module:Class) of "
+        "these modules ('*': any); an import runs the module's code, so files may otherwise "
+        "name only built-in and entry-point schemes or modules under their own folder "
+        "(also QUADAFC_ALLOW_IMPORT; README, Security)",
+    )
     figs = argparse.ArgumentParser(add_help=False)
     figs.add_argument("--svg", action="store_true", help="also write each figure as SVG")
     figs.add_argument("--pdf", action="store_true", help="also write each figure as PDF")
 
     r = sub.add_parser(
         "run",
-        parents=[talk, figs],
+        parents=[talk, figs, trust],
         help="simulate one scenario and write timeseries.csv, metrics.json, response.png",
         description="Simulate one scenario. Options given here override the scenario file. "
         "Writes DIR/timeseries.csv (--format parquet: timeseries.parquet), DIR/metrics.json and "
@@ -407,7 +418,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sw = sub.add_parser(
         "sweep",
-        parents=[talk],
+        parents=[talk, trust],
         help="Monte Carlo sweep over perturbed scenarios (docs/sweeps.md)",
         description="Run every sample of SPEC.toml under every scheme, streaming one Parquet "
         "part per chunk to DIR/parts with DIR/manifest.json. In process by default; "
@@ -480,7 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     tn = sub.add_parser(
         "tune",
-        parents=[talk],
+        parents=[talk, trust],
         help="tune scenario parameters by differential evolution on the batch engine",
         description="Tune the parameters of a tuning spec (quadafc/sweeps/tune.py, "
         "docs/tuning.md): one batch per generation; writes best.toml, history.csv, "
@@ -504,7 +515,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     al = sub.add_parser(
         "analyze-loops",
-        parents=[talk],
+        parents=[talk, trust],
         help="margins, bandwidths and poles of the cascade linearised about hover",
         description="Linearise the scenario's cascaded PID about hover (python-control, the "
         "[analysis] extra) and write DIR/loops.csv, DIR/loops.md, DIR/poles.csv and Bode and "
@@ -1303,8 +1314,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)  # for a results folder's manifest
+    from quadafc.control.registry import allow_import
+
     try:
-        with _console(args), warnings.catch_warnings():
+        with (
+            _console(args),
+            warnings.catch_warnings(),
+            allow_import(*getattr(args, "allow_import", ())),
+        ):
             warnings.showwarning = _one_line_warning  # the CLI's one-line style
             return _dispatch(parser, args)
     except ConfigError as e:

@@ -28,7 +28,7 @@ from quadafc.control.afc import AFCConfig
 from quadafc.control.cascade import CascadePIDConfig
 from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
 from quadafc.control.learning import LearningConfig
-from quadafc.control.registry import get_scheme
+from quadafc.control.registry import check_file_scheme, get_scheme
 from quadafc.control.selftuning import SelfTuningConfig
 from quadafc.errors import ConfigError, ReferenceClippedWarning, require_choice, require_number
 from quadafc.io import atomic_write, read_toml
@@ -423,14 +423,20 @@ def load_table(path: str | Path, field: str = "scenario") -> dict[str, Any]:
     :func:`check_table`: relative paths in it are relative to the file's folder."""
     p = Path(path)
     data = read_toml(p, field, "TOML scenario file")
-    check_table(data, p.parent)
+    check_table(data, p.parent, prefix="" if field == "scenario" else f"{field}.")
     return data
 
 
-def check_table(data: dict[str, Any], base_dir: Path) -> None:
+def check_table(data: dict[str, Any], base_dir: Path, *, prefix: str = "",
+                from_file: bool = True) -> None:  # fmt: skip
     """Checks of a loaded scenario table that the parts' constructors would otherwise meet
     as Python errors, and its relative paths (``fuzzy_inertia.fis``) made relative to
-    ``base_dir``, the folder of the file that holds the table (in place)."""
+    ``base_dir``, the folder of the file that holds the table (in place). ``from_file``: the
+    table was read from a file, so an import-path ``scheme`` in it must be trusted
+    (:func:`quadafc.control.registry.check_file_scheme`, checked before any import);
+    ``prefix`` names the table in errors (``base.``)."""
+    if from_file and "scheme" in data:
+        check_file_scheme(data["scheme"], f"{prefix}scheme", base_dir)
     fi = data.get("fuzzy_inertia")
     if not isinstance(fi, dict):
         return

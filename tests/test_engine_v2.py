@@ -135,7 +135,8 @@ def test_builtins_are_registered_like_any_scheme():
         assert isinstance(scheme, CascadeScheme)
 
 
-def test_toml_import_path_with_options(tmp_path, user_pd):
+def test_toml_import_path_with_options(tmp_path, user_pd, monkeypatch):
+    monkeypatch.setenv("QUADAFC_ALLOW_IMPORT", "user_pd")  # the module is not beside the file
     f = tmp_path / "s.toml"
     f.write_text('scheme = "user_pd:CascadedPD"\nduration = 1.0\n[controller]\nkp = 5.0\n')
     scn = Scenario.from_toml(f)

@@ -12,23 +12,42 @@ sweeps. A name resolves, in order, to
 The factory is called with the scenario's ``[controller]`` options as keyword arguments
 and returns a controller: a compiled one (:mod:`quadafc.control.protocol`) or a Python one
 (:class:`quadafc.control.Controller`, which runs in the Python engine).
+
+An import path is code: importing the module runs it, and the factory is called with the
+file's options (``"os:system"`` with ``[controller] command = "..."`` runs a shell
+command). The trust boundary (README, "Security"): an import path named in a *file*
+(scenario, sweep or tuning spec; :func:`check_file_scheme`) is imported only when it is an
+installed entry point's, when its module lies under the file's own folder (not an
+installed package or the standard library), or when the user allows it
+(:func:`allow_import`, ``--allow-import``, ``QUADAFC_ALLOW_IMPORT``). Names given in
+Python or on the command line (``--scheme``) are the user's own choice and need nothing.
 """
 
 from __future__ import annotations
 
+import contextlib
 import importlib
+import importlib.util
+import os
 import re
-from collections.abc import Callable
+import sys
+import sysconfig
+from collections.abc import Callable, Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass
 from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any
 
 from quadafc.control.schemes import BUILTIN, CascadeScheme
 from quadafc.errors import ConfigError
 
 __all__ = [
+    "ALLOW_IMPORT_ENV",
     "SCHEMES",
     "SchemeEntry",
+    "allow_import",
+    "check_file_scheme",
     "describe_schemes",
     "get_scheme",
     "make_controller",
@@ -106,6 +125,84 @@ def _entry_point(name: str) -> SchemeEntry | None:
             doc = (getattr(factory, "__doc__", None) or "").strip().splitlines()
             return SchemeEntry(name, factory, doc[0] if doc else "", "entry point")
     return None
+
+
+#: Modules whose import paths files may name: comma-separated names (a name allows its
+#: submodules too), ``*`` for any.
+ALLOW_IMPORT_ENV = "QUADAFC_ALLOW_IMPORT"
+_ALLOWED: ContextVar[tuple[str, ...]] = ContextVar("quadafc_allowed_imports", default=())
+
+
+@contextlib.contextmanager
+def allow_import(*modules: str) -> Iterator[None]:
+    """Within the block, files may name import-path schemes of ``modules`` (``"mypkg"``
+    allows ``mypkg.ctl:MyPD``; ``"*"`` any): what ``--allow-import`` does for a command."""
+    token = _ALLOWED.set(_ALLOWED.get() + tuple(m.strip() for m in modules if m.strip()))
+    try:
+        yield
+    finally:
+        _ALLOWED.reset(token)
+
+
+def _allowed(module: str) -> bool:
+    names = [*_ALLOWED.get(), *os.environ.get(ALLOW_IMPORT_ENV, "").split(",")]
+    return any(n.strip() == "*" or module == n.strip() or module.startswith(n.strip() + ".")
+               for n in names if n.strip())  # fmt: skip
+
+
+def _installed_roots() -> list[Path]:
+    """Where installed packages, the standard library and quadafc itself live: never "the
+    file's folder", even when a virtual environment or a checkout sits inside it."""
+    roots = {sys.prefix, sys.base_prefix, sys.exec_prefix, str(Path(__file__).parents[1])}
+    for key in ("stdlib", "platstdlib", "purelib", "platlib"):
+        with contextlib.suppress(KeyError):
+            roots.add(sysconfig.get_paths()[key])
+    return [Path(r).resolve() for r in roots if r]
+
+
+def _module_folders(top: str) -> list[Path] | None:
+    """Where the top-level module ``top`` would be imported from, found without running
+    any of its code (``find_spec`` of a top-level name imports nothing): None when it is
+    not importable, [] for a module with no file (built into Python, frozen)."""
+    mod = sys.modules.get(top)
+    try:
+        spec = mod.__spec__ if mod is not None else importlib.util.find_spec(top)
+    except (ImportError, ValueError, AttributeError):
+        return None
+    if spec is None:
+        return None
+    places = list(spec.submodule_search_locations or [])
+    if spec.origin and spec.has_location:
+        places.append(spec.origin)
+    return [Path(p).resolve() for p in places]
+
+
+def check_file_scheme(name: Any, field: str, folder: str | Path) -> None:
+    """Refuse, before anything is imported, an import-path scheme ``name`` read from a file
+    in ``folder`` that is not trusted (module docstring): a :class:`ConfigError` naming
+    ``field``, the path and how to allow it. Registered names, entry points and an import
+    path equal to an installed entry point's pass; so do names that are no import path
+    (:func:`get_scheme` judges those)."""
+    if not isinstance(name, str) or name in _REGISTRY or not _PATH.match(name):
+        return
+    eps = entry_points(group=GROUP)
+    if any(name in (ep.name, ep.value) for ep in eps):
+        return  # the same code an installed entry point names
+    module = name.partition(":")[0]
+    if _allowed(module):
+        return
+    here = Path(folder).resolve()
+    installed = _installed_roots()
+    places = _module_folders(module.split(".")[0])
+    if places is None:
+        return  # not importable: nothing can run, and get_scheme says so
+    if places and all(p.is_relative_to(here) and not any(p.is_relative_to(r) for r in installed)
+                      for p in places):  # fmt: skip
+        return
+    raise ConfigError(field, name, f"a built-in or entry-point scheme, a module under the "
+                      f"file's folder {here}, or an import allowed with --allow-import {module} "
+                      f"(or {ALLOW_IMPORT_ENV}={module}): an import path in a file runs that "
+                      "module's code (README, Security)")  # fmt: skip
 
 
 def get_scheme(name: str, field: str = "scheme") -> SchemeEntry:

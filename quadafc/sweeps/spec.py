@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from quadafc.analysis.online import supports
-from quadafc.control.registry import get_scheme, make_controller
+from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
 from quadafc.draws import Parameter
 from quadafc.errors import ConfigError
 from quadafc.io import read_toml, set_path
@@ -289,6 +289,9 @@ class SweepSpec:
         schemes = data.get("schemes", ["pid"])
         if not isinstance(schemes, list):
             raise ConfigError("schemes", schemes, "a list of scheme names")
+        if base_dir is not None:  # read from a file: its import paths must be trusted
+            for i, s in enumerate(schemes):
+                check_file_scheme(s, f"schemes[{i}]", base_dir)
         return cls(
             on_invalid=data.get("on_invalid", "error"),
             security=_security(data.get("dask", {}), base_dir),
@@ -340,7 +343,8 @@ def base_table(data: dict, base_dir: Path | None) -> dict:
     if not isinstance(base, dict):
         raise ConfigError("base", base, "a table of scenario keys")
     base = copy.deepcopy(base)
-    check_table(base, base_dir if base_dir is not None else Path())
+    check_table(base, base_dir if base_dir is not None else Path(), prefix="base.",
+                from_file=base_dir is not None)  # fmt: skip
     if "base_file" in data:
         bf = data["base_file"]
         if not isinstance(bf, str) or not bf:

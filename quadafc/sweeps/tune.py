@@ -57,7 +57,7 @@ from typing import Any
 import numpy as np
 
 from quadafc.analysis.metrics import WINDOW_METRICS
-from quadafc.control.registry import get_scheme, make_controller
+from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
 from quadafc.errors import ConfigError, require_int, require_number
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario
@@ -108,10 +108,16 @@ class TuneSpec:
             raise ConfigError("name", name, "a non-empty name without '/', '\\' or '..'")
         base = base_table(data, base_dir)
         scheme = data.get("scheme", base.get("scheme", "pid"))
+        if base_dir is not None:  # read from a file: its import path must be trusted
+            check_file_scheme(scheme, "scheme", base_dir)
         get_scheme(scheme, "scheme")
         cases = data.get("case", [{}])
         if not isinstance(cases, list) or not cases or not all(isinstance(c, dict) for c in cases):
             raise ConfigError("case", cases, "an array of tables of scenario keys: [[case]]")
+        for c, case in enumerate(cases):
+            if "scheme" in case:  # the spec's scheme is the one tuned: a case's would be lost
+                why = "no scheme in a case (the spec's top-level scheme is tuned on every case)"
+                raise ConfigError(f"case[{c}].scheme", case["scheme"], why)
         params = data.get("parameters")
         if not isinstance(params, dict) or not params:
             raise ConfigError("parameters", params, 'a table of path = [low, high], e.g. '
