@@ -11,10 +11,12 @@ from typing import Any
 
 __all__ = [
     "ConfigError",
+    "Hidden",
     "QuadafcWarning",
     "ReferenceClippedWarning",
     "SimulationDiverged",
     "from_kind_table",
+    "hide_value",
     "require_int",
     "require_number",
 ]
@@ -42,6 +44,30 @@ class ConfigError(ValueError):
         self.value = value
         self.allowed = allowed
         super().__init__(_one_line(f"{field}: got {_short_repr(value)}; allowed: {allowed}"))
+
+
+_KINDS = {dict: "table", list: "array", tuple: "array", str: "string", bool: "boolean",
+          int: "integer", float: "float"}  # fmt: skip
+
+
+class Hidden:
+    """What an error shows in place of a value read from a file the user only pointed at
+    (``base_file``): its type and where it came from, never its content (such a file may
+    be anything: a credentials file's token must not reach a terminal or a log)."""
+
+    __slots__ = ("kind", "source")
+
+    def __init__(self, value: Any, source: str) -> None:
+        self.kind = next((k for t, k in _KINDS.items() if type(value) is t), type(value).__name__)
+        self.source = source
+
+    def __repr__(self) -> str:
+        return f"a {self.kind} (from {self.source}, not shown)"
+
+
+def hide_value(e: ConfigError, source: str, field: str | None = None) -> ConfigError:
+    """``e`` naming ``field`` (default: its own field), its value shown as :class:`Hidden`."""
+    return ConfigError(field or e.field, Hidden(e.value, source), e.allowed)
 
 
 def _short_repr(value: Any) -> str:

@@ -484,3 +484,39 @@ def test_installed_command(argv, files, code, needle, tmp_path):
     assert proc.returncode == code, proc.stderr
     assert "Traceback" not in proc.stderr and needle in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+# -- values read through base_file are never echoed -----------------------------------------
+
+CREDS = {
+    "registry": f'[registry]\ntoken = "{SECRET}"\n',
+    "vehicle": f'[vehicle]\nmass = "{SECRET}"\n',
+    "rules": f'[fuzzy_inertia]\nrules = [["{SECRET}"]]\n',
+    "disturbance": f'[[disturbance]]\nkind = "{SECRET}"\n',
+}
+
+
+@pytest.mark.parametrize("command", ["sweep", "tune"])
+@pytest.mark.parametrize("kind", list(CREDS))
+def test_a_base_file_value_is_named_by_key_and_type_only(tmp_path, capsys, command, kind):
+    (tmp_path / "creds.toml").write_text(CREDS[kind])
+    spec = 'base_file = "creds.toml"\n'
+    if command == "tune":
+        spec = f'scheme = "pid"\n{spec}[parameters]\n"pid.gains.z.kp" = [1.0, 2.0]\n'
+    (tmp_path / "spec.toml").write_text(spec)
+    assert main([command, str(tmp_path / "spec.toml"), "--out", str(tmp_path / "o")]) == 2
+    line = _one_line(capsys)
+    assert SECRET not in line and "base_file." in line and "not shown" in line, line
+    want = {"registry": "a table", "vehicle": "a string", "rules": "a string",
+            "disturbance": "a string"}  # fmt: skip
+    assert f"got {want[kind]}" in line, line
+
+
+def test_the_users_own_file_keeps_its_values(tmp_path, capsys):
+    """A key of the spec itself, or of the scenario file given to run, is the user's own."""
+    (tmp_path / "s.toml").write_text('[vehicle]\nmass = "heavy"\n')
+    assert main(["run", str(tmp_path / "s.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "vehicle.mass: got 'heavy'" in _one_line(capsys)
+    (tmp_path / "spec.toml").write_text('samples = 1\n[base.vehicle]\nmass = "heavy"\n')
+    assert main(["sweep", str(tmp_path / "spec.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "base.vehicle.mass: got 'heavy'" in _one_line(capsys)

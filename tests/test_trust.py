@@ -51,7 +51,10 @@ def test_an_import_path_in_a_file_is_refused_before_it_runs(tmp_path, capsys, ar
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err and "Traceback" not in err, err
-    assert err.startswith(f"quadafc: error: {field}: got 'os:system'"), err
+    shown = (
+        "a string (from base_file, not shown)" if field.startswith("base_file") else "'os:system'"
+    )
+    assert err.startswith(f"quadafc: error: {field}: got {shown}"), err
     assert "--allow-import os" in err and "QUADAFC_ALLOW_IMPORT=os" in err, err
     assert not (tmp_path / "PWNED").exists() and not (tmp_path / "o").exists()
 

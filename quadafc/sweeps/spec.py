@@ -34,7 +34,7 @@ import numpy as np
 from quadafc.analysis.online import supports
 from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
 from quadafc.draws import Parameter
-from quadafc.errors import ConfigError
+from quadafc.errors import ConfigError, hide_value
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario, check_table, load_table
 
@@ -106,6 +106,8 @@ class SweepSpec:
     name: str = "sweep"
     on_invalid: str = "error"
     security: dict[str, str] | None = None  # Dask TLS files ([dask] security); not in digest
+    #: The base's keys read from base_file: errors show their type, not their value.
+    private: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         # The name becomes a folder name (results-sweep-NAME): it must not leave that folder.
@@ -141,9 +143,7 @@ class SweepSpec:
         try:
             base = self._build(0, copy.deepcopy(self.base))
         except ConfigError as e:
-            raise ConfigError(
-                f"base.{e.field}", e.value, f"{e.allowed} (in [base] or its base_file)"
-            ) from None
+            raise private_error(e, self.private) from None
         _check_size(base[0])
         self.sample(0)
 
@@ -212,7 +212,8 @@ class SweepSpec:
             try:
                 return Sample(i, draws, self._build(i, d), redraws=redraw)
             except ConfigError as e:
-                why = e
+                mine = e.field in draws or _top(e.field) not in self.private
+                why = e if mine else hide_value(e, "base_file")
             if self.on_invalid == "skip":
                 return Sample(i, draws, (), invalid=str(why))
             if self.on_invalid == "resample" and random and redraw < _MAX_REDRAWS:
@@ -282,7 +283,7 @@ class SweepSpec:
         for k in data:
             if k not in allowed:
                 raise ConfigError(k, data[k], "a sweep key: " + ", ".join(sorted(allowed)))
-        base = base_table(data, base_dir)
+        base, private = load_base(data, base_dir)
         params = data.get("parameters", {})
         if not isinstance(params, dict):
             raise ConfigError("parameters", params, "a table of path = { dist = ... }")
@@ -302,6 +303,7 @@ class SweepSpec:
             base=base,
             parameters=tuple(Parameter.parse(k, v) for k, v in params.items()),
             name=data.get("name", "sweep"),
+            private=private,
         )
 
 
@@ -339,20 +341,49 @@ def base_table(data: dict, base_dir: Path | None) -> dict:
     """A spec's base scenario: its ``[base]`` table over the keys of ``base_file``. A
     relative path in a table is relative to the file holding it: ``[base]`` to the spec,
     ``base_file``'s keys to ``base_file`` (as for a scenario file)."""
+    return load_base(data, base_dir)[0]
+
+
+def load_base(data: dict, base_dir: Path | None) -> tuple[dict, tuple[str, ...]]:
+    """:func:`base_table` and the top-level keys it took from ``base_file`` (not given in
+    ``[base]``): an error about one of those shows its type, not its value
+    (:func:`private_error`), since ``base_file`` may name any file."""
     base = data.get("base", {})
     if not isinstance(base, dict):
         raise ConfigError("base", base, "a table of scenario keys")
     base = copy.deepcopy(base)
     check_table(base, base_dir if base_dir is not None else Path(), prefix="base.",
                 from_file=base_dir is not None)  # fmt: skip
+    private: tuple[str, ...] = ()
     if "base_file" in data:
         bf = data["base_file"]
         if not isinstance(bf, str) or not bf:
             raise ConfigError("base_file", bf, "the path of a scenario file")
         p = Path(bf).expanduser()
         p = p if p.is_absolute() or base_dir is None else base_dir / p
-        base = {**load_table(p, "base_file"), **base}
-    return base
+        try:
+            table = load_table(p, "base_file")
+        except ConfigError as e:
+            if e.field == "base_file":  # the file itself: its path is the spec's own value
+                raise
+            field = e.field if e.field.startswith("base_file.") else f"base_file.{e.field}"
+            raise hide_value(e, "base_file", field) from None
+        private = tuple(sorted(k for k in table if k not in base))
+        base = {**table, **base}
+    return base, private
+
+
+def _top(field: str) -> str:
+    """The top-level scenario key of a dotted field (``disturbance[0].amplitude``: disturbance)."""
+    return field.split(".")[0].split("[")[0]
+
+
+def private_error(e: ConfigError, private: tuple[str, ...], prefix: str = "base.") -> ConfigError:
+    """``e`` (about the merged base) naming where the key was: ``base_file.KEY`` with its
+    value hidden when the key came from ``base_file``, else ``prefix`` + its field."""
+    if _top(e.field) in private:
+        return hide_value(e, "base_file", f"base_file.{e.field}")
+    return ConfigError(f"{prefix}{e.field}", e.value, e.allowed)
 
 
 def load_spec(path: str | Path) -> SweepSpec:

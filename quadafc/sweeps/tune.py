@@ -58,10 +58,10 @@ import numpy as np
 
 from quadafc.analysis.metrics import WINDOW_METRICS
 from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
-from quadafc.errors import ConfigError, require_int, require_number
+from quadafc.errors import ConfigError, hide_value, require_int, require_number
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario
-from quadafc.sweeps.spec import base_table
+from quadafc.sweeps.spec import _top, load_base, private_error
 
 __all__ = ["TuneResult", "TuneSpec", "load_tune_spec", "tune"]
 
@@ -94,6 +94,8 @@ class TuneSpec:
     popsize: int
     maxiter: int
     seed: int
+    #: The base's keys read from base_file: errors show their type, not their value.
+    private: tuple[str, ...] = ()
 
     @classmethod
     def from_dict(cls, data: dict, base_dir: Path | None = None) -> TuneSpec:
@@ -106,7 +108,7 @@ class TuneSpec:
         # The name becomes a folder name (results-tune-NAME): it must not leave that folder.
         if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or ".." in name:
             raise ConfigError("name", name, "a non-empty name without '/', '\\' or '..'")
-        base = base_table(data, base_dir)
+        base, private = load_base(data, base_dir)
         scheme = data.get("scheme", base.get("scheme", "pid"))
         if base_dir is not None:  # read from a file: its import path must be trusted
             check_file_scheme(scheme, "scheme", base_dir)
@@ -175,7 +177,7 @@ class TuneSpec:
                                     positive=True),
             popsize=require_int("optimizer.popsize", opt.get("popsize", 10), minimum=2),
             maxiter=require_int("optimizer.maxiter", opt.get("maxiter", 30), minimum=1),
-            seed=_seed(opt.get("seed", 0)),
+            seed=_seed(opt.get("seed", 0)), private=private,
         )  # fmt: skip
 
     def check(self) -> None:
@@ -191,9 +193,9 @@ class TuneSpec:
             try:
                 scn = Scenario.from_dict(d, name=f"{self.name}-{c}")
             except ConfigError as e:
-                top = e.field.split(".")[0].split("[")[0]
-                where = f"case[{c}]" if top in case else "base"
-                raise ConfigError(f"{where}.{e.field}", e.value, e.allowed) from None
+                if _top(e.field) in case:
+                    raise ConfigError(f"case[{c}].{e.field}", e.value, e.allowed) from None
+                raise private_error(e, self.private) from None
             if self.window[1] > scn.duration:
                 why = f"[t0, t1] inside every case's run (case {c} lasts {scn.duration:g} s)"
                 raise ConfigError("objective.window", list(self.window), why)
@@ -204,6 +206,8 @@ class TuneSpec:
                     try:
                         scn = self.scenario(x, c)
                     except ConfigError as e:
+                        if e.field != path and _top(e.field) in self.private:
+                            e = hide_value(e, "base_file")
                         why = (f"bounds every case takes (at {v:g} on case {c}: {e.field}: "
                                f"got {e.value!r}; allowed: {e.allowed})")  # fmt: skip
                         raise ConfigError(f"parameters.{path}", [lo, hi], why) from None
