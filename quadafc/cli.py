@@ -156,7 +156,18 @@ def _integer(minimum: int) -> Callable[[str], int]:
 
 
 _count = _integer(1)
-_seed = _integer(0)
+
+
+def _seed(text: str) -> int:
+    """An argparse type: a seed, 0 <= seed < 2**64 (2**64 would wrap to seed 0's noise)."""
+    try:
+        v = int(text)
+    except ValueError:
+        v = -1
+    if not 0 <= v < 1 << 64:
+        raise argparse.ArgumentTypeError(f"got {text!r}; allowed: an integer with 0 <= seed "
+                                         "< 2**64")  # fmt: skip
+    return v
 
 
 def _digits(text: str) -> int:
@@ -1212,9 +1223,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:
+    from quadafc.results_folder import clean_leftovers
     from quadafc.sweeps import read_sweep
     from quadafc.sweeps.report import write_sweep_report
 
+    clean_leftovers(args.dir)  # files a killed sweep-report left half-written
     with _writing("DIR", args.dir):
         write_sweep_report(read_sweep(args.dir), args.dir, formats=_formats(args), mat=args.mat,
                            csv_digits=args.csv_digits)  # fmt: skip

@@ -19,6 +19,7 @@ __all__ = [
     "hide_value",
     "require_int",
     "require_number",
+    "require_seed",
 ]
 
 #: Longest value representation a message quotes; longer ones are cut (a message is one line
@@ -135,6 +136,22 @@ def require_int(field: str, value: Any, *, minimum: int | None = None) -> int:
     v = int(value)
     if minimum is not None and v < minimum:
         raise ConfigError(field, value, f"an integer >= {minimum}")
+    return v
+
+
+#: Seeds are 64-bit (the noise key, numpy's SeedSequence of a sweep): 2**64 would wrap to
+#: seed 0's noise, so it is refused.
+SEED_LIMIT = 1 << 64
+
+
+def require_seed(field: str, value: Any) -> int:
+    """Return ``value`` as an int seed, 0 <= seed < 2**64, or raise :class:`ConfigError`."""
+    allowed = "an integer with 0 <= seed < 2**64"
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool):
+        raise ConfigError(field, value, allowed)
+    v = int(value)
+    if not 0 <= v < SEED_LIMIT:
+        raise ConfigError(field, value, allowed)
     return v
 
 

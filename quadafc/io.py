@@ -14,7 +14,10 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
+import re
+import secrets
+import socket
+import stat
 import threading
 import tomllib
 from collections.abc import Callable
@@ -29,7 +32,9 @@ __all__ = [
     "atomic_write",
     "checkpoint",
     "from_table",
+    "host_name",
     "json_safe",
+    "partial_path",
     "read_text",
     "read_toml",
     "round_significant",
@@ -45,6 +50,15 @@ MAX_INPUT_BYTES = 1 << 20
 _BOM = "\ufeff"
 
 
+def _special_kind(mode: int) -> str:
+    for test, kind in ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):  # fmt: skip
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
 def read_text(path: str | Path, field: str, what: str, max_bytes: int = MAX_INPUT_BYTES) -> str:
     """The text of a UTF-8 file (a leading byte-order mark dropped).
 
@@ -54,15 +68,26 @@ def read_text(path: str | Path, field: str, what: str, max_bytes: int = MAX_INPU
     """
     p = Path(path)
     try:
-        with p.open("rb") as f:
-            size = os.fstat(f.fileno()).st_size
-            if size > max_bytes:
+        # A special file is refused before it is opened (opening some devices acts), and
+        # O_NONBLOCK keeps one swapped in since from blocking the open (a FIFO with no
+        # writer waits forever; for a regular file the flag does nothing).
+        mode = os.stat(p).st_mode
+        if not stat.S_ISREG(mode) and not stat.S_ISDIR(mode):
+            kind = _special_kind(mode)
+            raise ConfigError(field, str(p), f"a {what}: a regular file (this is {kind})")
+        fd = os.open(p, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+        with os.fdopen(fd, "rb") as f:
+            st = os.fstat(f.fileno())
+            if not stat.S_ISREG(st.st_mode):
+                kind = _special_kind(st.st_mode)
+                raise ConfigError(field, str(p), f"a {what}: a regular file (this is {kind})")
+            if st.st_size > max_bytes:
                 raise ConfigError(field, str(p), f"a {what} of at most {max_bytes} bytes "
-                                  f"(this one has {size})")  # fmt: skip
+                                  f"(this one has {st.st_size})")  # fmt: skip
             raw = f.read(max_bytes + 1)
     except OSError as e:
         raise ConfigError(field, str(p), f"a readable {what} ({e.strerror})") from None
-    if len(raw) > max_bytes:  # a pipe or a file that grew: st_size was not the whole story
+    if len(raw) > max_bytes:  # a file that grew: st_size was not the whole story
         raise ConfigError(field, str(p), f"a {what} of at most {max_bytes} bytes")
     try:
         text = raw.decode("utf-8")
@@ -115,16 +140,38 @@ def checkpoint(point: str) -> None:
 _UMASK_LOCK = threading.Lock()
 
 
+def host_name() -> str:
+    """This host's name as a file-name part: processes on two hosts sharing a folder (NFS,
+    containers on one volume) can have the same pid; each cleans only its own leftovers."""
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:32]
+
+
+def partial_path(target: str | Path) -> Path:
+    """Where to write a file that is then renamed onto ``target``:
+    ``.NAME.part-HOST-PID-TOKEN.SUFFIX`` beside it (the suffix kept, for writers that choose
+    the format by it; host and pid, so that only a dead process's is ever removed)."""
+    target = Path(target)
+    tag = f"{host_name()}-{os.getpid()}-{secrets.token_hex(4)}"
+    return target.parent / f".{target.name}.part-{tag}{target.suffix}"
+
+
 def atomic_write(path: str | Path, write: Callable[[Path], None]) -> Path:
     """Call ``write(tmp_path)`` then rename the temporary file onto ``path``.
 
     The temporary file lives in the destination folder (same file system, so the rename is
-    atomic); it is removed if ``write`` fails.
+    atomic), named by :func:`partial_path`; it is removed if ``write`` fails, and one left by
+    a killed process is removed by the next command writing there
+    (:func:`quadafc.results_folder.clean_leftovers`).
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
+    while True:
+        tmp = partial_path(path)
+        try:
+            os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+            break
+        except FileExistsError:  # 32 random bits taken: draw again
+            continue
     with _UMASK_LOCK:  # reading the umask sets it: not twice at once from two threads
         umask = os.umask(0)
         os.umask(umask)

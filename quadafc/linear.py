@@ -17,9 +17,11 @@ Importing this module does not import python-control; each function does.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -130,14 +132,26 @@ def _operating_point(vehicle: VehicleParams, at: Any) -> tuple[np.ndarray, np.nd
             raise ConfigError("at", at, '"hover", a state (12 numbers) or (state, u)')
         return hover_trim(vehicle)
     if isinstance(at, tuple) and len(at) == 2:
-        x0, u0 = np.asarray(at[0], float), np.asarray(at[1], float)
+        try:
+            x0, u0 = np.asarray(at[0], float), np.asarray(at[1], float)
+        except (TypeError, ValueError):
+            raise ConfigError("at", at, "a state of 12 numbers, or (state (12), u (4))") from None
     else:
-        x0 = np.asarray(at, float)
+        try:
+            x0 = np.asarray(at, float)
+        except (TypeError, ValueError):
+            raise ConfigError("at", at, "a state of 12 numbers, or (state (12), u (4))") from None
+        if x0.shape != (12,):
+            raise ConfigError("at", at, "a state of 12 numbers, or (state (12), u (4))")
         # U1 that holds the height at this attitude; no moments.
-        c = math.cos(x0[3]) * math.cos(x0[4])
-        u0 = np.array([vehicle.hover_thrust / c, 0.0, 0.0, 0.0])
+        c = math.cos(x0[3]) * math.cos(x0[4]) if np.isfinite(x0[3:5]).all() else math.nan
+        u0 = np.array([vehicle.hover_thrust / c if c > 1e-12 else math.inf, 0.0, 0.0, 0.0])
     if x0.shape != (12,) or u0.shape != (4,):
         raise ConfigError("at", at, "a state of 12 numbers, or (state (12), u (4))")
+    if not (np.isfinite(x0).all() and np.isfinite(u0).all()):
+        why = ("a state and input of finite numbers (and an attitude with cos(phi) cos(theta) "
+               "> 0, where U1 can hold the height)")  # fmt: skip
+        raise ConfigError("at", at, why)
     return x0, u0
 
 
@@ -185,10 +199,10 @@ def linearize(scenario: Scenario | None = None, at: Any = "hover", *, closed_loo
     import control
 
     if closed_loop:
-        psi = 0.0 if isinstance(at, str) else float(np.asarray(at[0] if isinstance(at, tuple)
-                                                                else at, float)[5])  # fmt: skip
         if isinstance(at, str) and at != "hover":
             raise ConfigError("at", at, '"hover", a state (12 numbers) or (state, u)')
+        vehicle = (scenario.vehicle if scenario is not None else None) or VehicleParams()
+        psi = 0.0 if isinstance(at, str) else float(_operating_point(vehicle, at)[0][5])
         return _cascade(_check_scenario(scenario, cascade=True), None, psi)
     scenario = _check_scenario(scenario, cascade=False)
     x0, u0 = _operating_point(scenario.vehicle, at)
@@ -419,6 +433,24 @@ def _pole(z: complex) -> str:
     return f"{z.real:.4g}" if abs(z.imag) < 1e-9 else f"{z.real:.4g} ± {abs(z.imag):.4g}j"
 
 
+@contextlib.contextmanager
+def _numerically(scenario: Any, loop: str | None) -> Iterator[None]:
+    """Turn the linear algebra failing on extreme gains (kp = 1e300 makes the loop's
+    matrices overflow) into a :class:`ConfigError` naming the loop's gains."""
+    try:
+        with np.errstate(over="ignore", invalid="ignore"):
+            yield
+    except (np.linalg.LinAlgError, ValueError, ZeroDivisionError, OverflowError) as e:
+        if isinstance(e, ConfigError):
+            raise
+        field = "pid.gains" if loop is None else f"pid.gains.{loop}"
+        g = scenario.pid.gains.get(loop) if loop is not None else None
+        value = {"kp": g.kp, "ki": g.ki, "kd": g.kd} if g is not None else "the gains"
+        why = ("gains whose loop the linear analysis can compute (its matrices are not "
+               f"finite: {type(e).__name__})")  # fmt: skip
+        raise ConfigError(field, value, why) from None
+
+
 def loop_analysis(scenario: Scenario | None = None, out: str | Path | None = None,
                   *, figures: bool = True) -> LoopAnalysis:  # fmt: skip
     """Per loop (phi, theta, psi, z; x, y with the inner loops closed) and for both
@@ -434,18 +466,20 @@ def loop_analysis(scenario: Scenario | None = None, out: str | Path | None = Non
     tfs: dict[tuple[str, str], Any] = {}
     for loop in ANALYSIS_LOOPS:
         for d in _DERIVATIVES:
-            lt = loop_transfer(scenario, loop, derivative=d)
-            tfs[loop, d] = lt
-            t = _setpoint_response(scenario, loop, d)
-            stable = bool(np.all(control.poles(t).real < 0))
-            bw = float(control.bandwidth(t)) if stable else math.nan
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                nq = control.nyquist_response(lt)
-            row = {"loop": loop, "derivative": d, **margins(lt), "bandwidth": bw,
-                   "encirclements": int(nq.count), "stable": stable}  # fmt: skip
+            with _numerically(scenario, loop):
+                lt = loop_transfer(scenario, loop, derivative=d)
+                tfs[loop, d] = lt
+                t = _setpoint_response(scenario, loop, d)
+                stable = bool(np.all(control.poles(t).real < 0))
+                bw = float(control.bandwidth(t)) if stable else math.nan
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    nq = control.nyquist_response(lt)
+                row = {"loop": loop, "derivative": d, **margins(lt), "bandwidth": bw,
+                       "encirclements": int(nq.count), "stable": stable}  # fmt: skip
             rows.append(row)
-    poles = {d: control.poles(closed_loop(scenario, derivative=d)) for d in _DERIVATIVES}
+    with _numerically(scenario, None):
+        poles = {d: control.poles(closed_loop(scenario, derivative=d)) for d in _DERIVATIVES}
     res = LoopAnalysis(rows, poles)
     if out is not None:
         out = Path(out)

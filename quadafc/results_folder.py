@@ -39,7 +39,6 @@ import os
 import re
 import secrets
 import shutil
-import socket
 import stat
 from collections.abc import Iterator, Sequence
 from importlib import metadata
@@ -47,7 +46,7 @@ from pathlib import Path
 from typing import Any
 
 from quadafc.errors import ConfigError
-from quadafc.io import checkpoint
+from quadafc.io import checkpoint, host_name, partial_path
 
 try:
     import fcntl
@@ -62,6 +61,7 @@ __all__ = [
     "holder",
     "locked",
     "owner",
+    "partial_path",
     "read_manifest",
     "replacing",
     "verify",
@@ -74,14 +74,15 @@ _FORMAT = "quadafc-results"
 _LEFTOVER = re.compile(
     r"\.(?P<name>.+)\.(?P<kind>tmp|old)-(?P<host>[A-Za-z0-9-]*)-(?P<pid>\d+)-[0-9a-f]{8}"
 )
+#: A file being written (``animate``'s movie): ``.NAME.part-HOST-PID-TOKEN.SUFFIX``.
+_PARTIAL = re.compile(
+    r"\.(?P<name>.+)\.part-(?P<host>[A-Za-z0-9-]*)-(?P<pid>\d+)-[0-9a-f]{8}(\.[A-Za-z0-9]+)?"
+)
 #: The lock file beside a folder a long command (``tune``) holds: ``.NAME.quadafc-lock``.
 _LOCK = ".quadafc-lock"
 
 
-def _host() -> str:
-    """This host's name as a file-name part: processes on two hosts sharing a folder (NFS,
-    containers on one volume) can have the same pid; each cleans only its own leftovers."""
-    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:32]
+_host = host_name
 
 
 def read_manifest(folder: str | Path) -> dict[str, Any] | None:
@@ -294,9 +295,10 @@ def _alive(pid: int) -> bool:
 
 
 def clean_leftovers(parent: str | Path) -> list[Path]:
-    """Remove the temporary folders runs killed while writing left in ``parent``: names
-    ``.NAME.tmp-HOST-PID-TOKEN`` / ``.NAME.old-HOST-PID-TOKEN`` made on this host by a
-    process no longer alive, owned by this user. An ``old`` folder whose ``NAME`` is missing
+    """Remove what commands killed while writing left in ``parent``: folders
+    ``.NAME.tmp-HOST-PID-TOKEN`` / ``.NAME.old-HOST-PID-TOKEN`` and files
+    ``.NAME.part-HOST-PID-TOKEN.SUFFIX`` made on this host by a process no longer alive,
+    owned by this user, and lock files no process holds. An ``old`` folder whose ``NAME`` is missing
     (a kill between the two renames of the fallback swap) is put back instead. Returns the
     paths removed or restored; a leftover that cannot be removed is left, never an error."""
     parent, host, done = Path(parent), _host(), []
@@ -307,6 +309,14 @@ def clean_leftovers(parent: str | Path) -> list[Path]:
     for p in entries:
         if p.name.startswith(".") and p.name.endswith(_LOCK) and _drop_stale_lock(p):
             done.append(p)
+            continue
+        part = _PARTIAL.fullmatch(p.name)
+        if part and part["host"] == host and not _alive(int(part["pid"])):
+            with contextlib.suppress(OSError):
+                st = p.lstat()
+                if stat.S_ISREG(st.st_mode) and st.st_uid == os.geteuid():
+                    p.unlink()
+                    done.append(p)
             continue
         m = _LEFTOVER.fullmatch(p.name)
         if not m or m["host"] != host or _alive(int(m["pid"])):

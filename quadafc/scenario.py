@@ -30,7 +30,13 @@ from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
 from quadafc.control.learning import LearningConfig
 from quadafc.control.registry import check_file_scheme, get_scheme
 from quadafc.control.selftuning import SelfTuningConfig
-from quadafc.errors import ConfigError, ReferenceClippedWarning, require_choice, require_number
+from quadafc.errors import (
+    ConfigError,
+    ReferenceClippedWarning,
+    require_choice,
+    require_number,
+    require_seed,
+)
 from quadafc.io import atomic_write, read_toml
 from quadafc.model.actuators import ActuatorConfig
 from quadafc.model.params import VehicleParams
@@ -201,10 +207,7 @@ class Scenario:
         object.__setattr__(self, "disturbances", tuple(self.disturbances))
         # The derivative filter must be stable at the control rate; fail here, not in the engine.
         self.pid.pack_loops(self.control_sample_time)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or (
-                self.seed < 0):  # fmt: skip
-            raise ConfigError("seed", self.seed, "an integer >= 0")
-        object.__setattr__(self, "seed", int(self.seed))
+        object.__setattr__(self, "seed", require_seed("seed", self.seed))
         self.actuators.check(self.vehicle)
         self.sensors.check(self.control_sample_time)
         _warn_if_yaw_clipped(self)
@@ -224,7 +227,12 @@ class Scenario:
         return self.dt * self.control_every
 
     def replace(self, **changes: Any) -> Scenario:
-        """Copy with some fields changed (validated)."""
+        """Copy with some fields changed (validated); an unknown field is a
+        :class:`ConfigError` naming it."""
+        names = [f.name for f in dataclasses.fields(self)]
+        for key, value in changes.items():
+            if key not in names:
+                raise ConfigError(key, value, "a Scenario field: " + ", ".join(names))
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, Any]:

@@ -311,3 +311,28 @@ def test_verify_names_a_file_changed_without_changing_its_size(tmp_path):
         "metrics.json: not the file the manifest lists",
         "sub/data.bin: not the file the manifest lists",
     ]
+
+
+def test_partial_files_of_dead_processes_and_unheld_locks_are_cleaned(tmp_path):
+    from quadafc.results_folder import locked
+
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"],
+                          capture_output=True, text=True, check=True)  # fmt: skip
+    pid, host = int(dead.stdout), _host()
+    names = {
+        f".a.gif.part-{host}-{pid}-0123abcd.gif": False,  # a killed render's: removed
+        f".summary.csv.part-{host}-{pid}-89abcdef.csv": False,  # a killed sweep-report's
+        f".a.gif.part-{host}-{os.getpid()}-0123abcd.gif": True,  # this live process's
+        f".a.gif.part-otherhost-{pid}-0123abcd.gif": True,  # another host's
+        ".a.gif.part-nothing-like-ours": True,
+        ".stale.quadafc-lock": False,  # its holder died: no flock on it
+    }
+    for n in names:
+        (tmp_path / n).write_text("x")
+    with locked(tmp_path / "busy"):  # held: kept
+        removed = sorted(p.name for p in clean_leftovers(tmp_path))
+        assert (tmp_path / ".busy.quadafc-lock").exists()
+    assert removed == sorted(n for n, keep in names.items() if not keep)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+        n for n, keep in names.items() if keep
+    )  # and the held lock, removed on release

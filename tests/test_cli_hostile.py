@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -292,11 +293,50 @@ CASES = [
     ),
 ]
 
+#: In ``files``: make a FIFO (named pipe) there; a reader that opened it would wait forever.
+FIFO = object()
+TUNE = ('scheme = "pid"\n[base]\nduration = 0.2\n[parameters]\n"pid.gains.z.kp" = [1.0, 2.0]\n'
+        "[objective]\nwindow = [0.1, 0.2]\n[optimizer]\npopsize = 2\nmaxiter = 1\n")  # fmt: skip
+TUNE_S = ["tune", "{d}/t.toml", "--out", "{d}/o"]
+COLUMNS = "t,x,y,z,phi,theta,psi,x_ref,y_ref,z_ref,U1\n"
+ROW = "{t},0,0,{z},0,0,0,1,1,1,6.4\n"
+METRICS = json.dumps({"scenario": {"vehicle": {"arm_length": 0.23, "mass": 0.65,
+                                               "gravity": 9.81}}})  # fmt: skip
+
+
+def _run_dir(z: str = "0.5", metrics: str | None = METRICS, t1: str = "0.1") -> dict:
+    """A run folder for animate: three samples, z of the middle one as given."""
+    files = {"r/timeseries.csv": COLUMNS + ROW.format(t=0, z=0) + ROW.format(t=0.05, z=z)
+             + ROW.format(t=t1, z=1)}  # fmt: skip
+    if metrics is not None:
+        files["r/metrics.json"] = metrics
+    return files
+
+
+ANIM = ["animate", "{d}/r", "--out", "{d}/a.gif"]
+FRAME = ["animate", "{d}/r", "--frame", "0.05", "--out", "{d}/f.png"]
+
+def _hang_guard(signum, frame):
+    raise TimeoutError("blocked on a special file")  # a failure, not a suite that hangs
+
 
 def _run(argv: list[str], tmp_path: Path, files: dict[str, str | bytes]) -> int:
+    if any(c is FIFO for c in files.values()):
+        signal.signal(signal.SIGALRM, _hang_guard)
+        signal.alarm(30)
+    try:
+        return _run_files(argv, tmp_path, files)
+    finally:
+        signal.alarm(0)
+
+
+def _run_files(argv: list[str], tmp_path: Path, files: dict[str, str | bytes]) -> int:
     for name, content in files.items():
         p = tmp_path / name
-        if isinstance(content, bytes):
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if content is FIFO:
+            os.mkfifo(p)
+        elif isinstance(content, bytes):
             p.write_bytes(content)
         else:
             p.write_text(content, encoding="utf-8")
@@ -454,6 +494,102 @@ def test_api_errors_name_the_argument(kwargs, field):
     with pytest.raises(ConfigError) as e:
         Scenario(**kwargs)
     assert e.value.field == field
+
+
+@pytest.fixture(scope="module")
+def envs():
+    from quadafc.envs import QuadAFCEnv, QuadAFCVectorEnv
+
+    one, many = QuadAFCEnv(), QuadAFCVectorEnv(num_envs=2)
+    one.reset(seed=0)
+    many.reset(seed=0)
+    yield one, many
+    one.close()
+    many.close()
+
+
+@pytest.mark.parametrize(
+    ("call", "field"),
+    [
+        (lambda e, v: e.step([np.nan, 0, 0, 0]), "action"),
+        (lambda e, v: e.step([np.inf, 0, 0, 0]), "action"),
+        (lambda e, v: e.step([0, 0, 0]), "action.shape"),
+        (lambda e, v: e.step(np.zeros((1, 4))), "action.shape"),
+        (lambda e, v: e.step("up"), "action"),
+        (lambda e, v: e.step(None), "action.shape"),
+        (lambda e, v: v.step(np.zeros((3, 4))), "actions.shape"),
+        (lambda e, v: v.step(np.full((2, 4), np.nan)), "actions"),
+        (lambda e, v: e.reset(options={"reset_mask": [True]}), "options.reset_mask"),
+        (lambda e, v: v.reset(options={"bogus": 1}), "options.bogus"),
+        (lambda e, v: e.reset(seed=2**64), "seed"),
+        (lambda e, v: e.reset(seed=-1), "seed"),
+        (lambda e, v: v.reset(seed=[1, 2**64]), "seed[1]"),
+    ],
+    ids=["nan", "inf", "short", "batched", "text", "none", "vector-shape", "vector-nan",
+         "options-single", "options-vector", "seed-2-64", "seed-negative", "seeds-2-64"],
+)  # fmt: skip
+def test_envs_refuse_bad_actions_options_and_seeds(envs, call, field):
+    one, many = envs
+    with pytest.raises(ConfigError) as e:
+        call(one, many)
+    assert e.value.field == field
+    obs, rew, *_ = one.step(np.zeros(4))  # the env still steps afterwards
+    assert np.isfinite(obs).all() and np.isfinite(rew)
+
+
+@pytest.mark.parametrize("scale", [np.nan, -1.0, 0.0, [1.0, 2.0], "big", [1, 1, 1, np.inf]])
+def test_envs_refuse_bad_action_scales(scale):
+    from quadafc.envs import QuadAFCEnv, QuadAFCVectorEnv
+
+    for cls in (QuadAFCEnv, QuadAFCVectorEnv):
+        with pytest.raises(ConfigError) as e:
+            cls(action_scale=scale)
+        assert e.value.field == "action_scale"
+
+
+@pytest.mark.parametrize(
+    "at",
+    [np.full(12, np.nan), (np.zeros(12), [np.nan, 0, 0, 0]), (np.zeros(12), [np.inf, 0, 0, 0]),
+     np.r_[0, 0, 0, np.pi / 2, np.zeros(8)], np.zeros(11), ("a", "b"), "cruise"],
+    ids=["nan-state", "nan-input", "inf-input", "sideways", "short", "text", "name"],
+)  # fmt: skip
+@pytest.mark.parametrize("closed", [False, True])
+def test_linearize_refuses_non_finite_points(at, closed):
+    from quadafc.linear import linearize
+
+    with pytest.raises(ConfigError) as e:
+        linearize(at=at, closed_loop=closed)
+    assert e.value.field == "at"
+
+
+def test_scenario_replace_names_an_unknown_field():
+    with pytest.raises(ConfigError) as e:
+        Scenario().replace(bogus=1)
+    assert e.value.field == "bogus" and "a Scenario field" in e.value.allowed
+    assert Scenario().replace(duration=2.0).duration == 2.0
+
+
+def test_a_killed_render_leaves_a_partial_file_the_next_command_removes(tmp_path):
+    """The render stops (deterministically, at the hook) with the movie in its temporary
+    file; SIGKILLed there, the file stays; the next animate (or run) into that folder
+    removes it, and only it."""
+    from test_atomic_output import Writer
+
+    for name, content in _run_dir().items():
+        (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / name).write_text(content)
+    (tmp_path / ".mine.part-x").write_text("not ours: another pattern")
+    w = Writer(["animate", str(tmp_path / "r"), "--out", str(tmp_path / "a.gif")],
+               tmp_path / "stderr.txt")  # fmt: skip
+    w.run_to("rendered a.gif")  # the whole movie written, not yet renamed onto a.gif
+    left = [p.name for p in tmp_path.iterdir() if ".a.gif.part-" in p.name]
+    assert len(left) == 1 and (tmp_path / left[0]).stat().st_size > 0
+    w.kill()
+    assert not (tmp_path / "a.gif").exists()
+    assert main(["animate", str(tmp_path / "r"), "--frame", "0.05", "--out",
+                 str(tmp_path / "f.png")]) == 0  # fmt: skip
+    assert not any(".a.gif.part-" in p.name for p in tmp_path.iterdir())
+    assert (tmp_path / ".mine.part-x").exists() and (tmp_path / "f.png").is_file()
 
 
 def test_numpy_scalars_are_numbers():

@@ -96,6 +96,9 @@ def study_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("export") / "study"
     mp = pytest.MonkeyPatch()
     mp.setattr(paper, "StudyConfig", functools.partial(paper.StudyConfig, duration=6.0))
+    # Figures drawn in this process: forked figure workers cannot unpickle the patched
+    # StudyConfig (the fixture failed whenever no earlier test had loaded matplotlib).
+    mp.setenv("QUADAFC_FIGURE_WORKERS", "0")
     try:
         assert main(["study", "--mat", "--out", str(out), "-q"]) == 0
     finally:

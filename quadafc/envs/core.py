@@ -27,7 +27,7 @@ from quadafc.envs._batch import (
     Lanes,
     Randomizer,
 )
-from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.errors import SEED_LIMIT, ConfigError, require_choice, require_number, require_seed
 from quadafc.scenario import Scenario, paper_disturbance
 from quadafc.signals import Lemniscate, StepReference
 
@@ -67,6 +67,51 @@ def _scenario(scenario: Any, task: str) -> Scenario:
     raise ConfigError("scenario", scenario, "a Scenario, a scenario file or a table")
 
 
+def _scale(value: Any) -> Any:
+    """``action_scale``: None, or one or 4 finite numbers > 0 (what action 1.0 means)."""
+    if value is None:
+        return None
+    allowed = "None, or one or 4 finite numbers > 0 (action 1.0 in physical units)"
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError("action_scale", value, allowed) from None
+    if a.shape not in ((), (4,)) or not np.isfinite(a).all() or not (a > 0).all():
+        raise ConfigError("action_scale", value, allowed)
+    return a.copy()
+
+
+def _actions(action: Any, shape: tuple[int, ...], field: str = "action") -> np.ndarray:
+    """``action`` as float64 of ``shape``, or a :class:`ConfigError`: a wrong shape, a
+    value that is not a number, or one that is not finite (the env would return NaN)."""
+    allowed = f"finite numbers of shape {shape} (clipped to [-1, 1])"
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ConfigError(field, action, allowed) from None
+    if a.shape != shape:
+        raise ConfigError(f"{field}.shape", a.shape, allowed)
+    if not np.isfinite(a).all():
+        raise ConfigError(field, action, allowed)
+    return a
+
+
+def _reset_seed(seed: Any) -> int | None:
+    return None if seed is None else require_seed("seed", seed)
+
+
+def _options(options: Any, allowed: tuple[str, ...]) -> dict:
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise ConfigError("options", options, "None or a dict")
+    for k in options:
+        if k not in allowed:
+            what = ", ".join(allowed) if allowed else "no keys (this env takes no options)"
+            raise ConfigError(f"options.{k}", options[k], what)
+    return options
+
+
 class _Setup:
     """What both environments share: scenario, controller, reward, randomisation."""
 
@@ -87,7 +132,7 @@ class _Setup:
             name = scheme or self.scenario.scheme
             base = make_controller(name, self.scenario.controller)
         self.scheme = scheme or self.scenario.scheme if base is not None else None
-        self.controller = ActionController(self.action_mode, base, action_scale)
+        self.controller = ActionController(self.action_mode, base, _scale(action_scale))
         w = {**REWARD, **(reward or {})}
         for k in w:
             if k not in REWARD:
@@ -181,7 +226,8 @@ class QuadAFCEnv(gym.Env):
         return float(self.lanes.K[0] * self.lanes.sim.plant.dt)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple:
-        super().reset(seed=seed)
+        _options(options, ())
+        super().reset(seed=_reset_seed(seed))
         lanes = self.lanes
         if self.setup.randomizer.active:
             self._scenario = self.setup.randomizer.draw(self.np_random)
@@ -194,7 +240,7 @@ class QuadAFCEnv(gym.Env):
 
     def step(self, action: Any) -> tuple:
         lanes = self.lanes
-        lanes.A[0] = action
+        lanes.A[0] = _actions(action, (4,))
         lanes.step()
         if self.render_mode is not None:
             self._trail.append(lanes.state[0, :3])
@@ -257,11 +303,17 @@ class QuadAFCVectorEnv(VectorEnv):
 
     def _seed_rngs(self, seed: Any) -> None:
         if seed is None or isinstance(seed, int):
-            seeds = [None if seed is None else seed + i for i in range(self.num_envs)]
+            first = _reset_seed(seed)
+            seeds = [None if first is None else (first + i) % SEED_LIMIT
+                     for i in range(self.num_envs)]  # fmt: skip
         else:
-            seeds = list(seed)
+            try:
+                seeds = list(seed)
+            except TypeError:
+                raise ConfigError("seed", seed, f"None, an int or {self.num_envs} seeds") from None
             if len(seeds) != self.num_envs:
                 raise ConfigError("seed", seed, f"None, an int or {self.num_envs} seeds")
+            seeds = [require_seed(f"seed[{i}]", s) for i, s in enumerate(seeds)]
         for i, s in enumerate(seeds):
             rng, _ = gym.utils.seeding.np_random(s)
             if i < len(self._rngs):
@@ -287,7 +339,7 @@ class QuadAFCVectorEnv(VectorEnv):
     def reset(self, *, seed: Any = None, options: dict | None = None) -> tuple:
         if seed is not None:
             self._seed_rngs(seed)
-        mask = (options or {}).get("reset_mask")
+        mask = _options(options, ("reset_mask",)).get("reset_mask")
         if mask is None:
             idx = np.arange(self.num_envs)
         else:
@@ -305,7 +357,7 @@ class QuadAFCVectorEnv(VectorEnv):
 
     def step(self, actions: Any) -> tuple:
         lanes = self.lanes
-        np.copyto(lanes.A, actions, casting="unsafe")
+        np.copyto(lanes.A, _actions(actions, (self.num_envs, 4), "actions"), casting="unsafe")
         mode = self.autoreset_mode
         if mode == AutoresetMode.NEXT_STEP and self._pending.any():
             idx = np.flatnonzero(self._pending)

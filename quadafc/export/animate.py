@@ -16,7 +16,6 @@ or GIF through Pillow, rendered into a temporary file beside the target and rena
 from __future__ import annotations
 
 import math
-import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +24,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from quadafc.errors import ConfigError
-from quadafc.io import atomic_write
+from quadafc.io import atomic_write, checkpoint, read_text
+from quadafc.results_folder import clean_leftovers
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -42,6 +42,8 @@ __all__ = [
 
 #: Columns an animation needs; the reference and U1 are drawn when present.
 REQUIRED = ("t", "x", "y", "z", "phi", "theta", "psi")
+#: Columns drawn when present: checked finite with the required ones.
+_OPTIONAL = ("x_ref", "y_ref", "z_ref", "U1")
 #: Formats written: suffix -> writer.
 FORMATS = ("mp4", "gif")
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
@@ -67,6 +69,8 @@ def ffmpeg_available() -> bool:
 def _read_csv(path: Path, field: str) -> pd.DataFrame:
     import pandas as pd
 
+    if not path.is_file():  # a FIFO or a device would block the reader or never end
+        raise ConfigError(field, str(path), "a timeseries CSV: a regular file")
     try:
         if path.suffix == ".parquet":  # quadafc run --format parquet
             df = pd.read_parquet(path)
@@ -82,23 +86,43 @@ def _read_csv(path: Path, field: str) -> pd.DataFrame:
                           f"{', '.join(REQUIRED)} (missing: {', '.join(missing)})")  # fmt: skip
     if len(df) == 0:
         raise ConfigError(field, str(path), "a timeseries CSV with at least one sample")
+    drawn = [c for c in (*REQUIRED, *_OPTIONAL) if c in df.columns]
+    try:
+        values = df[drawn].to_numpy(dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(field, str(path), f"a timeseries CSV of numbers in {', '.join(drawn)}"
+                          ) from None  # fmt: skip
+    bad = ~np.isfinite(values)
+    if bad.any():  # quadafc writes only finite rows, even of a diverged run
+        row, col = map(int, np.argwhere(bad)[0])
+        raise ConfigError(field, str(path), f"a timeseries CSV of finite values (row {row + 1} "
+                          f"of column {drawn[col]} is not finite)")  # fmt: skip
+    if (np.diff(values[:, 0]) <= 0).any():
+        raise ConfigError(field, str(path), "a timeseries CSV with t increasing")
     return df
 
 
-def _vehicle(metrics_path: Path) -> tuple[float, float]:
+def _vehicle(metrics_path: Path, field: str) -> tuple[float, float]:
     """Arm length [m] and hover thrust m g [N] from a run's metrics.json (its resolved
-    scenario), else the defaults (Table 3)."""
+    scenario); the defaults (Table 3) only when there is no metrics.json. A metrics.json
+    that does not hold them is refused, not replaced by the paper's vehicle."""
     import json
 
     from quadafc.model.params import VehicleParams
 
     v = VehicleParams()
-    arm, mass, g = v.arm_length, v.mass, v.gravity
+    if not metrics_path.exists():
+        return v.arm_length, v.mass * v.gravity
+    text = read_text(metrics_path, field, "metrics.json written by quadafc run")
     try:
-        veh = json.loads(metrics_path.read_text(encoding="utf-8"))["scenario"]["vehicle"]
+        veh = json.loads(text)["scenario"]["vehicle"]
         arm, mass, g = float(veh["arm_length"]), float(veh["mass"]), float(veh["gravity"])
-    except (OSError, ValueError, KeyError, TypeError):
-        pass
+    except (ValueError, KeyError, TypeError, IndexError):
+        why = "a metrics.json written by quadafc run (scenario.vehicle: arm_length, mass, gravity)"
+        raise ConfigError(field, str(metrics_path), why) from None
+    if not all(math.isfinite(x) and x > 0 for x in (arm, mass, g)):
+        raise ConfigError(field, str(metrics_path), "a metrics.json whose vehicle has a finite "
+                          "arm_length, mass and gravity > 0")  # fmt: skip
     return arm, mass * g
 
 
@@ -112,7 +136,7 @@ def read_run(folder: str | Path, field: str = "DIR") -> Track:
     if not csv.is_file():
         raise ConfigError(field, str(folder), f"a run folder with timeseries.csv ({csv} is "
                           "missing), or a study folder with timeseries/*.csv")  # fmt: skip
-    arm, hover = _vehicle(folder / "metrics.json")
+    arm, hover = _vehicle(folder / "metrics.json", field)
     return Track(folder.name, _read_csv(csv, field), arm, hover)
 
 
@@ -326,7 +350,7 @@ def render_frame(tracks: Sequence[Track], path: str | Path, time: float,
         s.update(0)
     clock.set_text(f"t = {float(tracks[0].frame['t'].iloc[idx[0][0]]):6.2f} s")
     try:
-        atomic_write(path, lambda p: fig.savefig(p, format="png"))
+        _write_atomically(Path(path), lambda p: fig.savefig(p, format="png"))
     finally:
         _pyplot().close(fig)
     return Path(path)
@@ -418,12 +442,19 @@ def animate(
 
     background = None
     try:
-        atomic_write(out, write)
+        _write_atomically(out, write)
     finally:
         _pyplot().close(fig)
     return out, n, name
 
 
-def ffmpeg_path() -> str | None:
-    """Where ffmpeg is, for messages."""
-    return shutil.which("ffmpeg")
+def _write_atomically(out: Path, write: Callable[[Path], None]) -> None:
+    """:func:`quadafc.io.atomic_write`, after removing what a killed render left beside
+    ``out`` (its process gone: :func:`quadafc.results_folder.clean_leftovers`)."""
+    clean_leftovers(out.parent)
+
+    def rendered(p: Path) -> None:
+        write(p)
+        checkpoint(f"rendered {out.name}")  # the whole file written, not yet renamed
+
+    atomic_write(out, rendered)

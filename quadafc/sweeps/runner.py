@@ -39,6 +39,7 @@ from quadafc.analysis.metrics import AFTER_TRANSIENT, WINDOW_METRICS, WINDOW_SUF
 from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write
+from quadafc.results_folder import clean_leftovers
 from quadafc.sim.engine import simulate, simulate_metrics
 from quadafc.sweeps.spec import _SUB_BATCH, SweepSpec
 
@@ -594,6 +595,7 @@ def run_sweep(
                 "--resume", str(outp), "a folder written by this quadafc version (other columns)"
             )
         folder.cut_torn_line()
+        clean_leftovers(outp / "parts")  # parts a killed sweep left half-written
         done = folder.done(header) if man is not None else set()
         todo = [c for c in range(spec.n_chunks) if c not in done]
         done_samples = sum(

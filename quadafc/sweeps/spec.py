@@ -34,7 +34,7 @@ import numpy as np
 from quadafc.analysis.online import supports
 from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
 from quadafc.draws import Parameter
-from quadafc.errors import ConfigError, hide_value
+from quadafc.errors import ConfigError, hide_value, require_seed
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario, check_table, load_table
 
@@ -126,8 +126,7 @@ class SweepSpec:
                 raise ConfigError(key, v, "an integer >= 1")
         if self.samples > MAX_SAMPLES:  # drawing and checking alone would take days
             raise ConfigError("samples", self.samples, f"at most {MAX_SAMPLES:,} (split it)")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError("seed", self.seed, "an integer >= 0")
+        require_seed("seed", self.seed)
         if not self.schemes:
             raise ConfigError("schemes", list(self.schemes), "a non-empty list of schemes")
         for s in self.schemes:

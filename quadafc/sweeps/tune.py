@@ -58,7 +58,14 @@ import numpy as np
 
 from quadafc.analysis.metrics import WINDOW_METRICS
 from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
-from quadafc.errors import ConfigError, hide_value, require_int, require_number
+from quadafc.errors import (
+    SEED_LIMIT,
+    ConfigError,
+    hide_value,
+    require_int,
+    require_number,
+    require_seed,
+)
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario
 from quadafc.sweeps.spec import _top, load_base, private_error
@@ -68,15 +75,10 @@ __all__ = ["TuneResult", "TuneSpec", "load_tune_spec", "tune"]
 _AXES = ("x", "y", "z", "psi")
 #: A parameter path: dotted names, each with at most one [index].
 _PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*")
-#: Seeds are 64-bit: numpy's SeedSequence would take more bits, a wrapped value would not.
-_SEED_LIMIT = 2**64
 
 
 def _seed(value: Any) -> int:
-    v = require_int("optimizer.seed", value, minimum=0)
-    if v >= _SEED_LIMIT:
-        raise ConfigError("optimizer.seed", value, "an integer with 0 <= seed < 2**64")
-    return v
+    return require_seed("optimizer.seed", value)
 
 
 @dataclass(frozen=True)
@@ -427,7 +429,7 @@ def _search(spec: TuneSpec, init: Any, history: list[dict[str, float]], evals: i
     try:
         res = differential_evolution(
             objective, list(zip(lo, hi, strict=True)), popsize=spec.popsize,
-            maxiter=spec.maxiter - len(history), seed=(spec.seed + len(history)) % _SEED_LIMIT,
+            maxiter=spec.maxiter - len(history), seed=(spec.seed + len(history)) % SEED_LIMIT,
             init="latinhypercube" if init is None else init,
             polish=False, vectorized=True, updating="deferred", callback=callback, tol=0.0,
         )  # fmt: skip
