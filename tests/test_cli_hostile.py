@@ -316,6 +316,169 @@ def _run_dir(z: str = "0.5", metrics: str | None = METRICS, t1: str = "0.1") -> 
 ANIM = ["animate", "{d}/r", "--out", "{d}/a.gif"]
 FRAME = ["animate", "{d}/r", "--frame", "0.05", "--out", "{d}/f.png"]
 
+CASES += [
+    # -- tune: the whole spec checked before anything runs or is written -----------------
+    (
+        "tune-path",
+        TUNE_S,
+        {"t.toml": TUNE.replace("z.kp", "z.kpp")},
+        2,
+        "parameters.pid.gains.z.kpp",
+    ),
+    (
+        "tune-path-syntax",
+        TUNE_S,
+        {"t.toml": TUNE.replace("pid.gains.z.kp", "pid..kp")},
+        2,
+        "parameters.pid..kp",
+    ),
+    (
+        "tune-window-reversed",
+        TUNE_S,
+        {"t.toml": TUNE.replace("[0.1, 0.2]", "[0.2, 0.1]")},
+        2,
+        "objective.window",
+    ),
+    (
+        "tune-window-late",
+        TUNE_S,
+        {"t.toml": TUNE.replace("[0.1, 0.2]", "[5.0, 9.0]")},
+        2,
+        "objective.window",
+    ),
+    (
+        "tune-window-nan",
+        TUNE_S,
+        {"t.toml": TUNE.replace("[0.1, 0.2]", "[nan, 0.2]")},
+        2,
+        "objective.window[0]",
+    ),
+    ("tune-case-key", TUNE_S, {"t.toml": TUNE + "[[case]]\nbogus = 1\n"}, 2, "case[0].bogus"),
+    (
+        "tune-case-scheme",
+        TUNE_S,
+        {"t.toml": TUNE + "[[case]]\nscheme = 'pid-afc'\n"},
+        2,
+        "case[0].scheme",
+    ),
+    (
+        "tune-bound-invalid",
+        TUNE_S,
+        {"t.toml": TUNE.replace("[1.0, 2.0]", "[-1.0, 2.0]")},
+        2,
+        "parameters.pid.gains.z.kp",
+    ),
+    (
+        "tune-bound-inf",
+        TUNE_S,
+        {"t.toml": TUNE.replace("[1.0, 2.0]", "[1.0, inf]")},
+        2,
+        "parameters.pid.gains.z.kp[1]",
+    ),
+    ("tune-name-escape", TUNE_S, {"t.toml": 'name = "/../../esc"\n' + TUNE}, 2, "name"),
+    ("tune-name-dots", TUNE_S, {"t.toml": 'name = ".."\n' + TUNE}, 2, "name"),
+    (
+        "tune-seed-2-64",
+        TUNE_S,
+        {"t.toml": TUNE + "seed = 18446744073709551616\n"},
+        2,
+        "optimizer.seed",
+    ),
+    (
+        "tune-popsize-text",
+        TUNE_S,
+        {"t.toml": TUNE.replace("popsize = 2", "popsize = 'x'")},
+        2,
+        "optimizer.popsize",
+    ),
+    ("tune-resume-nothing", [*TUNE_S, "--resume"], {"t.toml": TUNE}, 2, "--resume"),
+    ("tune-spec-fifo", TUNE_S, {"t.toml": FIFO}, 2, "spec"),
+    # -- animate --------------------------------------------------------------------------
+    ("animate-nan", ANIM, _run_dir(z="nan"), 2, "not finite"),
+    ("animate-inf", FRAME, _run_dir(z="inf"), 2, "not finite"),
+    ("animate-text", ANIM, _run_dir(z="high"), 2, "numbers"),
+    ("animate-t-backwards", ANIM, _run_dir(t1="0.01"), 2, "t increasing"),
+    ("animate-metrics-corrupt", ANIM, _run_dir(metrics='{"scenario": '), 2, "metrics.json"),
+    ("animate-metrics-no-vehicle", ANIM, _run_dir(metrics="{}"), 2, "metrics.json"),
+    (
+        "animate-metrics-mass",
+        ANIM,
+        _run_dir(metrics=METRICS.replace("0.65", "-1")),
+        2,
+        "metrics.json",
+    ),
+    ("animate-metrics-fifo", ANIM, {**_run_dir(), "r/metrics.json": FIFO}, 2, "metrics.json"),
+    ("animate-csv-fifo", ANIM, {"r/timeseries.csv": FIFO}, 2, "DIR"),
+    (
+        "animate-study-csv-fifo",
+        ["animate", "{d}/s", "--cases", "a", "--out", "{d}/a.gif"],
+        {"s/timeseries/a.csv": FIFO},
+        2,
+        "--cases",
+    ),
+    (
+        "animate-out-in-results",
+        ["animate", "{d}/r", "--out", "{d}/r/a.gif"],
+        {
+            **_run_dir(),
+            "r/manifest.json": json.dumps(
+                {"format": "quadafc-results", "command": "run", "files": {}}
+            ),
+        },
+        2,
+        "--out",
+    ),
+    ("animate-fps-zero", [*ANIM, "--fps", "0"], _run_dir(), 2, "--fps"),
+    ("animate-frame-suffix", [*FRAME[:-1], "{d}/f.gif"], _run_dir(), 2, "--out"),
+    # -- analyze-loops --------------------------------------------------------------------
+    (
+        "loops-kp-huge",
+        ["analyze-loops", "{d}/s.toml", "--out", "{d}/o"],
+        _toml("[pid.gains]\nz = { kp = 1e300 }\n"),
+        2,
+        "pid.gains.z",
+    ),
+    (
+        "loops-kp-nan",
+        ["analyze-loops", "{d}/s.toml", "--out", "{d}/o"],
+        _toml("[pid.gains]\nz = { kp = nan }\n"),
+        2,
+        "pid.gains.z",
+    ),
+    (
+        "loops-scheme",
+        ["analyze-loops", "{d}/s.toml", "--out", "{d}/o"],
+        _toml("scheme = 'pid-afc'\n"),
+        2,
+        "scheme",
+    ),
+    (
+        "loops-scenario-fifo",
+        ["analyze-loops", "{d}/s.toml", "--out", "{d}/o"],
+        {"s.toml": FIFO},
+        2,
+        "scenario",
+    ),
+    # -- special files: refused without blocking -----------------------------------------
+    ("scenario-fifo", RUN_S, {"s.toml": FIFO}, 2, "FIFO"),
+    ("scenario-device", ["run", "/dev/zero", "--no-plot"], {}, 2, "character device"),
+    ("scenario-null", ["run", "/dev/null", "--no-plot"], {}, 2, "character device"),
+    ("fis-fifo", RUN_S, {**_flafc(""), "sys.fis": FIFO}, 2, "fuzzy_inertia.fis"),
+    ("sweep-spec-fifo", ["sweep", "{d}/sw.toml"], {"sw.toml": FIFO}, 2, "spec"),
+    (
+        "base-file-fifo",
+        ["sweep", "{d}/sw.toml"],
+        {"sw.toml": "samples = 1\nbase_file = 'b.toml'\n", "b.toml": FIFO},
+        2,
+        "base_file",
+    ),
+    # -- seeds: 0 <= seed < 2**64 ---------------------------------------------------------
+    ("seed-2-64", ["run", *SHORT, "--seed", str(2**64)], {}, 2, "--seed"),
+    ("seed-file-2-64", RUN_S, _toml(f"duration = 0.01\nseed = {2**64}\n"), 2, "seed"),
+    ("sweep-seed-2-64", ["sweep", "{d}/sw.toml"], {"sw.toml": f"seed = {2**64}\n"}, 2, "seed"),
+]
+
+
 def _hang_guard(signum, frame):
     raise TimeoutError("blocked on a special file")  # a failure, not a suite that hangs
 
