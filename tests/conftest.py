@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -47,10 +48,14 @@ def user_pd():
 
 @pytest.fixture(scope="session")
 def installed_plugin(tmp_path_factory):
-    """A tiny package installed into this environment with pip: it registers the
-    examples/user_pd.py controller as the entry point ``test-pd`` of ``quadafc.schemes``.
-    Uninstalled afterwards."""
+    """A tiny package installed with pip into a temporary folder (``--target``), never into
+    the environment the tests run in: it registers the examples/user_pd.py controller as
+    the entry point ``test-pd`` of ``quadafc.schemes``. The folder is put on ``sys.path``
+    and ``PYTHONPATH`` (for the subprocesses and Dask workers the tests start) for the
+    session only; a killed pytest leaves nothing installed, and a ``quadafc benchmark``
+    run beside the tests never sees ``test-pd``."""
     src = tmp_path_factory.mktemp("plugin")
+    target = tmp_path_factory.mktemp("plugin-site")
     pkg = src / "quadafc_testpd"
     pkg.mkdir()
     (pkg / "__init__.py").write_text((ROOT / "examples" / "user_pd.py").read_text())
@@ -61,10 +66,15 @@ def installed_plugin(tmp_path_factory):
         '[tool.setuptools]\npackages = ["quadafc_testpd"]\n'
     )
     pip = [sys.executable, "-m", "pip", "--disable-pip-version-check", "-q"]
-    subprocess.run([*pip, "install", "--no-deps", str(src)], check=True)
-    importlib.invalidate_caches()
+    subprocess.run([*pip, "install", "--no-deps", "--target", str(target), str(src)], check=True)
+    mp = pytest.MonkeyPatch()
+    mp.syspath_prepend(str(target))  # also invalidates the import caches
+    mp.setenv(
+        "PYTHONPATH", os.pathsep.join(filter(None, [str(target), os.environ.get("PYTHONPATH")]))
+    )
     try:
         yield "quadafc_testpd"
     finally:
-        subprocess.run([*pip, "uninstall", "-y", "quadafc-testpd"], check=True)
+        mp.undo()
+        sys.modules.pop("quadafc_testpd", None)
         importlib.invalidate_caches()

@@ -194,6 +194,16 @@ def test_entry_point_scheme(installed_plugin):
     listing = subprocess.run([sys.executable, "-m", "quadafc.cli", "schemes"],
                              capture_output=True, text=True, check=True).stdout  # fmt: skip
     assert "test-pd" in listing and "entry point" in listing
+    # installed into a temporary target, not into this environment: a process without
+    # that target on its path (a `quadafc benchmark` run beside the tests) never sees it
+    from importlib.metadata import distribution
+
+    clean = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    listing = subprocess.run([sys.executable, "-m", "quadafc.cli", "schemes"], env=clean,
+                             capture_output=True, text=True, check=True).stdout  # fmt: skip
+    assert "test-pd" not in listing
+    where = Path(distribution("quadafc-testpd").locate_file("")).resolve()
+    assert not where.is_relative_to(Path(sys.prefix).resolve()), where
 
 
 def test_user_scheme_on_a_dask_cluster_equals_in_process(installed_plugin, tmp_path):
