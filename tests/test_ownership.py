@@ -143,8 +143,11 @@ def test_readme_then_the_docs_then_make_demo_loses_nothing(tmp_path, monkeypatch
     # expensive ones (the realism study, analyze-loops' figures, the sensitivity study into
     # results itself) are covered by the test above.
     expensive = {"analyze-loops"}
-    ran = []
+    ran, seen = [], set()
     for doc, argv in _doc_commands():
+        if tuple(_cheap(argv, tmp_path)) in seen:  # the same again leaves the same folders
+            continue
+        seen.add(tuple(_cheap(argv, tmp_path)))
         if argv[0] in expensive or argv[0] == "study" or {"--resume", "--help"} & set(argv):
             continue
         if argv[0] == "run" and len(argv) > 1 and not argv[1].startswith("-"):

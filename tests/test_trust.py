@@ -6,7 +6,6 @@ path and how to allow it, before anything is imported or run."""
 
 from __future__ import annotations
 
-import shutil
 import sys
 from pathlib import Path
 
@@ -59,30 +58,48 @@ def test_an_import_path_in_a_file_is_refused_before_it_runs(tmp_path, capsys, ar
     assert not (tmp_path / "PWNED").exists() and not (tmp_path / "o").exists()
 
 
+#: A user's controller in the documented NumPy form (runs in the Python engine: no compile).
+HOVER = """import numpy as np
+
+
+class Hover:
+    def __init__(self, u1=6.3765):
+        self.u = np.array([u1, 0.0, 0.0, 0.0])
+
+    def init(self, batch):
+        return np.zeros((batch, 0))
+
+    def step(self, state, obs):
+        return np.broadcast_to(self.u, (obs.state.shape[0], 4)).copy(), state
+"""
+
+
 def _user_module_beside(folder: Path) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
-    shutil.copy(ROOT / "examples" / "user_pd.py", folder / "trust_pd.py")
+    (folder / "trust_pd.py").write_text(HOVER)
     f = folder / "s.toml"
-    f.write_text('scheme = "trust_pd:CascadedPD"\nduration = 0.01\n[controller]\nkp = 5.0\n')
+    f.write_text('scheme = "trust_pd:Hover"\nduration = 0.01\n[controller]\nu1 = 6.0\n')
     return f
 
 
 def test_a_module_under_the_files_folder_runs(tmp_path, monkeypatch, capsys):
+    monkeypatch.delitem(sys.modules, "trust_pd", raising=False)
     f = _user_module_beside(tmp_path / "mine")
     monkeypatch.setattr(sys, "path", [str(tmp_path / "mine"), *sys.path])
-    argv = ["run", str(f), "--no-plot", "--out", str(tmp_path / "o"), "-q"]
+    argv = ["run", str(f), "--engine", "python", "--no-plot", "--out", str(tmp_path / "o"), "-q"]
     assert main(argv) == 0, capsys.readouterr().err
 
 
 def test_the_same_name_from_elsewhere_needs_allowing(tmp_path, monkeypatch, capsys):
     """The module found on the path is another folder's: the file's folder does not vouch
     for it; --allow-import, the variable or allow_import() do."""
+    monkeypatch.delitem(sys.modules, "trust_pd", raising=False)
     _user_module_beside(tmp_path / "elsewhere")
     f = tmp_path / "file" / "s.toml"
     f.parent.mkdir()
     f.write_text((tmp_path / "elsewhere" / "s.toml").read_text())
     monkeypatch.setattr(sys, "path", [str(tmp_path / "elsewhere"), *sys.path])
-    out = ["--no-plot", "--out", str(tmp_path / "o"), "-q"]
+    out = ["--engine", "python", "--no-plot", "--out", str(tmp_path / "o"), "-q"]
     assert main(["run", str(f), *out]) == 2
     err = capsys.readouterr().err
     assert "--allow-import trust_pd" in err and str(f.parent) in err, err
@@ -93,9 +110,9 @@ def test_the_same_name_from_elsewhere_needs_allowing(tmp_path, monkeypatch, caps
     assert main(["run", str(f), *out]) == 0
     monkeypatch.delenv("QUADAFC_ALLOW_IMPORT")
     with allow_import("trust_pd"):
-        check_file_scheme("trust_pd:CascadedPD", "scheme", f.parent)
+        check_file_scheme("trust_pd:Hover", "scheme", f.parent)
     with pytest.raises(ConfigError):
-        check_file_scheme("trust_pd:CascadedPD", "scheme", f.parent)
+        check_file_scheme("trust_pd:Hover", "scheme", f.parent)
 
 
 def test_installed_packages_and_quadafc_are_not_the_files_folder():

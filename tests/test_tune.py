@@ -220,3 +220,36 @@ def test_a_killed_tuning_leaves_a_complete_folder_that_resume_finishes(tmp_path,
     if point != "swap":  # every generation had run: the same search
         want = json.loads((whole / "result.json").read_text())
         assert got["best"] == want["best"] and got["objective"] == want["objective"]
+
+
+@pytest.mark.parametrize("damage", ["bytes", "no-history", "shape", "nan"])
+def test_resume_refuses_a_damaged_population_in_one_line(tmp_path, capsys, damage):
+    out = tmp_path / "out"
+    f = _spec_file(tmp_path)
+    assert main(["tune", str(f), "--out", str(out), "-q"]) == 0
+    state = out / "population.npz"
+    with np.load(state) as z:
+        saved = {k: z[k] for k in z.files}
+    if damage == "bytes":
+        state.write_bytes(b"PK\x03\x04 not a zip")
+    else:
+        if damage == "no-history":
+            del saved["history"]
+        elif damage == "shape":
+            saved["energies"] = saved["energies"][:1]
+        else:
+            saved["population"][0, 0] = np.nan
+        with state.open("wb") as fh:
+            np.savez(fh, **saved)
+    (out / "result.json").unlink()  # as if killed before the outputs: --resume would finish
+    capsys.readouterr()
+    assert main(["tune", str(f), "--out", str(out), "--resume", "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and err.startswith("quadafc: error: --resume: got "), err
+    assert "population.npz" in err, err
+
+
+def test_a_generation_larger_than_a_batch_should_be_is_refused():
+    spec = TuneSpec.from_dict({**SPEC, "optimizer": {"popsize": 10**6, "maxiter": 1}})
+    with pytest.raises(ConfigError, match=r"optimizer\.popsize.*runs per generation"):
+        spec.check()

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import numbers
 from pathlib import Path
 from typing import Any
 
@@ -302,7 +303,7 @@ class QuadAFCVectorEnv(VectorEnv):
         self.scenarios = [self.setup.scenario] * num_envs
 
     def _seed_rngs(self, seed: Any) -> None:
-        if seed is None or isinstance(seed, int):
+        if seed is None or isinstance(seed, numbers.Integral):
             first = _reset_seed(seed)
             seeds = [None if first is None else (first + i) % SEED_LIMIT
                      for i in range(self.num_envs)]  # fmt: skip

@@ -49,6 +49,7 @@ import json
 import math
 import re
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,9 @@ from quadafc.sweeps.spec import _top, load_base, private_error
 __all__ = ["TuneResult", "TuneSpec", "load_tune_spec", "tune"]
 
 _AXES = ("x", "y", "z", "psi")
+#: One generation is one batch: beyond this the batch's memory and time are a mistake.
+MAX_RUNS_PER_GENERATION = 100_000
+MAX_GENERATIONS = 100_000
 #: A parameter path: dotted names, each with at most one [index].
 _PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*")
 
@@ -182,12 +186,24 @@ class TuneSpec:
             seed=_seed(opt.get("seed", 0)), private=private,
         )  # fmt: skip
 
+    @property
+    def runs_per_generation(self) -> int:
+        """Candidates (popsize x parameters) times cases: one batch per generation."""
+        return self.popsize * len(self.parameters) * len(self.cases)
+
     def check(self) -> None:
         """Build every scenario the search can make before anything runs or is written: each
         case as given, then each parameter at its low and at its high bound (the others at
         their midpoints), and the scheme's controller on the first; the objective window
         inside every case's run. Raises :class:`ConfigError` naming the spec's own key
         (``case[1].bogus``, ``parameters.pid.gains.z.kpp``, ``objective.window``)."""
+        if self.runs_per_generation > MAX_RUNS_PER_GENERATION:
+            raise ConfigError("optimizer.popsize", self.popsize, f"at most "
+                              f"{MAX_RUNS_PER_GENERATION:,} runs per generation (popsize x "
+                              f"{len(self.parameters)} parameters x {len(self.cases)} "
+                              "cases)")  # fmt: skip
+        if self.maxiter > MAX_GENERATIONS:
+            raise ConfigError("optimizer.maxiter", self.maxiter, f"at most {MAX_GENERATIONS:,}")
         mid = np.array([(lo + hi) / 2 for _, lo, hi in self.parameters])
         for c, case in enumerate(self.cases):
             d = _merged(self.base, case)
@@ -313,12 +329,30 @@ def _history(rows: Any) -> list[dict[str, float]]:
 
 def _read_state(out: Path) -> dict[str, Any]:
     """The saved search of the tuning folder ``out`` (:data:`STATE`)."""
+    path = out / STATE
     try:
-        with np.load(out / STATE, allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError) as e:
-        raise ConfigError("--resume", str(out / STATE),
+        with np.load(path, allow_pickle=False) as z:
+            state = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
+        raise ConfigError("--resume", str(path),
                           f"a readable {STATE} ({type(e).__name__})") from None  # fmt: skip
+    keys = ("population", "energies", "history", "evaluations", "seconds", "spec_sha256")
+    missing = [k for k in keys if k not in state]
+    if missing:
+        raise ConfigError("--resume", str(path), f"a {STATE} this quadafc wrote (it lacks "
+                          f"{', '.join(missing)})")  # fmt: skip
+    pop, energies, hist = state["population"], state["energies"], state["history"]
+    try:
+        ok = (pop.ndim == 2 and energies.shape == (pop.shape[0],) and hist.ndim == 2
+              and hist.shape[1] == 3 and np.isfinite(pop).all() and np.isfinite(hist).all()
+              and not np.isnan(energies).any() and state["spec_sha256"].shape == ()
+              and state["evaluations"].shape == () and state["seconds"].shape == ())  # fmt: skip
+    except (TypeError, AttributeError):
+        ok = False
+    if not ok:
+        raise ConfigError("--resume", str(path), f"a {STATE} this quadafc wrote (its arrays "
+                          "have other shapes or values)")  # fmt: skip
+    return state
 
 
 def _save(folder: Path, state: dict[str, Any], history: list[dict[str, float]]) -> None:
