@@ -1277,6 +1277,10 @@ def cmd_animate(args: argparse.Namespace) -> int:
         tracks = [anim.read_run(d)]
     stem = d.resolve().name
     if args.frame is not None:
+        t0, t1 = (float(tracks[0].frame["t"].iloc[k]) for k in (0, -1))
+        if not t0 <= args.frame <= t1:
+            raise ConfigError("--frame", args.frame, f"a time within the recording, "
+                              f"{t0:g} to {t1:g} s")  # fmt: skip
         out = args.out or d.parent / f"{stem}-frame.png"
         if out.suffix.lower() != ".png":
             raise ConfigError("--out", str(out), "a .png file name with --frame")

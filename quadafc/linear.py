@@ -446,8 +446,8 @@ def _numerically(scenario: Any, loop: str | None) -> Iterator[None]:
         field = "pid.gains" if loop is None else f"pid.gains.{loop}"
         g = scenario.pid.gains.get(loop) if loop is not None else None
         value = {"kp": g.kp, "ki": g.ki, "kd": g.kd} if g is not None else "the gains"
-        why = ("gains whose loop the linear analysis can compute (its matrices are not "
-               f"finite: {type(e).__name__})")  # fmt: skip
+        why = ("gains (with the vehicle) whose loop the linear analysis can compute (its "
+               f"matrices are not finite: {type(e).__name__})")  # fmt: skip
         raise ConfigError(field, value, why) from None
 
 

@@ -217,8 +217,9 @@ def check_outside_results(out: str | Path, flag: str = "--out") -> None:
     if h is not None:
         up, cmd = h
         raise ConfigError(flag, str(out), f"a path outside other results ({up} holds the "
-                          f"results of 'quadafc {cmd}', which are replaced as a whole): a "
-                          f"folder beside it, e.g. {up.name}-{Path(out).name}")  # fmt: skip
+                          f"results of 'quadafc {cmd}'; what is written inside them breaks "
+                          "their manifest and goes when they are replaced): a folder beside "
+                          f"it, e.g. {up.name}-{Path(out).name}")  # fmt: skip
 
 
 def _foreign(out: Path, listed: dict) -> Path | None:

@@ -393,6 +393,13 @@ CASES += [
     ),
     ("tune-resume-nothing", [*TUNE_S, "--resume"], {"t.toml": TUNE}, 2, "--resume"),
     ("tune-spec-fifo", TUNE_S, {"t.toml": FIFO}, 2, "spec"),
+    (
+        "tune-value-inside-bounds",
+        TUNE_S,  # dt = 0.0035 does not divide the duration
+        {"t.toml": TUNE.replace('"pid.gains.z.kp" = [1.0, 2.0]', '"dt" = [0.0001, 0.01]')},
+        2,
+        "parameters: got {'dt'",
+    ),
     # -- animate --------------------------------------------------------------------------
     ("animate-nan", ANIM, _run_dir(z="nan"), 2, "not finite"),
     ("animate-inf", FRAME, _run_dir(z="inf"), 2, "not finite"),
@@ -429,6 +436,10 @@ CASES += [
         "--out",
     ),
     ("animate-fps-zero", [*ANIM, "--fps", "0"], _run_dir(), 2, "--fps"),
+    ("animate-fps-huge", [*ANIM, "--fps", "1e9"], _run_dir(), 2, "--fps"),
+    ("animate-speed-tiny", [*ANIM, "--speed", "1e-9"], _run_dir(), 2, "--speed"),
+    ("animate-frame-before", [*FRAME[:3], "-1", *FRAME[4:]], _run_dir(), 2, "--frame"),
+    ("animate-frame-after", [*FRAME[:3], "1e9", *FRAME[4:]], _run_dir(), 2, "--frame"),
     ("animate-frame-suffix", [*FRAME[:-1], "{d}/f.gif"], _run_dir(), 2, "--out"),
     # -- analyze-loops --------------------------------------------------------------------
     (

@@ -44,6 +44,8 @@ __all__ = [
 REQUIRED = ("t", "x", "y", "z", "phi", "theta", "psi")
 #: Columns drawn when present: checked finite with the required ones.
 _OPTIONAL = ("x_ref", "y_ref", "z_ref", "U1")
+#: Most frames a movie may have: a GIF holds every frame in memory (about 0.2 MB each).
+MAX_FRAMES = 20_000
 #: Formats written: suffix -> writer.
 FORMATS = ("mp4", "gif")
 _COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink")
@@ -176,9 +178,18 @@ def frame_indices(
     """Sample indices of the frames: every ``every``-th sample, or the sample at or just
     before each frame time 0, speed/fps, 2 speed/fps, ... up to the last sample."""
     if every is not None:
+        n = -(-t.size // every)
+        if n > MAX_FRAMES:
+            raise ConfigError("--every", every, f"at most {MAX_FRAMES:,} frames (every {every} "
+                              f"of {t.size:,} samples makes {n:,}): a larger K")  # fmt: skip
         return np.arange(0, t.size, every)
     step = speed / fps
     n = math.floor((t[-1] - t[0]) / step * (1 + 1e-12) + 1e-9) + 1
+    if n > MAX_FRAMES:  # checked before the frame times are allocated
+        flag, value = ("--speed", speed) if speed < 1 else ("--fps", fps)
+        raise ConfigError(flag, value, f"at most {MAX_FRAMES:,} frames ({t[-1] - t[0]:g} s "
+                          f"at --fps {fps:g} and --speed {speed:g} make {n:,}): a lower --fps, "
+                          "a higher --speed, or --every K")  # fmt: skip
     times = t[0] + np.arange(n) * step
     idx = np.searchsorted(t, times + 1e-9 * step, side="right") - 1
     return np.clip(idx, 0, t.size - 1)

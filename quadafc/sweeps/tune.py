@@ -299,7 +299,17 @@ def evaluate(spec: TuneSpec, population: np.ndarray) -> np.ndarray:
 
     n = population.shape[0]
     nc = len(spec.cases)
-    scns = [spec.scenario(population[i], c) for i in range(n) for c in range(nc)]
+    scns = []
+    for i in range(n):
+        for c in range(nc):
+            try:
+                scns.append(spec.scenario(population[i], c))
+            except ConfigError as e:  # a value inside the bounds the scenario refuses
+                values = {p[0]: float(v) for p, v in zip(spec.parameters, population[i],
+                                                          strict=True)}  # fmt: skip
+                raise ConfigError("parameters", values, f"bounds within which every value "
+                                  f"makes a valid scenario (case {c} at these values: "
+                                  f"{e.field}: {e.allowed})") from None  # fmt: skip
     mets = simulate_metrics(scns)
     out = np.zeros(n)
     for i in range(n):
