@@ -695,12 +695,14 @@ def envs():
         (lambda e, v: v.step(np.full((2, 4), np.nan)), "actions"),
         (lambda e, v: e.reset(options={"reset_mask": [True]}), "options.reset_mask"),
         (lambda e, v: v.reset(options={"bogus": 1}), "options.bogus"),
+        (lambda e, v: v.reset(options={"reset_mask": [np.nan, 1]}), "options.reset_mask"),
         (lambda e, v: e.reset(seed=2**64), "seed"),
         (lambda e, v: e.reset(seed=-1), "seed"),
         (lambda e, v: v.reset(seed=[1, 2**64]), "seed[1]"),
     ],
     ids=["nan", "inf", "short", "batched", "text", "none", "vector-shape", "vector-nan",
-         "options-single", "options-vector", "seed-2-64", "seed-negative", "seeds-2-64"],
+         "options-single", "options-vector", "mask-nan", "seed-2-64", "seed-negative",
+         "seeds-2-64"],
 )  # fmt: skip
 def test_envs_refuse_bad_actions_options_and_seeds(envs, call, field):
     one, many = envs

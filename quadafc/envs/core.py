@@ -344,7 +344,11 @@ class QuadAFCVectorEnv(VectorEnv):
         if mask is None:
             idx = np.arange(self.num_envs)
         else:
-            mask = np.asarray(mask, dtype=np.bool_)
+            raw = np.asarray(mask)
+            bits = raw.dtype.kind in "iuf" and bool(np.isin(raw, (0, 1)).all())
+            if raw.dtype != np.bool_ and not bits:  # NaN or 2 is no mask
+                raise ConfigError("options.reset_mask", mask, f"({self.num_envs},) bools")
+            mask = raw.astype(np.bool_)
             if mask.shape != (self.num_envs,):
                 raise ConfigError("options.reset_mask", mask.shape, f"({self.num_envs},) bools")
             idx = np.flatnonzero(mask)
