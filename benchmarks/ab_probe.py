@@ -17,20 +17,12 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-import time
+
+from bench_engine import best_of as best
 
 import quadafc
 from quadafc import Scenario, paper_disturbance, simulate
 from quadafc.sim.engine import simulate_metrics
-
-
-def best(fn, reps: int) -> float:
-    out = float("inf")
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        out = min(out, time.perf_counter() - t0)
-    return out
 
 
 def main() -> None:
