@@ -53,9 +53,6 @@ class Role:
     shapes: dict[str, int] = field(default_factory=dict)
     doc: str = ""
 
-    def positions(self, names: tuple[str, ...]) -> tuple[int, ...]:
-        return tuple(i for i, p in enumerate(self.params) if p in names)
-
 
 #: Every role, in the order a plant step meets them.
 ROLES: dict[str, Role] = {
@@ -133,9 +130,6 @@ class Pipeline:
     def of(cls, stages: Stages) -> Pipeline:
         """The package's pipeline for ``stages``."""
         return cls(stages, tuple(sorted(_defaults(stages).items())))
-
-    def kernel(self, role: str) -> Any:
-        return dict(self.kernels)[role]
 
     def replace(self, **kernels: Any) -> Pipeline:
         """This pipeline with the kernels of some roles replaced (``sensors=my_sensor``)."""
