@@ -58,6 +58,7 @@ __all__ = [
     "kernel",
     "load_module",
     "materialize",
+    "same_in_every_lane",
 ]
 
 
@@ -98,6 +99,15 @@ def kernel(fn: Callable | None = None, *, nrt: bool = False, **options: Any) -> 
         return lk
 
     return wrap(fn) if fn is not None else wrap
+
+
+@kernel
+def same_in_every_lane(x):
+    """``x`` itself. Marks a value every lane of a batch shares (a layout offset the batch
+    fixes, such as the delay lines' stride): the lane rewrite (:mod:`quadafc.sim._lanify`)
+    reads it from lane 0, so the rows it indexes are the same in every lane and the accesses
+    stay contiguous (vectorisable). Only for values that are equal in every lane."""
+    return x
 
 
 @functools.cache

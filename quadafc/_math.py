@@ -1,15 +1,21 @@
-"""A branch-free sin/cos pair for the compiled loop.
+"""Branch-free sin/cos and log for the compiled loop.
 
 The pip build of llvmlite has no vector math library, so each libm ``sin``/``cos`` is an
 opaque call and the plant needs about thirty of them per step (docs/performance.md).
 ``sincos`` does one Cody-Waite range reduction by pi/2 and the fdlibm minimax kernels on
 [-pi/4, pi/4] (Sun Microsystems' fdlibm ``__kernel_sin``/``__kernel_cos`` coefficients), then
-selects the quadrant without branches. tests/test_math.py checks it against NumPy.
+selects the quadrant without branches. ``log`` (for the Box-Muller noise, whose libm call
+kept the sensor and turbulence stages out of the vectorised lane loop) is fdlibm's
+``__ieee754_log`` with its range reduction done on the bits, without branches.
+tests/test_math.py checks both against NumPy.
 """
 
 from __future__ import annotations
 
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from quadafc._jit import kernel
 
@@ -45,3 +51,77 @@ def sincos(x):
     ss = -1.0 if q & 2 else 1.0
     cc = -1.0 if (q + 1) & 2 else 1.0
     return ss * sv, cc * cv
+
+
+@intrinsic
+def _bits(typingctx, x):  # type: ignore[no-untyped-def]
+    """The IEEE-754 bits of a float64 as a uint64 (an LLVM bitcast: free, vectorisable)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.bitcast(args[0], ir.IntType(64))
+
+    return types.uint64(types.float64), codegen
+
+
+@intrinsic
+def _from_bits(typingctx, x):  # type: ignore[no-untyped-def]
+    """The float64 whose IEEE-754 bits are the uint64 ``x``."""
+    if x != types.uint64:
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        return builder.bitcast(args[0], ir.DoubleType())
+
+    return types.float64(types.uint64), codegen
+
+
+@intrinsic
+def sqrt(typingctx, x):  # type: ignore[no-untyped-def]
+    """The square root of a float64 as LLVM's ``llvm.sqrt`` (correctly rounded, NaN below
+    zero, as libm's). Numba lowers ``math.sqrt`` to a call of libm's ``sqrt``, which may
+    set ``errno``: LLVM then cannot vectorise a loop holding it."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+        return builder.call(fn, args)
+
+    return types.float64(types.float64), codegen
+
+
+_LN2_HI = 6.93147180369123816490e-01
+_LN2_LO = 1.90821492927058770002e-10
+_LG1, _LG2, _LG3 = 6.666666666666735130e-01, 3.999999999940941908e-01, 2.857142874366239149e-01
+_LG4, _LG5, _LG6 = 2.222219843214978396e-01, 1.818357216161805012e-01, 1.531383769920937332e-01
+_LG7 = 1.479819860511658591e-01
+_MANT = np.uint64(0x000FFFFFFFFFFFFF)
+_ONE = np.uint64(0x3FF0000000000000)
+_SQRT2_ROUND = np.uint64(0x00095F6400000000)  # fdlibm's 0x95f64 in the high word
+_BIT52 = np.uint64(0x0010000000000000)
+_S52 = np.uint64(52)
+
+
+@kernel(fastmath=_FLAGS)
+def log(x):
+    """Natural log of a positive, normal, finite ``x`` (the only inputs it is defined for;
+    zero, subnormals, infinities and NaN give wrong values, not errors), within 1 ulp.
+
+    x = 2^k (1 + f) with sqrt(2)/2 <= 1 + f < sqrt(2) (the exponent and mantissa from the
+    bits); log(1 + f) = f - f^2/2 + s (f^2/2 + R(s^2)), s = f / (2 + f), R fdlibm's
+    minimax polynomial; k ln 2 in two parts."""
+    hx = _bits(x)
+    k = np.int64(hx >> _S52) - 1023
+    m = hx & _MANT
+    i = (m + _SQRT2_ROUND) & _BIT52  # set when the mantissa is >= sqrt(2): halve it
+    f = _from_bits(m | (_ONE ^ i)) - 1.0
+    dk = np.float64(k + np.int64(i >> _S52))
+    s = f / (2.0 + f)
+    z = s * s
+    w = z * z
+    t1 = w * (_LG2 + w * (_LG4 + w * _LG6))
+    t2 = z * (_LG1 + w * (_LG3 + w * (_LG5 + w * _LG7)))
+    hfsq = 0.5 * f * f
+    return dk * _LN2_HI - ((hfsq - (s * (hfsq + t1 + t2) + dk * _LN2_LO)) - f)

@@ -9,9 +9,11 @@ see the same numbers, with no generator state to carry, split or restore.
 
 The hash is SplitMix64's output function (Steele, Lea & Flood 2014, the finaliser NumPy's
 ``SeedSequence`` and Java's ``SplittableRandom`` build on) applied twice; two hashed words
-make one standard normal by Box-Muller. :func:`normal_py` is the same computation in plain
-Python integers, the reference tests/test_random.py checks the kernel against (and the
-statistics against scipy.stats).
+make one standard normal by Box-Muller, with the package's branch-free ``log`` and
+``sincos`` (:mod:`quadafc._math`; libm's would keep every stage that draws out of the
+vectorised lane loop). :func:`normal_py` is the same computation in plain Python integers
+and libm, the reference tests/test_random.py checks the kernel against (the hashed integers
+bit for bit, the draw within a few ulp) and the statistics against scipy.stats.
 
 Keys are made in Python by :func:`key_halves` from ``numpy.random.SeedSequence(seed)``; a
 key travels through the float64 parameter arrays as two exact 32-bit halves.
@@ -24,7 +26,7 @@ import math
 import numpy as np
 
 from quadafc._jit import kernel
-from quadafc._math import sincos
+from quadafc._math import log, sincos, sqrt
 
 __all__ = ["key_halves", "normal_pair", "normal_py", "normals"]
 
@@ -54,20 +56,21 @@ def normal(k_hi, k_lo, stream, counter):
     y = _mix(x ^ _C)
     u1 = (np.float64(x >> _S11) + 0.5) * _TWO53  # in (0, 1): the log is finite
     u2 = np.float64(y >> _S11) * _TWO53
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
+    _, c = sincos(_TWO_PI * u2)
+    return sqrt(-2.0 * log(u1)) * c
 
 
 @kernel
 def normal_pair(k_hi, k_lo, stream, counter):
     """Two independent standard normal draws for (key, stream, counter): both halves of
-    Box-Muller, with the package's branch-free ``sincos`` (half the cost per draw of
-    :func:`normal`). The first equals :func:`normal`'s draw to a few ulp."""
+    Box-Muller (half the cost per draw of :func:`normal`). The first is :func:`normal`'s
+    draw."""
     key = (np.uint64(k_hi) << _S32) | np.uint64(k_lo)
     x = _mix(key ^ _mix((np.uint64(stream) << _S32) | np.uint64(counter)))
     y = _mix(x ^ _C)
     u1 = (np.float64(x >> _S11) + 0.5) * _TWO53
     u2 = np.float64(y >> _S11) * _TWO53
-    r = math.sqrt(-2.0 * math.log(u1))
+    r = sqrt(-2.0 * log(u1))
     s, c = sincos(_TWO_PI * u2)
     return r * c, r * s
 

@@ -1,6 +1,7 @@
 """The counter-based noise of the compiled loop (quadafc._random): the kernel equals its
-plain-integer reference bit for bit, and its draws are standard normal and independent
-across streams, counters and keys by the standard tests of scipy.stats."""
+plain-integer reference (a wrong bit of the hash changes a draw by O(1); the kernel's
+polynomial log and cos differ from libm's by a few ulp), and its draws are standard normal
+and independent across streams, counters and keys by the standard tests of scipy.stats."""
 
 from __future__ import annotations
 
@@ -13,10 +14,11 @@ from quadafc._random import key_halves, normal, normal_pair, normal_pairs, norma
 
 def test_kernel_equals_integer_reference() -> None:
     rng = np.random.default_rng(1)
-    for _ in range(50):
+    for _ in range(500):
         k = key_halves(int(rng.integers(0, 2**32)))
         s, c = int(rng.integers(0, 64)), int(rng.integers(0, 2**40))
-        assert normal(k[0], k[1], s, c) == normal_py(k[0], k[1], s, c)
+        ref = normal_py(k[0], k[1], s, c)
+        assert abs(normal(k[0], k[1], s, c) - ref) <= 1e-14 * max(1.0, abs(ref))
 
 
 def test_keys_are_exact_halves_of_the_seed_sequence() -> None:

@@ -35,8 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import kernel
+from quadafc._jit import kernel, same_in_every_lane
 from quadafc._layout import V_KF, V_KM
+from quadafc._math import sqrt
 from quadafc.errors import ConfigError, require_choice, require_number
 from quadafc.io import from_table
 from quadafc.model.params import VehicleParams
@@ -216,11 +217,11 @@ def rotor_command(ap, as_, u_cmd, vp, aux):
     w2d = 0.5 * (hi - u_cmd[1] / kf)
     wmin = ap[AP_WMIN]
     wmax = ap[AP_WMAX]
-    o = int(ap[AP_AUX])
+    o = int(same_in_every_lane(ap[AP_AUX]))  # the batch's column layout
     n = 0
     for i in range(4):
         w2 = w2a if i == 0 else w2b if i == 1 else w2c if i == 2 else w2d
-        w = math.sqrt(max(w2, 0.0))
+        w = sqrt(max(w2, 0.0))  # (vectorisable sqrt)
         if w2 < wmin * wmin or w > wmax:  # (a negative square counts at omega_min = 0 too)
             n += 1
             as_[AS_SAT + i] += 1.0

@@ -8,8 +8,6 @@ NumPy-facing wrapper.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from quadafc._jit import kernel
@@ -43,7 +41,7 @@ from quadafc._layout import (
     YD,
     ZD,
 )
-from quadafc._math import sincos
+from quadafc._math import sincos, sqrt
 from quadafc.model.params import VehicleParams
 
 __all__ = ["rotor_speeds", "state_derivative"]
@@ -75,7 +73,7 @@ def _rotor_speed_squares(u1, u2, u3, u4, vp, w2):
 @kernel
 def _relative_rotor_speed(w2):
     """omega_r = omega_1 + omega_2 - omega_3 - omega_4 (eq. 16), rad/s."""
-    return math.sqrt(w2[0]) + math.sqrt(w2[1]) - math.sqrt(w2[2]) - math.sqrt(w2[3])
+    return sqrt(w2[0]) + sqrt(w2[1]) - sqrt(w2[2]) - sqrt(w2[3])  # (vectorisable sqrt)
 
 
 @kernel

@@ -56,7 +56,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import kernel
+from quadafc._jit import kernel, same_in_every_lane
 from quadafc._math import sincos
 from quadafc._random import normal_pair
 from quadafc.errors import ConfigError, require_choice, require_int, require_number
@@ -375,23 +375,23 @@ def _biquad(f, o, ss, j, x, first):
 @kernel
 def _ring(sp, g, n, c):
     """Write and read positions at sample ``c`` in delay-line group ``g`` for a latency of
-    ``n`` samples: one integer division per group and sample."""
-    stride = int(sp[SP_DW + g])
+    ``n`` samples: one integer division per group and sample. Before ``n`` samples have
+    passed the read position is the first sample's (position 0, not overwritten before
+    sample ``stride > n``): the line reads as if it had started full of its first value (a
+    sensor that was reading before t = 0)."""
+    stride = int(same_in_every_lane(sp[SP_DW + g]))
     w = c % stride
     r = w - n
-    return w, r + stride if r < 0 else r
+    r = r + stride if r < 0 else r
+    return w, 0 if c < n else r
 
 
 @kernel
-def _delay(ss, sp, g, line, w, r, x, first):
+def _delay(ss, sp, g, line, w, r, x):
     """Write ``x`` at position ``w`` of delay line ``line`` of group ``g`` (from its offset;
-    lines ``stride`` long) and return the value at ``r``, written ``n`` samples ago; the line
-    starts full of its first value (a sensor that was reading before t = 0)."""
-    stride = int(sp[SP_DW + g])
-    base = int(sp[SP_DL + g]) + line * stride
-    if first:
-        for i in range(stride):
-            ss[base + i] = x
+    lines ``stride`` long, the batch's layout) and return the value at ``r`` (:func:`_ring`)."""
+    stride = int(same_in_every_lane(sp[SP_DW + g]))
+    base = int(same_in_every_lane(sp[SP_DL + g])) + line * stride
     ss[base + w] = x
     return ss[base + r]
 
@@ -437,7 +437,7 @@ def _imu_axis(sp, ss, blk, j, truth, z, w, r, first):
     if step != 0.0:
         ss[SS_WALK + j] = walk + step * z[6 + j]
     y = _biquad(sp, blk + _B_F, ss, j, x, first)
-    return _delay(ss, sp, j // 3, j % 3, w, r, y, first)
+    return _delay(ss, sp, j // 3, j % 3, w, r, y)
 
 
 @kernel
@@ -455,7 +455,7 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     k_hi = sp[SP_KEY]
     k_lo = sp[SP_KEY + 1]
     g = sp[SP_G]
-    o = int(sp[SP_AUX])
+    o = int(same_in_every_lane(sp[SP_AUX]))  # the batch's column layout
     meas[M_T] = t
     meas[M_TS] = ts
     # true specific force in the body frame, R^T (a - g_vec), g_vec = (0, 0, -g)
@@ -485,15 +485,15 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
         x = s[i]
         if sp_p != 0.0:
             x += sp_p * z[12 + i]
-        meas[M_STATE + i] = _delay(ss, sp, 2, i, wp, rp, x, first)
+        meas[M_STATE + i] = _delay(ss, sp, 2, i, wp, rp, x)
         v = s[6 + i]
         if sp_v != 0.0:
             v += sp_v * z[15 + i]
-        meas[M_STATE + 6 + i] = _delay(ss, sp, 2, 3 + i, wp, rp, v, first)
+        meas[M_STATE + 6 + i] = _delay(ss, sp, 2, 3 + i, wp, rp, v)
         a = s[3 + i]
         if sp_a != 0.0:
             a += sp_a * z[18 + i]
-        meas[M_STATE + 3 + i] = _delay(ss, sp, 2, 6 + i, wp, rp, a, first)
+        meas[M_STATE + 3 + i] = _delay(ss, sp, 2, 6 + i, wp, rp, a)
     for i in range(3):
         meas[M_STATE + 9 + i] = aux[o + 3 + i]
     # AFC's alpha': accelerometer back to the world frame with the measured attitude; the
@@ -525,7 +525,7 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
             v = _biquad(sp, blk + _B_F, ss, 6 + i, v, first)
             w = wa if i == 0 else wg
             rr = ra if i == 0 else rg
-            v = _delay(ss, sp, gi, 3 if i == 0 else 2 + i, w, rr, v, first)
+            v = _delay(ss, sp, gi, 3 if i == 0 else 2 + i, w, rr, v)
         v = _biquad(sp, SP_AF, ss, 16 + i, v, first)
         meas[M_UPREV + i] = v
         aux[o + 12 + i] = v

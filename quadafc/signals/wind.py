@@ -129,8 +129,10 @@ __all__ = [
     "init_state",
     "low_altitude_turbulence",
     "pack",
+    "wind_gusts",
     "wind_series",
     "wind_steps",
+    "wind_turbulence",
     "wind_update",
 ]
 
@@ -539,10 +541,19 @@ def init_state(cfg: WindConfig, dt: float, key: tuple[float, float]) -> np.ndarr
 @kernel
 def wind_update(wp, ws, k, t, out):
     """Wind at step ``k`` (time ``t`` = k dt, s) into ``out[0:3]`` and ws[WS_WIND:+3], m/s,
-    world frame. For k > 0 the filter states in ``ws`` are first advanced from step k - 1
-    to k; at k == 0 they are the stationary initial draw of :func:`init_state`. A pure
-    function of (wp, ws, k, t): the calls k = 0, 1, 2, ... give one series however they are
-    split. Allocates nothing."""
+    world frame: :func:`wind_turbulence` then :func:`wind_gusts`. For k > 0 the filter
+    states in ``ws`` are first advanced from step k - 1 to k; at k == 0 they are the
+    stationary initial draw of :func:`init_state`. A pure function of (wp, ws, k, t): the
+    calls k = 0, 1, 2, ... give one series however they are split. Allocates nothing."""
+    wind_turbulence(wp, ws, k, out)
+    wind_gusts(wp, ws, t, out)
+
+
+@kernel
+def wind_turbulence(wp, ws, k, out):
+    """The steady wind plus the turbulence at step ``k`` into ``out[0:3]`` (the filter
+    states advanced from step k - 1 first, for k > 0). The same work in every lane: the
+    lane loop runs it vectorised."""
     if k > 0 and wp[WP_TURB] != 0.0:
         k_hi = wp[WP_KEY_HI]
         k_lo = wp[WP_KEY_LO]
@@ -566,6 +577,12 @@ def wind_update(wp, ws, k, t, out):
         b = WP_FILTER + c * N_FILTER
         i = WS_X + 2 * c
         out[c] = wp[WP_STEADY + c] + wp[b + F_C] * ws[i] + wp[b + F_C + 1] * ws[i + 1]
+
+
+@kernel
+def wind_gusts(wp, ws, t, out):
+    """Add the gusts acting at time ``t`` to ``out[0:3]`` and hold the result in
+    ws[WS_WIND:+3]. A loop over the lane's own gusts (none: no work)."""
     for j in range(int(wp[WP_NGUST])):
         b = WP_GUST + j * N_GUST
         s = (t - wp[b + G_START]) / wp[b + G_DURATION]

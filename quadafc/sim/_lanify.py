@@ -16,6 +16,9 @@ or of a controller, :class:`Lanifier` rewrites a scalar kernel's source:
 - a function it calls with an array argument is rewritten the same way, without its own
   loop (it takes ``Z, l`` and the offsets) and compiled to be inlined, so the whole call
   tree is one loop body; scalar helpers (``sincos``) are called as they are;
+- ``same_in_every_lane(x)`` (:func:`quadafc._jit.same_in_every_lane`) becomes ``x`` read
+  from lane 0, for a value the batch shares (a layout offset), so the accesses it indexes
+  stay contiguous;
 - ``if`` on a module constant (a composed scheme's ``AFC = False``) keeps only the branch
   taken, so disabled blocks (bound to None) are never visited;
 - globals are imported from their module under a prefixed name, so kernels of several
@@ -37,7 +40,7 @@ import textwrap
 import types
 from typing import Any
 
-from quadafc._jit import KERNEL, options_source
+from quadafc._jit import KERNEL, options_source, same_in_every_lane
 
 __all__ = ["Lanifier", "NotLaneable"]
 
@@ -179,6 +182,10 @@ class _Rewrite(ast.NodeTransformer):
         return self.generic_visit(node)
 
     def visit_Call(self, node: ast.Call) -> Any:
+        if (isinstance(node.func, ast.Name) and len(node.args) == 1 and not node.keywords
+                and _is_uniform_marker(self.glob.get(node.func.id))):  # fmt: skip
+            # same_in_every_lane(x): x read from lane 0, so the rows it indexes do not vary
+            return _Replace("l", ast.Constant(0)).visit(self.visit(node.args[0]))
         offsets = [self._offset(a) for a in node.args]
         if not any(o is not None for o in offsets):
             return self.generic_visit(node)
@@ -216,6 +223,10 @@ class _Rewrite(ast.NodeTransformer):
 _UNROLL = 32  # longest constant loop unrolled
 
 
+def _is_uniform_marker(target: Any) -> bool:
+    return getattr(target, "py_func", target) is getattr(same_in_every_lane, "py_func", 0)
+
+
 def _jumps(stmts: list[ast.stmt]) -> bool:
     """Whether a break or continue of the enclosing loop is among ``stmts`` (not counting
     those of loops nested in them)."""
@@ -249,19 +260,27 @@ def _without_continue(stmts: list[ast.stmt]) -> list[ast.stmt] | None:
 
 def _segments(body: list[ast.stmt], scalars: set[str], uniform: set[str],
               local: set[str]) -> tuple[list[Any], set[str]]:  # fmt: skip
-    """A distributed body's items in order: hoisted assignments (statements: a local from
-    uniform values and constants only) and groups (lists) of statements for one lane loop
-    each, every call statement a group of its own; and the hoisted names."""
+    """A distributed body's items in order: hoisted assignments (statements: a local
+    assigned once, from uniform values, constants and lane 0's elements only) and groups
+    (lists) of statements for one lane loop each, every call statement a group of its own;
+    and the hoisted names."""
     hoisted: set[str] = set()
     items: list[Any] = []
     current: list[ast.stmt] = []
+    stores: dict[str, int] = {}  # a local assigned again (bad = bad | ...) is the lane's own
+    for n in (n for st in body for n in ast.walk(st)):
+        if isinstance(n, ast.Name) and not isinstance(n.ctx, ast.Load):
+            stores[n.id] = stores.get(n.id, 0) + 1
     for st in body:
         target = st.targets[0] if isinstance(st, ast.Assign) and len(st.targets) == 1 else None
-        if isinstance(target, ast.Name) and isinstance(st, ast.Assign):
+        if (isinstance(target, ast.Name) and isinstance(st, ast.Assign)
+                and stores.get(target.id) == 1):  # fmt: skip
             inside = list(ast.walk(st.value))
             reads = {n.id for n in inside if isinstance(n, ast.Name)}
+            # every array element a lane reads is a Z[... + l]; one without l is lane 0's
+            # (same_in_every_lane): uniform too
             lane = reads & (scalars | (local - hoisted - uniform)) or "l" in reads
-            if not lane and not any(isinstance(n, ast.Subscript) for n in inside):
+            if not lane:
                 items += [current] if current else []
                 current = []
                 hoisted.add(target.id)

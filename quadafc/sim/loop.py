@@ -176,7 +176,10 @@ def lane_source(
     lz = Lanifier(shared={loop.disturbance_at: (3, 6, "Z_DSHARED")})
     for alias, name, role in _LANE_STAGES:
         kern = getattr(loop, alias)
-        lz.top(kern, name, options=_LANE_OPTS, **_role_args(kern, role))
+        try:  # a lane loop per call: a call that keeps a loop holds back only itself
+            lz.top(kern, name, options=_LANE_OPTS, distribute=True, **_role_args(kern, role))
+        except NotLaneable:  # (a local crosses the calls)
+            lz.top(kern, name, options=_LANE_OPTS, **_role_args(kern, role))
     plant = ("s", "u", "vp", "dist", "d", "k1", "k2", "k3", "k4", "tmp", "ws", "dtot")
     dist = {"dist": N_DIST_FIELDS}
     lz.top(loop.plant_step, "plant_lanes", plant, shapes=dist, uniform=("t", "t1", "dt"),

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from quadafc._jit import kernel
+from quadafc._jit import kernel, same_in_every_lane
 from quadafc._layout import V_K1, V_K2, V_K3
 from quadafc._random import key_halves
 from quadafc.model import actuators, sensors
@@ -22,7 +22,7 @@ from quadafc.model.actuators import rotor_advance, rotor_command
 from quadafc.model.dynamics import _derivative, _rotor_speed_squares
 from quadafc.model.sensors import imu_measure
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
-from quadafc.signals.wind import WS_WIND, wind_update
+from quadafc.signals.wind import WS_WIND, wind_gusts, wind_turbulence
 from quadafc.signals.wind import init_state as wind_init
 from quadafc.signals.wind import pack as wind_pack
 
@@ -158,10 +158,12 @@ def no_wind(wp, ws, k, t, vp, d, dtot, aux):
 
 @kernel
 def wind(wp, ws, k, t, vp, d, dtot, aux):
-    """The wind at step ``k`` (:func:`quadafc.signals.wind.wind_update`), held over the plant
-    step, recorded as ``wind_x, wind_y, wind_z`` from ``aux[wp[0]]``."""
-    o = int(wp[0])
-    wind_update(wp[1:], ws, k, t, aux[o : o + 3])
+    """The wind at step ``k`` (:func:`quadafc.signals.wind.wind_update`, in its two parts:
+    the lane loop vectorises the turbulence, not a loop over each lane's gusts), held over
+    the plant step, recorded as ``wind_x, wind_y, wind_z`` from ``aux[wp[0]]``."""
+    o = int(same_in_every_lane(wp[0]))  # the batch's column layout
+    wind_turbulence(wp[1:], ws, k, aux[o : o + 3])
+    wind_gusts(wp[1:], ws, t, aux[o : o + 3])
     wind_force(ws, vp, d, dtot)
 
 
