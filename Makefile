@@ -8,6 +8,11 @@ STAMP := $(VENV)/.installed-$(CKSUM)
 # make demo needs no test tools: its own stamp, satisfied by a test install too
 RUN_STAMP := $(VENV)/.installed-run-$(CKSUM)
 
+# make test uses both cores: two pytest-xdist workers, each test file in one worker (a file's
+# module fixtures run once; its tests mostly share compiled kernels). PYTEST_WORKERS= runs
+# serially.
+PYTEST_WORKERS ?= -n 2 --dist loadfile
+
 .PHONY: demo test lint format bench clean clean-cache
 
 $(BIN)/python:
@@ -31,7 +36,7 @@ test: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks docs/scripts examples
 	$(BIN)/ruff format --check quadafc tests benchmarks docs/scripts examples
 	$(BIN)/lint-imports
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q $(PYTEST_WORKERS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks
