@@ -51,11 +51,13 @@ _DONE = False
 __all__ = [
     "JIT",
     "KERNEL",
+    "LazyIntrinsic",
     "LazyKernel",
     "cache_root",
     "dependencies",
     "entry_point",
     "kernel",
+    "lazy_intrinsic",
     "load_module",
     "materialize",
     "same_in_every_lane",
@@ -84,6 +86,41 @@ class LazyKernel:
 
     def __repr__(self) -> str:
         return f"<quadafc kernel {self.py_func.__module__}.{self.py_func.__qualname__}>"
+
+
+class LazyIntrinsic:
+    """A Numba intrinsic made at :func:`materialize` (importing quadafc must not import
+    Numba): ``build()`` imports Numba and returns the ``numba.extending.intrinsic``."""
+
+    def __init__(self, build: Callable[[], Any]) -> None:
+        self.build = build
+        self.value: Any = None
+        self.__name__ = build.__name__
+        self.__module__ = build.__module__
+        self.__doc__ = build.__doc__
+
+    def __repr__(self) -> str:
+        return f"<quadafc intrinsic {self.__module__}.{self.__name__}>"
+
+
+_INTRINSICS: list[LazyIntrinsic] = []
+
+
+def lazy_intrinsic(build: Callable[[], Any]) -> LazyIntrinsic:
+    """Declare a Numba intrinsic built at :func:`materialize` from ``build()``."""
+    li = LazyIntrinsic(build)
+    with _LOCK:
+        _INTRINSICS.append(li)
+        if _DONE:
+            _bind_intrinsic(li)
+    return li
+
+
+def _bind_intrinsic(li: LazyIntrinsic) -> None:
+    li.value = li.build()
+    mod = sys.modules[li.__module__]
+    if getattr(mod, li.__name__, None) is li:
+        setattr(mod, li.__name__, li.value)
 
 
 def kernel(fn: Callable | None = None, *, nrt: bool = False, **options: Any) -> Any:
@@ -163,6 +200,8 @@ def materialize(*extra_modules: Any) -> None:
     global _DONE
     with _LOCK:
         if not _DONE:
+            for li in _INTRINSICS:
+                _bind_intrinsic(li)
             for lk in _LAZY:
                 _bind(lk)
             _register_type()
@@ -175,6 +214,8 @@ def materialize(*extra_modules: Any) -> None:
             for name, value in list(d.items()):
                 if isinstance(value, LazyKernel):
                     d[name] = value.dispatcher
+                elif isinstance(value, LazyIntrinsic):
+                    d[name] = value.value
 
 
 # -- generated, disk-cached modules -------------------------------------------------------

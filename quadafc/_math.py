@@ -12,12 +12,11 @@ tests/test_math.py checks both against NumPy.
 
 from __future__ import annotations
 
-import numpy as np
-from llvmlite import ir
-from numba import types
-from numba.extending import intrinsic
+from typing import Any
 
-from quadafc._jit import kernel
+import numpy as np
+
+from quadafc._jit import kernel, lazy_intrinsic
 
 # Own flags, no reassociation: "reassoc" could fold the three-part reduction x - n*c1 - n*c2
 # into x - n*(c1 + c2) and lose the bits it exists to keep. Inlined callers keep these flags.
@@ -53,43 +52,58 @@ def sincos(x):
     return ss * sv, cc * cv
 
 
-@intrinsic
-def _bits(typingctx, x):  # type: ignore[no-untyped-def]
+def _bitcast(name: str, src: str, dst: str) -> Any:
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    lltype = {"float64": ir.DoubleType(), "uint64": ir.IntType(64)}
+
+    def impl(typingctx, x):  # type: ignore[no-untyped-def]
+        if x != getattr(types, src):
+            return None
+
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            return builder.bitcast(args[0], lltype[dst])
+
+        return getattr(types, dst)(getattr(types, src)), codegen
+
+    impl.__name__ = name
+    return intrinsic(impl)
+
+
+@lazy_intrinsic
+def _bits() -> Any:
     """The IEEE-754 bits of a float64 as a uint64 (an LLVM bitcast: free, vectorisable)."""
-    if x != types.float64:
-        return None
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.bitcast(args[0], ir.IntType(64))
-
-    return types.uint64(types.float64), codegen
+    return _bitcast("_bits", "float64", "uint64")
 
 
-@intrinsic
-def _from_bits(typingctx, x):  # type: ignore[no-untyped-def]
+@lazy_intrinsic
+def _from_bits() -> Any:
     """The float64 whose IEEE-754 bits are the uint64 ``x``."""
-    if x != types.uint64:
-        return None
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        return builder.bitcast(args[0], ir.DoubleType())
-
-    return types.float64(types.uint64), codegen
+    return _bitcast("_from_bits", "uint64", "float64")
 
 
-@intrinsic
-def sqrt(typingctx, x):  # type: ignore[no-untyped-def]
+@lazy_intrinsic
+def sqrt() -> Any:
     """The square root of a float64 as LLVM's ``llvm.sqrt`` (correctly rounded, NaN below
     zero, as libm's). Numba lowers ``math.sqrt`` to a call of libm's ``sqrt``, which may
     set ``errno``: LLVM then cannot vectorise a loop holding it."""
-    if x != types.float64:
-        return None
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
-        return builder.call(fn, args)
+    def sqrt(typingctx, x):  # type: ignore[no-untyped-def]
+        if x != types.float64:
+            return None
 
-    return types.float64(types.float64), codegen
+        def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+            fn = builder.module.declare_intrinsic("llvm.sqrt", [ir.DoubleType()])
+            return builder.call(fn, args)
+
+        return types.float64(types.float64), codegen
+
+    return intrinsic(sqrt)
 
 
 _LN2_HI = 6.93147180369123816490e-01

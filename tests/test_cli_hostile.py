@@ -12,6 +12,7 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -523,10 +524,15 @@ def _run_files(argv: list[str], tmp_path: Path, files: dict[str, str | bytes]) -
         return int(e.code)
 
 
+_COMPILE_NOTE = re.compile(r"quadafc: compiling kernels for .* \(first run only\)$")
+
+
 def _one_line(capsys) -> str:
     err = capsys.readouterr().err
     assert "Traceback" not in err, err
-    lines = err.strip().splitlines()
+    # the first-compile notice comes before the message when this process compiles the
+    # kernel first (which test does depends on the order and on the worker)
+    lines = [x for x in err.strip().splitlines() if not _COMPILE_NOTE.match(x)]
     assert len(lines) == 1, err
     return lines[0]
 
