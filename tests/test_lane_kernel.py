@@ -25,6 +25,7 @@ from quadafc import (
     paper_disturbance,
     simulate,
 )
+from quadafc._jit import same_in_every_lane
 from quadafc.control import SCHEMES
 from quadafc.model.dynamics import _derivative
 from quadafc.model.params import VehicleParams
@@ -301,6 +302,110 @@ def test_a_final_return_is_stored_in_a_row():
     rows[0], rows[1], rows[2] = [1.0, 2, 3, 4], [10.0, 20, 30, 40], [2.0, 3, 4, 5]
     ns["f"](z, 0, 2, 3)  # a at row 0, k at row 2, the result to row 3
     np.testing.assert_array_equal(rows[3], rows[2] * rows[0] + rows[1])
+
+
+def _flag(a, out):
+    bad = False  # assigned again below: each lane's own, never hoisted out of the lane loop
+    bad = bad | (a[0] > 1.0)
+    bad = bad | (a[1] > 1.0)
+    out[0] = 1.0 if bad else 0.0
+
+
+def _add(a, out):
+    out[1] = a[0] + a[1]
+
+
+def _flag_across_a_call(a, out):
+    bad = False
+    _add(a, out)
+    bad = bad | (out[1] > 1.0)
+    out[0] = 1.0 if bad else 0.0
+
+
+def _shared_scale(a, out):
+    out[0] = a[0] * same_in_every_lane(a[1])
+
+
+def test_distributed_locals_stay_per_lane_and_uniform_reads_take_lane_0():
+    """A local assigned more than once stays each lane's own (hoisting it leaked one lane's
+    divergence flag into the next lanes); one that would cross a distributed call is
+    refused; same_in_every_lane reads lane 0."""
+    lz = Lanifier()
+    lz.top(_flag, "flag", ("a", "out"), distribute=True)
+    lz.top(_shared_scale, "scale", ("a", "out"), distribute=True)
+    ns = {"W": 4, "np": np}
+    exec(lz.source().split("\n\n\n", 1)[1], ns)  # plain Python: the rewrite's semantics
+    z = np.zeros(4 * 4)
+    rows = z.reshape(-1, 4)
+    rows[0], rows[1] = [2.0, 0.0, 0.5, 0.0], [2.0, 0.0, 3.0, 0.5]
+    ns["flag"](z, 0, 2)
+    np.testing.assert_array_equal(rows[2], [1.0, 0.0, 1.0, 0.0])
+    ns["scale"](z, 0, 3)
+    np.testing.assert_array_equal(rows[3], rows[0] * rows[1, 0])
+    with pytest.raises(NotLaneable, match="crosses"):
+        Lanifier().top(_flag_across_a_call, "f", ("a", "out"), distribute=True)
+
+
+def _pair(a, i):
+    return a[i] * 2.0, a[i] + 1.0
+
+
+def _accumulate(a, out, k):
+    out[k] += a[0]
+    return out[k]
+
+
+def _scaled(a, out):
+    g = same_in_every_lane(a[2])
+    s = _accumulate(a, out, 3)
+    return s * g
+
+
+def _calls(a, out):
+    x, y = _pair(a, 1)
+    out[0] = x + y
+    v = 0.5
+    v += _accumulate(a, out, 1)
+    out[2] = v
+    out[4] = _scaled(a, out)
+
+
+class _PlainNumba:
+    """numba.njit as the identity: the generated text run as plain Python."""
+
+    @staticmethod
+    def njit(*args, **kw):
+        return lambda f: f
+
+
+def test_inlining_the_callees_keeps_the_semantics_and_hoists_lane_0_reads():
+    """The callees spliced into the caller (tuple returns, += of a call, a returned call)
+    compute what the calls did, lane by lane; the lane-0 read moves before the loop."""
+    rng = np.random.default_rng(5)
+    outs = []
+    for inline in (False, True):
+        lz = Lanifier()
+        lz.top(_calls, "f", ("a", "out"))
+        text = lz.source(inline=inline)
+        body = text.split("\n\n\n", 1)[1]
+        if inline:
+            assert "def _" not in body  # every callee spliced in
+            loop = body.index("for l in range(W)")
+            assert body.index("* W + 0]") < loop  # same_in_every_lane, hoisted
+        ns = {"W": 4, "np": np, "numba": _PlainNumba, "_CACHE": False}
+        exec(body, ns)
+        z = rng.uniform(1.0, 2.0, 8 * 4) if not outs else outs[0][0].copy()
+        start = z.copy()
+        ns["f"](z, 0, 3)  # a at rows 0-2, out at rows 3-7
+        outs.append((start, z))
+    (z0, z1), (_, z2) = outs
+    np.testing.assert_array_equal(z1, z2)
+    a, out = z0.reshape(-1, 4)[:3], z0.reshape(-1, 4)[3:]
+    r = z2.reshape(-1, 4)[3:]
+    np.testing.assert_allclose(r[0], a[1] * 2.0 + a[1] + 1.0)
+    np.testing.assert_allclose(r[1], out[1] + a[0])
+    np.testing.assert_allclose(r[2], 0.5 + out[1] + a[0])
+    np.testing.assert_allclose(r[4], (out[3] + a[0]) * a[2, 0])
 
 
 @numba.njit

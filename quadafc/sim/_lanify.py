@@ -544,8 +544,14 @@ class Lanifier:
                           else _shared_evaluation(g, reads, shared))  # fmt: skip
         return result
 
-    def source(self) -> str:
-        """Import lines, then every rewritten function (callees first)."""
+    def source(self, inline: bool = False) -> str:
+        """Import lines, then every rewritten function (callees first); ``inline``: the
+        callees spliced into their callers (:mod:`quadafc.sim._inline`)."""
         lines = sorted(self._imports.values())
         defs = [self._defs[k][1] for k in self._order]
-        return "\n".join(lines) + "\n\n\n" + "\n\n".join(defs)
+        text = "\n\n".join(defs)
+        if inline:
+            from quadafc.sim._inline import inline_inner
+
+            text = inline_inner(text)
+        return "\n".join(lines) + "\n\n\n" + text

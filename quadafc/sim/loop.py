@@ -205,7 +205,7 @@ def lane_source(
         f"LANE_CTL = {lane_ctl}",
         f"NP = {int(np_)}",
         f"NX = {int(nx)}",
-        lz.source(),
+        lz.source(inline=True),
     ]
     text = _splice(_template_text(_LANE_TEMPLATE), header)
     text = f"# Generated lane kernel for {controller_name(controller)!r}; do not edit.\n" + text
