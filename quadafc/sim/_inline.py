@@ -86,33 +86,20 @@ class _Inliner:
         return out
 
     def stmt(self, st: ast.stmt) -> list[ast.stmt]:
-        if (
-            isinstance(st, ast.Return)
-            and isinstance(st.value, ast.Call)
-            and isinstance(st.value.func, ast.Name)
-            and st.value.func.id in self.inners
-        ):
-            tmp = f"ret_i{next(self.count)}"
-            done = self.inline(st.value, ast.Name(tmp, ast.Store()))
-            if done is not None:
-                return [*done, ast.Return(ast.Name(tmp, ast.Load()))]
-        if (
-            isinstance(st, ast.AugAssign)
-            and isinstance(st.value, ast.Call)
-            and isinstance(st.value.func, ast.Name)
-            and st.value.func.id in self.inners
-        ):
-            tmp = f"ret_i{next(self.count)}"
-            done = self.inline(st.value, ast.Name(tmp, ast.Store()))
-            if done is not None:
-                return [*done, ast.AugAssign(st.target, st.op, ast.Name(tmp, ast.Load()))]
-        call, target = None, None
-        if isinstance(st, ast.Expr) and isinstance(st.value, ast.Call):
-            call = st.value
-        elif isinstance(st, ast.Assign) and len(st.targets) == 1 and isinstance(st.value, ast.Call):
-            call, target = st.value, st.targets[0]
-        if call is not None and isinstance(call.func, ast.Name) and call.func.id in self.inners:
-            done = self.inline(call, target)
+        value = getattr(st, "value", None)
+        if (isinstance(st, (ast.Expr, ast.Assign, ast.AugAssign, ast.Return))
+                and isinstance(value, ast.Call) and isinstance(value.func, ast.Name)
+                and value.func.id in self.inners):  # fmt: skip
+            if isinstance(st, ast.Expr):
+                done = self.inline(value, None)
+            elif isinstance(st, ast.Assign):
+                done = self.inline(value, st.targets[0]) if len(st.targets) == 1 else None
+            else:  # return f(...), x += f(...): through a temporary
+                tmp = f"ret_i{next(self.count)}"
+                done = self.inline(value, ast.Name(tmp, ast.Store()))
+                if done is not None:
+                    st.value = ast.Name(tmp, ast.Load())
+                    done = [*done, st]
             if done is not None:
                 return done
         for field in ("body", "orelse"):
