@@ -21,6 +21,11 @@ from quadafc._jit import kernel, lazy_intrinsic
 # Own flags, no reassociation: "reassoc" could fold the three-part reduction x - n*c1 - n*c2
 # into x - n*(c1 + c2) and lose the bits it exists to keep. Inlined callers keep these flags.
 _FLAGS = {"nsz", "contract"}
+#: Inlined into every caller before LLVM optimises it: Numba compiles each function on its own
+#: and links its callees afterwards, so a loop calling a kernel that the inliner then declines
+#: (too large) keeps the call and its status check, and the loop over a chunk's lanes stays
+#: scalar (measured: the IMU's noise, 8 lanes of Box-Muller pairs, 2.4x slower).
+_INLINE = {"forceinline": True}
 
 _INV_PIO2 = 6.36619772367581382433e-01
 _PIO2_1 = 1.57079632673412561417e00  # first 33 bits of pi/2
@@ -32,7 +37,7 @@ _C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015
 _C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
 
 
-@kernel(fastmath=_FLAGS)
+@kernel(fastmath=_FLAGS, **_INLINE)
 def sincos(x):
     """Return ``(sin(x), cos(x))``; within a few ulp for |x| < 1e6, NaN for non-finite x."""
     n = np.rint(x * _INV_PIO2)  # float: Python round() would give an int64 and wrap on inf
@@ -118,7 +123,7 @@ _BIT52 = np.uint64(0x0010000000000000)
 _S52 = np.uint64(52)
 
 
-@kernel(fastmath=_FLAGS)
+@kernel(fastmath=_FLAGS, **_INLINE)
 def log(x):
     """Natural log of a positive, normal, finite ``x`` (the only inputs it is defined for;
     zero, subnormals, infinities and NaN give wrong values, not errors), within 1 ulp.

@@ -39,14 +39,14 @@ _TWO_PI = 2.0 * math.pi
 _MASK = (1 << 64) - 1
 
 
-@kernel
+@kernel(forceinline=True)  # as quadafc._math's: a lane loop calling it vectorises
 def _mix(z):
     z = (z ^ (z >> _S30)) * _M1
     z = (z ^ (z >> _S27)) * _M2
     return z ^ (z >> _S31)
 
 
-@kernel
+@kernel(forceinline=True)
 def normal(k_hi, k_lo, stream, counter):
     """A standard normal draw for (key, stream, counter). ``k_hi``/``k_lo`` are the key's
     32-bit halves as floats; ``stream`` < 2**32 and ``counter`` >= 0 are integers (floats
@@ -60,7 +60,7 @@ def normal(k_hi, k_lo, stream, counter):
     return sqrt(-2.0 * log(u1)) * c
 
 
-@kernel
+@kernel(forceinline=True)
 def normal_pair(k_hi, k_lo, stream, counter):
     """Two independent standard normal draws for (key, stream, counter): both halves of
     Box-Muller (half the cost per draw of :func:`normal`). The first is :func:`normal`'s

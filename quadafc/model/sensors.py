@@ -424,10 +424,10 @@ def _draw(k_hi, k_lo, stream, c, z, o, n):
 
 
 @kernel
-def _imu_axis(sp, ss, blk, j, truth, z, w, r, first):
-    """One IMU axis (``j`` 0-2 accelerometer, 3-5 gyro): truth + bias + walk + noise (its
-    draws ``z[j]``, ``z[6 + j]``, used only where configured), the sensor's filter (filter
-    ``j``) and its latency (delay line ``j % 3`` of its group, positions ``w``, ``r``)."""
+def _imu_axis(sp, ss, blk, j, truth, z, first):
+    """One IMU axis (``j`` 0-2 accelerometer, 3-5 gyro) before its latency: truth + bias +
+    walk + noise (its draws ``z[j]``, ``z[6 + j]``, used only where configured) through the
+    sensor's filter (filter ``j``)."""
     walk = ss[SS_WALK + j]
     x = truth + sp[blk + _B_BIAS + j % 3] + walk
     sig = sp[blk + _B_SIG]
@@ -436,8 +436,7 @@ def _imu_axis(sp, ss, blk, j, truth, z, w, r, first):
     step = sp[blk + _B_WALK]
     if step != 0.0:
         ss[SS_WALK + j] = walk + step * z[6 + j]
-    y = _biquad(sp, blk + _B_F, ss, j, x, first)
-    return _delay(ss, sp, j // 3, j % 3, w, r, y)
+    return _biquad(sp, blk + _B_F, ss, j, x, first)
 
 
 @kernel
@@ -448,12 +447,40 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     (22) scratch. Also writes the recorded columns (:data:`AUX_NAMES`) from
     ``aux[sp[SP_AUX]]``.
 
-    Draws, in pairs (:func:`quadafc._random.normal_pair`), only for the groups configured:
-    streams 0-2 the accelerometer's and gyroscope's white noise (x, y, z then p, q, r), 3-5
-    their bias walks, 6-10 the pose sensor (position, velocity, attitude)."""
-    first = c == 0
+    Four phases, each a kernel of its own so that the lane kernel runs each in a loop of
+    its own (the delay lines' per-lane read positions keep theirs from vectorising, and
+    hold back nothing else): :func:`imu_noise`, :func:`imu_readings`, :func:`imu_delays`,
+    :func:`imu_afc_inputs`."""
+    imu_noise(sp, c, z)
+    imu_readings(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z)
+    imu_delays(sp, ss, c, meas, aux)
+    imu_afc_inputs(sp, ss, c, ts, meas, aux, r)
+
+
+@kernel
+def imu_noise(sp, c, z):
+    """The standard normals of control sample ``c`` into ``z`` (22), in pairs
+    (:func:`quadafc._random.normal_pair`) and only for the groups configured: streams 0-2
+    the accelerometer's and gyroscope's white noise (x, y, z then p, q, r), 3-5 their bias
+    walks, 6-10 the pose sensor (position, velocity, attitude)."""
     k_hi = sp[SP_KEY]
     k_lo = sp[SP_KEY + 1]
+    if sp[SP_ACC + _B_SIG] != 0.0 or sp[SP_GYR + _B_SIG] != 0.0:
+        _draw(k_hi, k_lo, 0, c, z, 0, 6)
+    if sp[SP_ACC + _B_WALK] != 0.0 or sp[SP_GYR + _B_WALK] != 0.0:
+        _draw(k_hi, k_lo, 3, c, z, 6, 6)
+    if sp[SP_POSE] != 0.0 or sp[SP_POSE + 1] != 0.0 or sp[SP_POSE + 2] != 0.0:
+        _draw(k_hi, k_lo, 6, c, z, 12, 10)
+
+
+@kernel
+def imu_readings(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
+    """Every reading before its latency: the six IMU axes (filtered) into their recorded
+    columns, the pose sensor's position, attitude and velocity (with their noise) into
+    ``meas``, and the input behind T' (synchronised with the readings: through the IMU's
+    filter, where configured) into ``meas[M_UPREV:]``; the arguments as
+    :func:`imu_measure`'s."""
+    first = c == 0
     g = sp[SP_G]
     o = int(same_in_every_lane(sp[SP_AUX]))  # the batch's column layout
     meas[M_T] = t
@@ -463,21 +490,12 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     fx = f[6]
     fy = f[7]
     fz = f[8] + g
-    if sp[SP_ACC + _B_SIG] != 0.0 or sp[SP_GYR + _B_SIG] != 0.0:
-        _draw(k_hi, k_lo, 0, c, z, 0, 6)
-    if sp[SP_ACC + _B_WALK] != 0.0 or sp[SP_GYR + _B_WALK] != 0.0:
-        _draw(k_hi, k_lo, 3, c, z, 6, 6)
-    if sp[SP_POSE] != 0.0 or sp[SP_POSE + 1] != 0.0 or sp[SP_POSE + 2] != 0.0:
-        _draw(k_hi, k_lo, 6, c, z, 12, 10)
-    wa, ra = _ring(sp, 0, int(sp[SP_ACC + _B_LAT]), c)
-    wg, rg = _ring(sp, 1, int(sp[SP_GYR + _B_LAT]), c)
-    wp, rp = _ring(sp, 2, int(sp[SP_POSE + 3]), c)
     for i in range(3):
         sf = r[i] * fx + r[3 + i] * fy + r[6 + i] * fz
-        aux[o + i] = _imu_axis(sp, ss, SP_ACC, i, sf, z, wa, ra, first)
+        aux[o + i] = _imu_axis(sp, ss, SP_ACC, i, sf, z, first)
     for i in range(3):
-        aux[o + 3 + i] = _imu_axis(sp, ss, SP_GYR, 3 + i, s[9 + i], z, wg, rg, first)
-    # pose sensor: position, velocity, attitude with noise (where configured) and latency
+        aux[o + 3 + i] = _imu_axis(sp, ss, SP_GYR, 3 + i, s[9 + i], z, first)
+    # pose sensor: position, velocity, attitude with noise (where configured)
     sp_p = sp[SP_POSE]
     sp_v = sp[SP_POSE + 1]
     sp_a = sp[SP_POSE + 2]
@@ -485,19 +503,55 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
         x = s[i]
         if sp_p != 0.0:
             x += sp_p * z[12 + i]
-        meas[M_STATE + i] = _delay(ss, sp, 2, i, wp, rp, x)
+        meas[M_STATE + i] = x
         v = s[6 + i]
         if sp_v != 0.0:
             v += sp_v * z[15 + i]
-        meas[M_STATE + 6 + i] = _delay(ss, sp, 2, 3 + i, wp, rp, v)
+        meas[M_STATE + 6 + i] = v
         a = s[3 + i]
         if sp_a != 0.0:
             a += sp_a * z[18 + i]
-        meas[M_STATE + 3 + i] = _delay(ss, sp, 2, 6 + i, wp, rp, a)
+        meas[M_STATE + 3 + i] = a
+    for i in range(4):
+        thr = sp[SP_THR]
+        v = u[i] if thr == 0.0 else as_[AS_UMIX + i] if thr == 1.0 else as_[AS_UCMD + i]
+        if sp[SP_SYNC] != 0.0:
+            v = _biquad(sp, (SP_ACC if i == 0 else SP_GYR) + _B_F, ss, 6 + i, v, first)
+        meas[M_UPREV + i] = v
+
+
+@kernel
+def imu_delays(sp, ss, c, meas, aux):
+    """The latencies at control sample ``c``: every reading :func:`imu_readings` left in
+    ``aux`` and ``meas`` through its delay line, in place (the accelerometer's group holds
+    U1's line, the gyroscope's U2-U4's, where T' is synchronised)."""
+    o = int(same_in_every_lane(sp[SP_AUX]))
+    wa, ra = _ring(sp, 0, int(sp[SP_ACC + _B_LAT]), c)
+    wg, rg = _ring(sp, 1, int(sp[SP_GYR + _B_LAT]), c)
+    wp, rp = _ring(sp, 2, int(sp[SP_POSE + 3]), c)
+    for i in range(3):
+        aux[o + i] = _delay(ss, sp, 0, i, wa, ra, aux[o + i])
+        aux[o + 3 + i] = _delay(ss, sp, 1, i, wg, rg, aux[o + 3 + i])
+        meas[M_STATE + i] = _delay(ss, sp, 2, i, wp, rp, meas[M_STATE + i])
+        meas[M_STATE + 6 + i] = _delay(ss, sp, 2, 3 + i, wp, rp, meas[M_STATE + 6 + i])
+        meas[M_STATE + 3 + i] = _delay(ss, sp, 2, 6 + i, wp, rp, meas[M_STATE + 3 + i])
+    if sp[SP_SYNC] != 0.0:
+        meas[M_UPREV] = _delay(ss, sp, 0, 3, wa, ra, meas[M_UPREV])
+        for i in range(1, 4):
+            meas[M_UPREV + i] = _delay(ss, sp, 1, 2 + i, wg, rg, meas[M_UPREV + i])
+
+
+@kernel
+def imu_afc_inputs(sp, ss, c, ts, meas, aux, r):
+    """What AFC reads, from the delayed readings: the measured rates into ``meas``;
+    alpha' (the accelerometer back in the world frame with the measured attitude, the
+    backward difference of the measured rates) and T' through the AFC filter into
+    ``meas[M_ACC:]``, ``meas[M_UPREV:]`` and their recorded columns; ``r`` (9) scratch."""
+    first = c == 0
+    g = sp[SP_G]
+    o = int(same_in_every_lane(sp[SP_AUX]))
     for i in range(3):
         meas[M_STATE + 9 + i] = aux[o + 3 + i]
-    # AFC's alpha': accelerometer back to the world frame with the measured attitude; the
-    # backward difference of the measured rates
     _rotation(meas[M_STATE + 3], meas[M_STATE + 4], meas[M_STATE + 5], r)
     ax = aux[o]
     ay = aux[o + 1]
@@ -515,17 +569,7 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
         a = _biquad(sp, SP_AF, ss, 10 + i, a, first)
         meas[M_ACC + i] = a
         aux[o + 6 + i] = a
-    # T': the input behind it, synchronised with the readings, then the AFC filter
     for i in range(4):
-        thr = sp[SP_THR]
-        v = u[i] if thr == 0.0 else as_[AS_UMIX + i] if thr == 1.0 else as_[AS_UCMD + i]
-        if sp[SP_SYNC] != 0.0:
-            blk = SP_ACC if i == 0 else SP_GYR
-            gi = 0 if i == 0 else 1
-            v = _biquad(sp, blk + _B_F, ss, 6 + i, v, first)
-            w = wa if i == 0 else wg
-            rr = ra if i == 0 else rg
-            v = _delay(ss, sp, gi, 3 if i == 0 else 2 + i, w, rr, v)
-        v = _biquad(sp, SP_AF, ss, 16 + i, v, first)
+        v = _biquad(sp, SP_AF, ss, 16 + i, meas[M_UPREV + i], first)
         meas[M_UPREV + i] = v
         aux[o + 12 + i] = v

@@ -11,9 +11,10 @@ controller's step as ``ctl_lanes``. Nothing of the physics, the stages or the co
 is written here: this file keeps the gather, the time loop and the scatter.
 
 Layout: a chunk's quantities live in one structure-of-arrays buffer ``Z``, row ``r`` of lane
-``l`` at ``Z[r * W + l]``: the fixed rows ``Z_*`` below, then the stages' parameter and
-state arrays and the disturbance table, whose widths are the batch's (their offsets are
-computed in :func:`run_batch`). Every loop over ``l`` is one LLVM can vectorise where the
+``l`` at ``Z[r * W + l]``: the fixed rows ``Z_*`` below, then the stage arrays whose widths
+the stages fix (at constant rows too), the sensors' state, and the wind's parameters and
+the disturbance table, whose widths are the batch's (their offsets are computed in
+:func:`run_batch`). Every loop over ``l`` is one LLVM can vectorise where the
 stage allows. A controller the rewrite cannot take (``LANE_CTL = False``) is called per
 lane through the compiled-controller protocol on its own rows (``P[b]``, ``X[b]``), as in
 the scalar loop. A reference or disturbance shared by every lane of a chunk is evaluated
@@ -52,6 +53,8 @@ W = 8
 LANE_CTL = False  # the controller's step rewritten for lanes (ctl_lanes), else per lane
 NP = 0  # its parameter and state rows (LANE_CTL)
 NX = 0
+# the widths of the stage arrays that are fixed by the stages (quadafc.sim.stages.fixed_widths)
+N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = 0, 0, 0, 0, 0
 
 
 def derivative_lanes(Z, o_s, o_u1, o_u2, o_u3, o_u4, o_omega_r, o_vp, o_d, o_out):
@@ -139,9 +142,20 @@ Z_YCFG = Z_ACC + 4 * N_ACC
 Z_G = Z_YCFG + 8
 Z_P = Z_G + N_CFG  # the controller's parameters (NP) and state (NX) (LANE_CTL)
 Z_X = Z_P + NP
-Z_END = Z_X + NX  # the stage arrays and the disturbance table follow (offsets in ``off``)
-# off: row offsets of SP, SS, AP, AS, WP, WS, AUX, the disturbance table; its end
-O_SP, O_SS, O_AP, O_AS, O_WP, O_WS, O_AUX, O_DIST, O_END = 0, 1, 2, 3, 4, 5, 6, 7, 8
+Z_END = Z_X + NX
+# The stage arrays whose widths the stages fix start at constant rows, so that a stage's
+# loop over the lanes reads and writes rows LLVM can tell apart; the sensors' state (its
+# delay lines' length is the batch's) starts at a constant row and ends where the batch
+# says.
+Z_SP = Z_END  # the sensors' parameters
+Z_AP = Z_SP + N_SPW  # the actuators' parameters
+Z_AS = Z_AP + N_APW  # and state
+Z_WS = Z_AS + N_ASW  # the wind's state
+Z_AUX = Z_WS + N_WSW  # the stages' recorded columns
+Z_SS = Z_AUX + N_AUXW  # the sensors' state
+# off: the rows whose start depends on the batch: the wind's parameters, the disturbance
+# table, and its end
+O_WP, O_DIST, O_END = 0, 1, 2
 
 
 @numba.njit(cache=_CACHE, **_KERNEL)
@@ -201,7 +215,7 @@ def _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off):
             ctl_step(a.P[b], a.X[b], meas, ref, uc)
             for i in range(4):
                 Z[(Z_UC + i) * W + l] = uc[i]
-    actuator_lanes(Z, off[O_AP], off[O_AS], Z_UC, ts, Z_U, Z_W2, Z_VP, off[O_AUX], Z_NCLIP)
+    actuator_lanes(Z, Z_AP, Z_AS, Z_UC, ts, Z_U, Z_W2, Z_VP, Z_AUX, Z_NCLIP)
     omega_r_lanes(Z, Z_W2, Z_WR)
     for l in range(W):
         Z[Z_CLIP * W + l] += Z[Z_NCLIP * W + l]
@@ -238,10 +252,10 @@ def _write_back(Z, l, b, a, off):
     for m in range(4):
         for i in range(N_ACC):
             a.acc[b, m, i] = Z[(Z_ACC + m * N_ACC + i) * W + l]
-    _rows_out(Z, off[O_SS], a.SS, b, l)
-    _rows_out(Z, off[O_AS], a.AS, b, l)
-    _rows_out(Z, off[O_WS], a.WS, b, l)
-    _rows_out(Z, off[O_AUX], a.AUX, b, l)
+    _rows_out(Z, Z_SS, a.SS, b, l)
+    _rows_out(Z, Z_AS, a.AS, b, l)
+    _rows_out(Z, Z_WS, a.WS, b, l)
+    _rows_out(Z, Z_AUX, a.AUX, b, l)
     if LANE_CTL:
         for i in range(NX):
             a.X[b, i] = Z[(Z_X + i) * W + l]
@@ -310,13 +324,13 @@ def _gather(Z, lanes, nl, a, off):
                 Z[(Z_P + i) * W + l] = a.P[b, i]
             for i in range(NX):
                 Z[(Z_X + i) * W + l] = a.X[b, i]
-        _rows_in(Z, off[O_SP], a.SP, b, l)
-        _rows_in(Z, off[O_SS], a.SS, b, l)
-        _rows_in(Z, off[O_AP], a.AP, b, l)
-        _rows_in(Z, off[O_AS], a.AS, b, l)
+        _rows_in(Z, Z_SP, a.SP, b, l)
+        _rows_in(Z, Z_SS, a.SS, b, l)
+        _rows_in(Z, Z_AP, a.AP, b, l)
+        _rows_in(Z, Z_AS, a.AS, b, l)
         _rows_in(Z, off[O_WP], a.WP, b, l)
-        _rows_in(Z, off[O_WS], a.WS, b, l)
-        _rows_in(Z, off[O_AUX], a.AUX, b, l)
+        _rows_in(Z, Z_WS, a.WS, b, l)
+        _rows_in(Z, Z_AUX, a.AUX, b, l)
         Z[Z_ND * W + l] = a.nd[b]
         for r in range(ndmax):
             for i in range(N_DIST_FIELDS):
@@ -363,7 +377,7 @@ def _record(Z, lanes, nl, a, jj, off):
             else:
                 a.o_probe[b, jj, i] = a.X[b, a.probe_idx[i]]
         for i in range(a.o_aux.shape[2]):
-            a.o_aux[b, jj, i] = Z[(off[O_AUX] + i) * W + l]
+            a.o_aux[b, jj, i] = Z[(Z_AUX + i) * W + l]
 
 
 @numba.njit(cache=_CACHE, **_KERNEL)
@@ -380,17 +394,17 @@ def _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, o
         t = k * dt
         if k == 0:
             signals_lanes(Z, off[O_DIST], Z_ND, t, Z_D)  # later steps reuse the RK4's
-        wind_lanes(Z, off[O_WP], off[O_WS], k, t, Z_VP, Z_D, Z_DTOT, off[O_AUX])
+        wind_lanes(Z, off[O_WP], Z_WS, k, t, Z_VP, Z_D, Z_DTOT, Z_AUX)
         rec = save_every > 0 and k % save_every == 0
         if k % a.n_sub == 0:
-            sensor_lanes(Z, off[O_SP], off[O_SS], off[O_AS], k // a.n_sub, t, ts, Z_S, Z_U,
-                         Z_WR, Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, off[O_AUX])  # fmt: skip
+            sensor_lanes(Z, Z_SP, Z_SS, Z_AS, k // a.n_sub, t, ts, Z_S, Z_U,
+                         Z_WR, Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, Z_AUX)  # fmt: skip
             _reference_lanes(Z, lanes, nl, a.segs, a.nseg, t, REF, True, shared)
             _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off)
         elif do_metrics or rec:
             # between control samples only the positions are wanted, once for both uses
             _reference_lanes(Z, lanes, nl, a.segs, a.nseg, t, REF, False, shared)
-        motor_lanes(Z, off[O_AP], off[O_AS], Z_U, Z_W2, Z_VP, Z_WR, Z_WR)
+        motor_lanes(Z, Z_AP, Z_AS, Z_U, Z_W2, Z_VP, Z_WR, Z_WR)
         derivative_lanes(Z, Z_S, Z_U, Z_U1, Z_U2, Z_U3, Z_WR, Z_VP, Z_DTOT, Z_K1)
         bad_accel_lanes(Z, Z_K1, Z_FLAG)
         nlive -= _fail(Z, lanes, nl, a, off, t, j)
@@ -405,7 +419,7 @@ def _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, o
         if k == n_steps:
             break
         plant_lanes(Z, Z_S, Z_U, Z_WR, Z_VP, off[O_DIST], Z_ND, t, (k + 1) * dt, dt, Z_D, Z_K1,
-                    Z_K2, Z_K3, Z_K4, Z_TMP, off[O_WS], Z_DTOT)  # fmt: skip
+                    Z_K2, Z_K3, Z_K4, Z_TMP, Z_WS, Z_DTOT)  # fmt: skip
         diverged_lanes(Z, Z_S, Z_BOUND, Z_FLAG)
         nlive -= _fail(Z, lanes, nl, a, off, (k + 1) * dt, j)
         if nlive == 0:
@@ -421,15 +435,12 @@ def _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, o
 def run_batch(lo, hi, a, k0, k1, save_every, do_metrics):
     """The scalar loop's ``run_batch`` (same arguments and results) in chunks of ``W``
     lanes; releases the GIL."""
+    if (a.SP.shape[1] != N_SPW or a.AP.shape[1] != N_APW or a.AS.shape[1] != N_ASW
+            or a.WS.shape[1] != N_WSW or a.AUX.shape[1] != N_AUXW):  # fmt: skip
+        raise ValueError("stage arrays of other widths than this lane kernel's stages")
     off = np.zeros(O_END + 1, dtype=np.int64)
-    off[O_SP] = Z_END
-    off[O_SS] = off[O_SP] + a.SP.shape[1]
-    off[O_AP] = off[O_SS] + a.SS.shape[1]
-    off[O_AS] = off[O_AP] + a.AP.shape[1]
-    off[O_WP] = off[O_AS] + a.AS.shape[1]
-    off[O_WS] = off[O_WP] + a.WP.shape[1]
-    off[O_AUX] = off[O_WS] + a.WS.shape[1]
-    off[O_DIST] = off[O_AUX] + a.AUX.shape[1]
+    off[O_WP] = Z_SS + a.SS.shape[1]
+    off[O_DIST] = off[O_WP] + a.WP.shape[1]
     off[O_END] = off[O_DIST] + a.dist.shape[1] * N_DIST_FIELDS
     Z = np.zeros(off[O_END] * W)
     MEAS = np.zeros((W, N_MEAS))

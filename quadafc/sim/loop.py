@@ -43,7 +43,7 @@ from quadafc.signals.disturbances import pack as pack_disturbances
 from quadafc.sim.loop_record import LoopRecord
 from quadafc.sim.pipeline import ROLES, Pipeline
 from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
-from quadafc.sim.stages import Stages, pack_stages, stages_for
+from quadafc.sim.stages import Stages, fixed_widths, pack_stages, stages_for
 
 __all__ = ["KERNELS", "LANE_MIN_BATCH", "LANE_WIDTH", "Simulation", "lane_module", "loop_module"]
 
@@ -161,13 +161,18 @@ _LANE_STAGES = (
 
 
 def lane_source(
-    controller: Any, loop: Any, width: int = LANE_WIDTH, sizes: tuple[int, int] | None = None
+    controller: Any,
+    loop: Any,
+    width: int = LANE_WIDTH,
+    sizes: tuple[int, int] | None = None,
+    stages: Stages | None = None,
 ) -> tuple[str, list[Any], dict[str, Any]]:
     """The generated lane kernel's text for ``controller`` and its scalar loop module
     ``loop`` (whose stage kernels and plant step it rewrites for lanes), its root modules
     and injected globals. With ``sizes`` (the controller's parameter and state lengths)
     the controller's step is rewritten for lanes when :mod:`quadafc.sim._lanify` can, else
-    (or without ``sizes``) it is called per lane."""
+    (or without ``sizes``) it is called per lane. ``stages`` (the loop's; the paper's when
+    None) decide the widths of the stage arrays laid out at constant rows."""
     from quadafc.analysis import online
     from quadafc.sim._lanify import Lanifier, NotLaneable
 
@@ -205,6 +210,8 @@ def lane_source(
         f"LANE_CTL = {lane_ctl}",
         f"NP = {int(np_)}",
         f"NX = {int(nx)}",
+        "N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = "
+        + ", ".join(str(int(v)) for v in fixed_widths(stages or Stages())),
         lz.source(inline=True),
     ]
     text = _splice(_template_text(_LANE_TEMPLATE), header)
@@ -231,7 +238,7 @@ def lane_module(
     with _LOCK:
         cached = _LANE_TEXT.get(key)
     if cached is None:
-        cached = lane_source(controller, loop, width, sizes)
+        cached = lane_source(controller, loop, width, sizes, _pipeline(stages, controller).stages)
         with _LOCK:
             _LANE_TEXT[key] = cached
     text, roots, injected = cached

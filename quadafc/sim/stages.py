@@ -20,13 +20,13 @@ from quadafc._random import key_halves
 from quadafc.model import actuators, sensors
 from quadafc.model.actuators import rotor_advance, rotor_command
 from quadafc.model.dynamics import _derivative, _rotor_speed_squares
-from quadafc.model.sensors import imu_measure
+from quadafc.model.sensors import imu_afc_inputs, imu_delays, imu_noise, imu_readings
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
-from quadafc.signals.wind import WS_WIND, wind_gusts, wind_turbulence
+from quadafc.signals.wind import N_WS, WS_WIND, wind_gusts, wind_turbulence
 from quadafc.signals.wind import init_state as wind_init
 from quadafc.signals.wind import pack as wind_pack
 
-__all__ = ["StageArrays", "Stages", "aux_names", "pack_stages", "stages_for"]
+__all__ = ["StageArrays", "Stages", "aux_names", "fixed_widths", "pack_stages", "stages_for"]
 
 #: Recorded columns of the wind stage.
 WIND_AUX = ("wind_x", "wind_y", "wind_z")
@@ -114,9 +114,14 @@ def ideal_sensors_no_accel(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch
 
 @kernel
 def imu_sensors(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux):
-    """The IMU and pose sensor (:func:`quadafc.model.sensors.imu_measure`)."""
+    """The IMU and pose sensor (:func:`quadafc.model.sensors.imu_measure`'s phases, each
+    called here so that the lane kernel runs each in a loop of its own)."""
     _derivative(s, u[0], u[1], u[2], u[3], wr, vp, d, scratch)
-    imu_measure(sp, ss, as_, c, t, ts, s, u, scratch, meas, aux, scratch[12:21], scratch[21:43])
+    imu_noise(sp, c, scratch[21:43])
+    imu_readings(sp, ss, as_, c, t, ts, s, u, scratch, meas, aux, scratch[12:21],
+                 scratch[21:43])  # fmt: skip
+    imu_delays(sp, ss, c, meas, aux)
+    imu_afc_inputs(sp, ss, c, ts, meas, aux, scratch[12:21])
 
 
 # -- actuators, at each control sample: actuator_step(ap, as_, u_cmd, ts, u, w2, vp, aux) --
@@ -196,6 +201,18 @@ def aux_names(stages: Stages) -> tuple[str, ...]:
     if stages.wind:
         out += WIND_AUX
     return out
+
+
+def fixed_widths(stages: Stages) -> tuple[int, int, int, int, int]:
+    """The widths of the stage arrays that ``stages`` alone decide: the sensors' and the
+    actuators' parameters, the actuators' and the wind's states and the recorded columns
+    (SP, AP, AS, WS, AUX of :class:`StageArrays`; the sensors' state and the wind's
+    parameters are as long as a batch needs). The lane kernel lays them out at constant
+    rows."""
+    imu, rotors = stages.sensors == "imu", stages.actuators == "rotors"
+    return (sensors.N_SP if imu else 0, actuators.N_AP if rotors else 0,
+            actuators.N_AS if rotors else 0, N_WS if stages.wind else 0,
+            len(aux_names(stages)))  # fmt: skip
 
 
 class StageArrays(NamedTuple):
