@@ -41,7 +41,7 @@ def _speed_command(w: float) -> np.ndarray:
 def test_motor_lag_reaches_63_percent_at_tau() -> None:
     tau = 0.03
     cfg = ActuatorConfig(model="rotors", tau=tau)
-    ap = cfg.pack(VEH, TS, 0)
+    ap = cfg.pack(VEH, TS)
     as_ = cfg.init_state(VEH)
     w0 = hover_speed(VEH)
     w1 = 1.2 * w0
@@ -64,7 +64,7 @@ def test_rotor_limits_clip_the_command_and_count_saturation() -> None:
     cfg = ActuatorConfig(model="rotors", thrust_to_weight=2.0)
     lo, hi = cfg.speed_limits(VEH)
     assert hi == pytest.approx(hover_speed(VEH) * math.sqrt(2.0))
-    ap, as_ = cfg.pack(VEH, TS, 0), cfg.init_state(VEH)
+    ap, as_ = cfg.pack(VEH, TS), cfg.init_state(VEH)
     aux = np.zeros(4)
     assert rotor_command(ap, as_, _speed_command(3 * hi), VEH.as_array(), aux) == 4
     np.testing.assert_allclose(aux, hi)
@@ -111,7 +111,7 @@ def _imu_readings(cfg: SensorConfig, truth: np.ndarray, n: int, seed: int = 3) -
     from quadafc._random import key_halves
 
     lat = cfg.latencies(TS)
-    sp = pack(cfg, G, TS, key_halves(seed, (0,)), 0, False, lat)
+    sp = pack(cfg, G, TS, key_halves(seed, (0,)), False, lat)
     ss = np.zeros(state_width(lat))
     s = np.zeros(12)
     f = np.zeros(12)

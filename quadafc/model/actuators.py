@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import kernel, same_in_every_lane
+from quadafc._jit import kernel
 from quadafc._layout import V_KF, V_KM
 from quadafc._math import sqrt
 from quadafc.errors import ConfigError, require_choice, require_number
@@ -47,8 +47,8 @@ __all__ = ["ActuatorConfig", "hover_speed"]
 MODELS = ("ideal", "rotors")
 
 # Parameter slots (AP)
-AP_WMIN, AP_WMAX, AP_DECAY, AP_RATE, AP_EFF, AP_KFR, AP_AUX = 0, 1, 2, 3, 4, 8, 9
-N_AP = 10
+AP_WMIN, AP_WMAX, AP_DECAY, AP_RATE, AP_EFF, AP_KFR = 0, 1, 2, 3, 4, 8
+N_AP = 9
 # State slots (AS): commanded and actual speeds, the mixer's U of the commanded (clipped)
 # speeds, saturation counters, the controller's raw command
 AS_CMD, AS_W, AS_UMIX, AS_SAT, AS_UCMD = 0, 4, 8, 12, 16
@@ -176,8 +176,8 @@ class ActuatorConfig:
             raise ConfigError("actuators.initial_omega", w0,
                               f"a speed within [{lo:.4g}, {hi:.4g}] rad/s")  # fmt: skip
 
-    def pack(self, vehicle: VehicleParams, dt: float, aux: int) -> np.ndarray:
-        """Parameter slots (AP) for plant step ``dt``; recorded columns from ``aux`` on."""
+    def pack(self, vehicle: VehicleParams, dt: float) -> np.ndarray:
+        """Parameter slots (AP) for plant step ``dt``."""
         lo, hi = self.speed_limits(vehicle)
         out = np.zeros(N_AP)
         out[AP_WMIN], out[AP_WMAX] = lo, hi
@@ -185,7 +185,6 @@ class ActuatorConfig:
         out[AP_RATE] = self.rate_limit * dt if self.rate_limit is not None else np.inf
         out[AP_EFF : AP_EFF + 4] = self.efficiency
         out[AP_KFR] = self.thrust_coeff_ratio
-        out[AP_AUX] = aux
         return out
 
     def init_state(self, vehicle: VehicleParams) -> np.ndarray:
@@ -205,7 +204,8 @@ def rotor_command(ap, as_, u_cmd, vp, aux):
     """Mixer: commanded speeds from U1..U4 (inverse of eq. 21 with the vehicle's K_F, K_M),
     clipped to the limits; counts saturated rotors (returned, and per rotor in ``as_``).
     Keeps, for AFC's T', the command and the U1..U4 the clipped speeds stand for (eq. 21
-    with the mixer's model: what the flight controller knows it asked of the rotors)."""
+    with the mixer's model: what the flight controller knows it asked of the rotors). The
+    commanded speeds are the model's recorded columns (``aux``: its own block)."""
     kf = vp[V_KF]
     s = u_cmd[0] / kf
     a = u_cmd[3] / vp[V_KM]
@@ -217,7 +217,6 @@ def rotor_command(ap, as_, u_cmd, vp, aux):
     w2d = 0.5 * (hi - u_cmd[1] / kf)
     wmin = ap[AP_WMIN]
     wmax = ap[AP_WMAX]
-    o = int(same_in_every_lane(ap[AP_AUX]))  # the batch's column layout
     n = 0
     for i in range(4):
         w2 = w2a if i == 0 else w2b if i == 1 else w2c if i == 2 else w2d
@@ -227,7 +226,7 @@ def rotor_command(ap, as_, u_cmd, vp, aux):
             as_[AS_SAT + i] += 1.0
         w = min(max(w, wmin), wmax)
         as_[AS_CMD + i] = w
-        aux[o + i] = w
+        aux[i] = w
         as_[AS_UCMD + i] = u_cmd[i]
     c0 = as_[AS_CMD] * as_[AS_CMD]
     c1 = as_[AS_CMD + 1] * as_[AS_CMD + 1]

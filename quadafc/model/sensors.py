@@ -295,17 +295,17 @@ def butter(order: int, cutoff_hz: float | None, ts: float) -> np.ndarray:
 
 
 # -- layout ------------------------------------------------------------------------------
-# Parameter slots (SP): key halves, gravity, aux offset, thrust source, sync flag; per IMU
-# sensor (accelerometer, gyroscope) a block; pose; the AFC filter; the delay-line offsets.
-SP_KEY, SP_G, SP_AUX, SP_THR, SP_SYNC = 0, 2, 3, 4, 5
-SP_ACC, SP_GYR = 6, 19  # blocks of _B slots
+# Parameter slots (SP): key halves, gravity, thrust source, sync flag; per IMU sensor
+# (accelerometer, gyroscope) a block; pose; the AFC filter; the delay-line offsets.
+SP_KEY, SP_G, SP_THR, SP_SYNC = 0, 2, 3, 4
+SP_ACC, SP_GYR = 5, 18  # blocks of _B slots
 _B_SIG, _B_WALK, _B_F, _B_BIAS, _B_LAT = 0, 1, 2, 7, 10
 _B = 13  # sigma, walk step, filter (5), bias (3), latency, 2 spare
-SP_POSE = 32  # position, velocity, attitude sigma, latency
-SP_AF = 36  # the AFC filter (5)
-SP_DL = 41  # offsets in SS of the delay-line groups (accelerometer + U1, gyro + U2-U4, pose)
-SP_DW = 44  # their strides: the batch's largest latency + 1 per group
-N_SP = 47
+SP_POSE = 31  # position, velocity, attitude sigma, latency
+SP_AF = 35  # the AFC filter (5)
+SP_DL = 40  # offsets in SS of the delay-line groups (accelerometer + U1, gyro + U2-U4, pose)
+SP_DW = 43  # their strides: the batch's largest latency + 1 per group
+N_SP = 46
 # State slots (SS)
 SS_WALK = 0  # bias walks: accelerometer (3), gyro (3)
 SS_FI = 6  # filter states (2 each): acc 3, gyro 3, U 4, AFC alpha 6, AFC T' 4 = 20 filters
@@ -325,14 +325,13 @@ def layout(latencies: tuple[int, int, int]) -> tuple[list[int], int]:
     return [o_acc, o_gyr, o_pose], o_pose + 9 * (lp + 1)
 
 
-def pack(cfg: SensorConfig, vehicle_g: float, ts: float, key: tuple[float, float], aux: int,
+def pack(cfg: SensorConfig, vehicle_g: float, ts: float, key: tuple[float, float],
          rotors: bool, widths: tuple[int, int, int]) -> np.ndarray:  # fmt: skip
     """Parameter slots (SP) of one scenario; ``widths`` are the batch's largest latencies
     (the delay lines of every lane have their length, each lane reading its own latency)."""
     out = np.zeros(N_SP)
     out[SP_KEY : SP_KEY + 2] = key
     out[SP_G] = vehicle_g
-    out[SP_AUX] = aux
     # 0: the input applied (ideal actuators; the actual speeds' U with rotors), 1: the
     # mixer's U of the clipped commanded speeds, 2: the controller's raw command
     out[SP_THR] = {"rotors": 0.0, "mixer": 1.0, "command": 2.0}[cfg.afc_thrust] if rotors else 0.0
@@ -444,8 +443,8 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     """The imu model's measurement at control sample ``c`` (time ``t``) into ``meas``:
     ``s`` the true state, ``f`` its derivative (12) with the previous input ``u`` applied,
     ``as_`` the rotor state (the last command, when T' comes from it), ``r`` (9) and ``z``
-    (22) scratch. Also writes the recorded columns (:data:`AUX_NAMES`) from
-    ``aux[sp[SP_AUX]]``.
+    (22) scratch. Also writes the recorded columns (:data:`AUX_NAMES`) into ``aux`` (the
+    model's own block of them).
 
     Four phases, each a kernel of its own so that the lane kernel runs each in a loop of
     its own (the delay lines' per-lane read positions keep theirs from vectorising, and
@@ -482,7 +481,6 @@ def imu_readings(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     :func:`imu_measure`'s."""
     first = c == 0
     g = sp[SP_G]
-    o = int(same_in_every_lane(sp[SP_AUX]))  # the batch's column layout
     meas[M_T] = t
     meas[M_TS] = ts
     # true specific force in the body frame, R^T (a - g_vec), g_vec = (0, 0, -g)
@@ -492,9 +490,9 @@ def imu_readings(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     fz = f[8] + g
     for i in range(3):
         sf = r[i] * fx + r[3 + i] * fy + r[6 + i] * fz
-        aux[o + i] = _imu_axis(sp, ss, SP_ACC, i, sf, z, first)
+        aux[i] = _imu_axis(sp, ss, SP_ACC, i, sf, z, first)
     for i in range(3):
-        aux[o + 3 + i] = _imu_axis(sp, ss, SP_GYR, 3 + i, s[9 + i], z, first)
+        aux[3 + i] = _imu_axis(sp, ss, SP_GYR, 3 + i, s[9 + i], z, first)
     # pose sensor: position, velocity, attitude with noise (where configured)
     sp_p = sp[SP_POSE]
     sp_v = sp[SP_POSE + 1]
@@ -525,13 +523,12 @@ def imu_delays(sp, ss, c, meas, aux):
     """The latencies at control sample ``c``: every reading :func:`imu_readings` left in
     ``aux`` and ``meas`` through its delay line, in place (the accelerometer's group holds
     U1's line, the gyroscope's U2-U4's, where T' is synchronised)."""
-    o = int(same_in_every_lane(sp[SP_AUX]))
     wa, ra = _ring(sp, 0, int(sp[SP_ACC + _B_LAT]), c)
     wg, rg = _ring(sp, 1, int(sp[SP_GYR + _B_LAT]), c)
     wp, rp = _ring(sp, 2, int(sp[SP_POSE + 3]), c)
     for i in range(3):
-        aux[o + i] = _delay(ss, sp, 0, i, wa, ra, aux[o + i])
-        aux[o + 3 + i] = _delay(ss, sp, 1, i, wg, rg, aux[o + 3 + i])
+        aux[i] = _delay(ss, sp, 0, i, wa, ra, aux[i])
+        aux[3 + i] = _delay(ss, sp, 1, i, wg, rg, aux[3 + i])
         meas[M_STATE + i] = _delay(ss, sp, 2, i, wp, rp, meas[M_STATE + i])
         meas[M_STATE + 6 + i] = _delay(ss, sp, 2, 3 + i, wp, rp, meas[M_STATE + 6 + i])
         meas[M_STATE + 3 + i] = _delay(ss, sp, 2, 6 + i, wp, rp, meas[M_STATE + 3 + i])
@@ -549,13 +546,12 @@ def imu_afc_inputs(sp, ss, c, ts, meas, aux, r):
     ``meas[M_ACC:]``, ``meas[M_UPREV:]`` and their recorded columns; ``r`` (9) scratch."""
     first = c == 0
     g = sp[SP_G]
-    o = int(same_in_every_lane(sp[SP_AUX]))
     for i in range(3):
-        meas[M_STATE + 9 + i] = aux[o + 3 + i]
+        meas[M_STATE + 9 + i] = aux[3 + i]
     _rotation(meas[M_STATE + 3], meas[M_STATE + 4], meas[M_STATE + 5], r)
-    ax = aux[o]
-    ay = aux[o + 1]
-    az = aux[o + 2]
+    ax = aux[0]
+    ay = aux[1]
+    az = aux[2]
     alpha0 = r[0] * ax + r[1] * ay + r[2] * az
     alpha1 = r[3] * ax + r[4] * ay + r[5] * az
     alpha2 = r[6] * ax + r[7] * ay + r[8] * az - g
@@ -563,13 +559,13 @@ def imu_afc_inputs(sp, ss, c, ts, meas, aux, r):
         if i < 3:
             a = alpha0 if i == 0 else alpha1 if i == 1 else alpha2
         else:
-            gm = aux[o + i]
+            gm = aux[i]
             a = 0.0 if first else (gm - ss[SS_GPREV + i - 3]) / ts
             ss[SS_GPREV + i - 3] = gm
         a = _biquad(sp, SP_AF, ss, 10 + i, a, first)
         meas[M_ACC + i] = a
-        aux[o + 6 + i] = a
+        aux[6 + i] = a
     for i in range(4):
         v = _biquad(sp, SP_AF, ss, 16 + i, meas[M_UPREV + i], first)
         meas[M_UPREV + i] = v
-        aux[o + 12 + i] = v
+        aux[12 + i] = v

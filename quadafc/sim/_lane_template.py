@@ -55,6 +55,8 @@ NP = 0  # its parameter and state rows (LANE_CTL)
 NX = 0
 # the widths of the stage arrays that are fixed by the stages (quadafc.sim.stages.fixed_widths)
 N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = 0, 0, 0, 0, 0
+# where each stage's recorded columns start (quadafc.sim.stages.aux_blocks)
+AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = 0, 0, 0
 
 
 def derivative_lanes(Z, o_s, o_u1, o_u2, o_u3, o_u4, o_omega_r, o_vp, o_d, o_out):
@@ -153,6 +155,9 @@ Z_AS = Z_AP + N_APW  # and state
 Z_WS = Z_AS + N_ASW  # the wind's state
 Z_AUX = Z_WS + N_WSW  # the stages' recorded columns
 Z_SS = Z_AUX + N_AUXW  # the sensors' state
+Z_AUX_A = Z_AUX + AUX_ACTUATORS  # each stage's own block of the recorded columns
+Z_AUX_S = Z_AUX + AUX_SENSORS
+Z_AUX_W = Z_AUX + AUX_WIND
 # off: the rows whose start depends on the batch: the wind's parameters, the disturbance
 # table, and its end
 O_WP, O_DIST, O_END = 0, 1, 2
@@ -215,7 +220,7 @@ def _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off):
             ctl_step(a.P[b], a.X[b], meas, ref, uc)
             for i in range(4):
                 Z[(Z_UC + i) * W + l] = uc[i]
-    actuator_lanes(Z, Z_AP, Z_AS, Z_UC, ts, Z_U, Z_W2, Z_VP, Z_AUX, Z_NCLIP)
+    actuator_lanes(Z, Z_AP, Z_AS, Z_UC, ts, Z_U, Z_W2, Z_VP, Z_AUX_A, Z_NCLIP)
     omega_r_lanes(Z, Z_W2, Z_WR)
     for l in range(W):
         Z[Z_CLIP * W + l] += Z[Z_NCLIP * W + l]
@@ -394,11 +399,11 @@ def _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, o
         t = k * dt
         if k == 0:
             signals_lanes(Z, off[O_DIST], Z_ND, t, Z_D)  # later steps reuse the RK4's
-        wind_lanes(Z, off[O_WP], Z_WS, k, t, Z_VP, Z_D, Z_DTOT, Z_AUX)
+        wind_lanes(Z, off[O_WP], Z_WS, k, t, Z_VP, Z_D, Z_DTOT, Z_AUX_W)
         rec = save_every > 0 and k % save_every == 0
         if k % a.n_sub == 0:
             sensor_lanes(Z, Z_SP, Z_SS, Z_AS, k // a.n_sub, t, ts, Z_S, Z_U,
-                         Z_WR, Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, Z_AUX)  # fmt: skip
+                         Z_WR, Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, Z_AUX_S)  # fmt: skip
             _reference_lanes(Z, lanes, nl, a.segs, a.nseg, t, REF, True, shared)
             _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off)
         elif do_metrics or rec:

@@ -31,7 +31,9 @@ Stage signatures: :data:`quadafc.sim.pipeline.ROLES` (all arrays float64, one la
   u1, u2, u3, u4, omega_r, vp, d, out)``: what :func:`plant_step` integrates.
 - ``bad_accel(f)``, ``diverged(s, bounds)``: the divergence tests.
 
-Each stage writes the columns it records (``aux``, ``N_AUX`` wide) at its own offset.
+Each stage writes the columns it records into ``aux``: its own block of the lane's recorded
+columns, which starts at the constant ``AUX_ACTUATORS``, ``AUX_SENSORS`` or ``AUX_WIND``
+(:func:`quadafc.sim.stages.aux_blocks`).
 """
 
 # ruff: noqa: I001
@@ -64,6 +66,7 @@ _KERNEL = KERNEL  # the package kernels' options (the generated copy holds them 
 _JIT = JIT
 NEEDS_ACCEL = False
 ctl_evaluate = None
+AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = 0, 0, 0
 # </stages>
 
 # Carry: what a lane keeps between steps and between segments.
@@ -157,6 +160,9 @@ def run_lane(b, a, k0, k1, save_every, do_metrics, buf):
     wp = a.WP[b]
     ws = a.WS[b]
     auxb = a.AUX[b]
+    aux_a = auxb[AUX_ACTUATORS:]  # each stage's own block of the recorded columns
+    aux_s = auxb[AUX_SENSORS:]
+    aux_w = auxb[AUX_WIND:]
     n_aux = a.o_aux.shape[2]
     vpb = a.vp[b]
     distb = a.dist[b]
@@ -175,14 +181,14 @@ def run_lane(b, a, k0, k1, save_every, do_metrics, buf):
         t = k * dt
         if k == 0:
             signals_at(distb, ndb, t, d)  # later steps reuse d(t) from the RK4 stage
-        wind_step(wp, ws, k, t, vpb, d, dtot, auxb)
+        wind_step(wp, ws, k, t, vpb, d, dtot, aux_w)
         if k % n_sub == 0:
-            sensor_step(sp, ss, as_, k // n_sub, t, ts, s, u, wr, vpb, dtot, meas, sbuf, auxb)
+            sensor_step(sp, ss, as_, k // n_sub, t, ts, s, u, wr, vpb, dtot, meas, sbuf, aux_s)
             _reference_full(segb, nsb, t, ref)
             for i in range(4):  # an output the step leaves unwritten is zero, as in NumPy
                 ucmd[i] = 0.0
             ctl_step(p, x, meas, ref, ucmd)
-            clipped += actuator_step(ap, as_, ucmd, ts, u, w2, vpb, auxb)
+            clipped += actuator_step(ap, as_, ucmd, ts, u, w2, vpb, aux_a)
             wr = omega_r(w2)
         wr = motor_step(ap, as_, u, w2, vpb, wr)
         derivative(s, u[0], u[1], u[2], u[3], wr, vpb, dtot, f1)

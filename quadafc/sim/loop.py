@@ -43,7 +43,7 @@ from quadafc.signals.disturbances import pack as pack_disturbances
 from quadafc.sim.loop_record import LoopRecord
 from quadafc.sim.pipeline import ROLES, Pipeline
 from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
-from quadafc.sim.stages import Stages, fixed_widths, pack_stages, stages_for
+from quadafc.sim.stages import Stages, aux_blocks, fixed_widths, pack_stages, stages_for
 
 __all__ = ["KERNELS", "LANE_MIN_BATCH", "LANE_WIDTH", "Simulation", "lane_module", "loop_module"]
 
@@ -90,6 +90,8 @@ def loop_source(
         *lines,
         *_OPTIONS,
         f"NEEDS_ACCEL = {needs_accel}",
+        "AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = "
+        + ", ".join(str(v) for v in aux_blocks(pipeline.stages)),
     ]
     if isinstance(controller, CascadeScheme):
         header.append(f"from {controller.module().__name__} import evaluate as ctl_evaluate")
@@ -212,6 +214,8 @@ def lane_source(
         f"NX = {int(nx)}",
         "N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = "
         + ", ".join(str(int(v)) for v in fixed_widths(stages or Stages())),
+        "AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = "
+        + ", ".join(str(v) for v in aux_blocks(stages or Stages())),
         lz.source(inline=True),
     ]
     text = _splice(_template_text(_LANE_TEMPLATE), header)

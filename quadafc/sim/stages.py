@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from quadafc._jit import kernel, same_in_every_lane
+from quadafc._jit import kernel
 from quadafc._layout import V_K1, V_K2, V_K3
 from quadafc._random import key_halves
 from quadafc.model import actuators, sensors
@@ -26,7 +26,15 @@ from quadafc.signals.wind import N_WS, WS_WIND, wind_gusts, wind_turbulence
 from quadafc.signals.wind import init_state as wind_init
 from quadafc.signals.wind import pack as wind_pack
 
-__all__ = ["StageArrays", "Stages", "aux_names", "fixed_widths", "pack_stages", "stages_for"]
+__all__ = [
+    "StageArrays",
+    "Stages",
+    "aux_blocks",
+    "aux_names",
+    "fixed_widths",
+    "pack_stages",
+    "stages_for",
+]
 
 #: Recorded columns of the wind stage.
 WIND_AUX = ("wind_x", "wind_y", "wind_z")
@@ -165,10 +173,9 @@ def no_wind(wp, ws, k, t, vp, d, dtot, aux):
 def wind(wp, ws, k, t, vp, d, dtot, aux):
     """The wind at step ``k`` (:func:`quadafc.signals.wind.wind_update`, in its two parts:
     the lane loop vectorises the turbulence, not a loop over each lane's gusts), held over
-    the plant step, recorded as ``wind_x, wind_y, wind_z`` from ``aux[wp[0]]``."""
-    o = int(same_in_every_lane(wp[0]))  # the batch's column layout
-    wind_turbulence(wp[1:], ws, k, aux[o : o + 3])
-    wind_gusts(wp[1:], ws, t, aux[o : o + 3])
+    the plant step, recorded as ``wind_x, wind_y, wind_z`` (``aux``, its own block)."""
+    wind_turbulence(wp, ws, k, aux)
+    wind_gusts(wp, ws, t, aux)
     wind_force(ws, vp, d, dtot)
 
 
@@ -189,6 +196,16 @@ def wind_force(ws, vp, d, dtot):
     dtot[2] = d[2] + vp[V_K3] * ws[WS_WIND + 2]
     for i in range(3, 6):
         dtot[i] = d[i]
+
+
+def aux_blocks(stages: Stages) -> tuple[int, int, int]:
+    """Where the actuators', the sensors' and the wind's recorded columns start in
+    :func:`aux_names`. Each stage receives its own block as its ``aux`` argument; the loops
+    hold these offsets as constants, so a stage's lane loop writes rows LLVM can tell
+    apart."""
+    rotors = len(actuators.AUX_NAMES) if stages.actuators == "rotors" else 0
+    imu = len(sensors.AUX_NAMES) if stages.sensors == "imu" else 0
+    return 0, rotors, rotors + imu
 
 
 def aux_names(stages: Stages) -> tuple[str, ...]:
@@ -232,31 +249,22 @@ def pack_stages(scenarios: list[Any], stages: Stages) -> StageArrays:
     """The stage arrays of a batch sharing ``stages``."""
     b = len(scenarios)
     empty = np.zeros((b, 0))
-    names: list[str] = []
     ap, as_, sp, ss, wp, ws = (empty,) * 6
     if stages.actuators == "rotors":
-        o = len(names)
-        names += actuators.AUX_NAMES
-        ap = np.array([s.actuators.pack(s.vehicle, s.dt, o) for s in scenarios])
+        ap = np.array([s.actuators.pack(s.vehicle, s.dt) for s in scenarios])
         as_ = np.array([s.actuators.init_state(s.vehicle) for s in scenarios])
     if stages.sensors == "imu":
-        o = len(names)
-        names += sensors.AUX_NAMES
         ts = scenarios[0].control_sample_time
         lat = np.array([s.sensors.latencies(ts) for s in scenarios])
         widths = tuple(int(v) for v in lat.max(axis=0))
         rotors = stages.actuators == "rotors"
         sp = np.array([sensors.pack(s.sensors, s.vehicle.gravity, ts, key_halves(s.seed, (0,)),
-                                    o, rotors, widths) for s in scenarios])  # fmt: skip
+                                    rotors, widths) for s in scenarios])  # fmt: skip
         ss = np.zeros((b, sensors.state_width(widths)))
     if stages.wind:
-        o = len(names)
-        names += WIND_AUX
-        rows = [np.concatenate([[o], wind_pack(s.wind, s.dt, key_halves(s.seed, (1,)))])
-                for s in scenarios]  # fmt: skip
-        wp = _stack(rows)
+        wp = _stack([wind_pack(s.wind, s.dt, key_halves(s.seed, (1,))) for s in scenarios])
         ws = _stack([wind_init(s.wind, s.dt, key_halves(s.seed, (1,))) for s in scenarios])
-    return StageArrays(sp, ss, ap, as_, wp, ws, tuple(names))
+    return StageArrays(sp, ss, ap, as_, wp, ws, aux_names(stages))
 
 
 def _stack(rows: list[np.ndarray]) -> np.ndarray:
