@@ -2,10 +2,10 @@
 
 from quadafc.control.afc import AFCConfig
 from quadafc.control.base import Controller, Observation
-from quadafc.control.blocks import Block, Layout
 from quadafc.control.cascade import TABLE4_GAINS, CascadePIDConfig
 from quadafc.control.fuzzy import MamdaniSystem
 from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
+from quadafc.control.layout import Block, Layout
 from quadafc.control.learning import LearningConfig
 from quadafc.control.pid import PIDGains
 from quadafc.control.protocol import CompiledAdapter, CompiledController, NumbaController

@@ -118,7 +118,7 @@ N_PARAM = 6 * A_PER + 3
 N_STATE = 6  # the estimated inertia IN per channel
 
 
-def pack(scn: Any, channels_on: bool = True) -> np.ndarray:
+def pack(scn: Any) -> np.ndarray:
     """Parameter slots of the AFC block for scenario ``scn``, shape (N_PARAM,)."""
     out = np.zeros(N_PARAM)
     in0 = scn.afc.initial_inertia(scn.vehicle)

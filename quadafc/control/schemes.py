@@ -26,9 +26,9 @@ from quadafc.control import _cascade_step as template
 from quadafc.control import afc as afc_block
 from quadafc.control import fuzzy_inertia, learning, selftuning
 from quadafc.control.afc import nominal_inertia
-from quadafc.control.blocks import Block, Layout
 from quadafc.control.cascade import N_CASCADE
 from quadafc.control.fuzzy import _MAX_CAND
+from quadafc.control.layout import Block, Layout
 from quadafc.errors import require_choice
 
 __all__ = ["BUILTIN", "CascadeScheme"]
