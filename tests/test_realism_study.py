@@ -99,3 +99,33 @@ def test_a_paper_study_folder_is_not_replaced(tmp_path, capsys):
     assert main(["study", "--realism", "--quick", "--out", str(out)]) == 2
     assert "quadafc study --realism" in capsys.readouterr().err
     assert (out / "report.md").read_text() == "paper study"
+
+
+def test_the_mechanisms_quote_numbers_of_the_study_not_constants(quick):
+    """The report's explanations compute their numbers from the factors' levels and the
+    study's scenario (the latency that ends AFC's help, the AFC-and-lag loop's poles, the
+    tightest rotor limits' headroom): recomputed here from the same inputs."""
+    import math
+
+    md = (quick / "report.md").read_text()
+    facs = {f.name: f for f in factors(quick=True)}
+    base = QUICK.base("pid")
+    ts = base.control_sample_time
+    checked = 0
+    if "imu_latency" in facs:
+        lat = max(lv.value for lv in facs["imu_latency"].levels[1:] if math.isfinite(lv.value))
+        tau = lat / 1e3 + ts
+        assert f"with {lat:g} ms of IMU latency" in md
+        assert f"1 / (6 x {tau:.3g} s) = {1 / (6 * tau):.2g} Hz" in md
+        checked += 1
+    if "motor_lag_command" in facs:
+        for lv in facs["motor_lag_command"].levels[1:]:
+            if lv.value > 0:
+                r = math.exp(-ts / (lv.value / 1e3)) ** 0.5  # the poles of z^2 - 2az + a
+                assert f"at {lv.value:g} ms radius {r:.4f}" in md, lv.label
+        checked += 1
+    if "rotor_limits" in facs:
+        tw = min(lv.value for lv in facs["rotor_limits"].levels[1:])
+        assert f"TW {tw:g} leaves {(tw - 1) * base.vehicle.hover_thrust:.3g} N of headroom" in md
+        checked += 1
+    assert checked  # the quick study has at least one of them

@@ -308,11 +308,14 @@ def _mechanism(res: RealismResult, name: str) -> str:
             "ratio there), it predicts PID-AFC's ratio: " + "; ".join(lines) + "."
         )
         if name == "imu_latency":
+            lat = max(lv.value for lv in f.levels[1:] if math.isfinite(lv.value)) / 1e3
+            tau = lat + ts  # the latency and AFC's one sample
             text += (
                 " For a pure delay tau the cancellation is lost (|1 - G| >= 1) once the phase "
                 "lag reaches 60 degrees, tau >= 1 / (6 f): against the 1 Hz sine only near "
-                "170 ms, but with 20 ms of IMU latency (plus the one sample) AFC no longer "
-                "helps against anything faster than 1 / (6 x 0.021 s) = 8 Hz."
+                f"{1e3 / 6:.0f} ms, but with {1e3 * lat:g} ms of IMU latency (plus the one "
+                "sample) AFC no longer helps against anything faster than "
+                f"1 / (6 x {tau:.3g} s) = {1 / (6 * tau):.2g} Hz."
             )
         if name == "motor_lag":
             text += (
@@ -323,7 +326,14 @@ def _mechanism(res: RealismResult, name: str) -> str:
             )
         return text
     if name == "motor_lag_command":
-        a = math.exp(-ts / 0.03)
+
+        def poles(tau_ms: float) -> str:
+            r = math.sqrt(math.exp(-ts / (tau_ms / 1e3)))
+            zeta = -math.log(r) / math.hypot(math.log(r), math.acos(r))
+            return (f"at {tau_ms:g} ms radius {r:.4f}, damping {zeta:.2f}, near "
+                    f"{math.acos(r) / (2 * math.pi * ts):.0f} Hz")  # fmt: skip
+
+        taus = [lv.value for lv in f.levels[1:] if lv.value > 0]
         return (
             "With the IMU model and no speed telemetry, AFC's T' is the thrust and torques of "
             "the rotor speeds the mixer commanded, after clipping them to the limits "
@@ -332,10 +342,9 @@ def _mechanism(res: RealismResult, name: str) -> str:
             "adds back to the command: the AFC loop tries to invert the lag. For a mass in a "
             "linear model (input u, force F = L u, one-sample AFC delay) the loop's poles "
             "solve z² - 2 a z + a = 0, a = exp(-Ts / tau): radius sqrt(a), a damping ratio "
-            f"of about 0.5 sqrt(Ts / tau); at 30 ms radius {math.sqrt(a):.4f}, damping "
-            f"{-math.log(math.sqrt(a)) / math.hypot(math.log(math.sqrt(a)), math.acos(math.sqrt(a))):.2f}, "  # noqa: E501
-            f"near {math.acos(math.sqrt(a)) / (2 * math.pi * ts):.0f} Hz: stable but barely "
-            "damped. PID-AFC over the last "
+            "of about 0.5 sqrt(Ts / tau); "
+            + "; ".join(poles(t) for t in taus)
+            + ": stable but barely damped. PID-AFC over the last "
             f"{res.config.duration - res.config.late:g} s: "
             + ", ".join(
                 f"{lv.label} {_g(_val(res, name, lv.label, 'z_late_ratio_mean'))}"
@@ -357,6 +366,7 @@ def _mechanism(res: RealismResult, name: str) -> str:
         )
     if name == "rotor_limits":
         b = res.config.base("pid")
+        tw = min(lv.value for lv in f.levels[1:])  # the tightest limits of the factor
         late = res.config.duration - res.config.late
         return (
             "The paper's raw set-point step makes the PID's derivative term kick: the first "
@@ -367,8 +377,8 @@ def _mechanism(res: RealismResult, name: str) -> str:
             "leaves a sustained oscillation; an upper limit (TW 4 and below) caps the kick. "
             "Where a rotor sits at a limit, T' (the command, or the force the rotors give) and "
             "the force AFC assumes part ways ('rotor samples clipped': at a limit). "
-            f"Hover needs {b.vehicle.hover_thrust:.3g} N; TW 1.5 leaves "
-            f"{0.5 * b.vehicle.hover_thrust:.3g} N of headroom. The rotors saturate in the "
+            f"Hover needs {b.vehicle.hover_thrust:.3g} N; TW {tw:g} leaves "
+            f"{(tw - 1.0) * b.vehicle.hover_thrust:.3g} N of headroom. The rotors saturate in the "
             "first tenths of a second, at the step, and the saturated start leaves a slow "
             "transient (integrators wound up during saturation) that is still decaying after "
             f"5 s: PID-AFC's ratio at TW 2 is {_g(_val(res, name, 'TW 2', 'z_ratio_mean'))} "
