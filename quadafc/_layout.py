@@ -29,7 +29,7 @@ CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
 # Disturbance component record, shape (..., N_DIST_FIELDS).
 D_KIND, D_CHANNEL, D_AMP, D_OMEGA, D_PHASE, D_BIAS, D_PERIOD, D_WIDTH, D_DELAY = range(9)
 N_DIST_FIELDS = 9
-KIND_SINE, KIND_PULSE, KIND_STEP, KIND_CONST = 0, 1, 2, 3
+KIND_SINE, KIND_PULSE, KIND_STEP = 0, 1, 2
 
 # Reference segment record: start time, duration, p0 (x, y, z, psi), p1 (x, y, z, psi),
 # then the time constant of a first-order approach to p1 (0: none, the segment is a quintic

@@ -161,7 +161,6 @@ class Lanes:
         self.batch = batch
         self.n_env = scenario.control_every * action_repeat
         self.control_dt = scenario.dt * self.n_env
-        self.episode_steps = scenario.n_steps // self.n_env
         self.K = np.zeros(batch, dtype=np.int64)
         self.A = np.zeros((batch, 4), dtype=np.float32)
         self.active = np.ones(batch, dtype=np.uint8)

@@ -311,7 +311,6 @@ SS_WALK = 0  # bias walks: accelerometer (3), gyro (3)
 SS_FI = 6  # filter states (2 each): acc 3, gyro 3, U 4, AFC alpha 6, AFC T' 4 = 20 filters
 SS_GPREV = 46  # previous measured gyro (3)
 SS_DL = 49  # delay lines from here
-N_FILTERS = 20
 
 
 def layout(latencies: tuple[int, int, int]) -> tuple[list[int], int]:

@@ -167,8 +167,7 @@ N_WS = 9
 
 #: Noise streams: step draws 64 + 2 c + i, initial draws 72 + 2 c + i (c: u, v, w; i: state).
 STREAM_STEP = 64
-STREAM_INIT = 72
-STREAMS = range(64, 80)  # reserved for the wind
+STREAM_INIT = 72  # (streams 64-79 are the wind's)
 
 _SQRT3 = math.sqrt(3.0)
 _TWO_PI = 2.0 * math.pi
