@@ -3,13 +3,12 @@
 Everything the compiled loop touches is a float64 array; these names say which slot is which.
 """
 
+from quadafc.vocabulary import DOF
+from quadafc.vocabulary import STATE_NAMES as STATE_NAMES  # (re-exported)
+
 # State vector, paper order: position, Euler angles, their rates. Shape (..., 12).
 X, Y, Z, PHI, THETA, PSI, XD, YD, ZD, PHID, THETAD, PSID = range(12)
 N_STATE = 12
-STATE_NAMES = (
-    "x", "y", "z", "phi", "theta", "psi",
-    "x_dot", "y_dot", "z_dot", "phi_dot", "theta_dot", "psi_dot",
-)  # fmt: skip
 
 # Vehicle parameter vector (same order as VehicleParams fields).
 (
@@ -24,7 +23,7 @@ STATE_NAMES = (
 N_VEHICLE = 24
 
 # Disturbance / acceleration channels: d1, d2, d3 (m/s^2) and M_dp, M_dq, M_dr (rad/s^2).
-CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+CHANNELS = DOF
 
 # Disturbance component record, shape (..., N_DIST_FIELDS).
 D_KIND, D_CHANNEL, D_AMP, D_OMEGA, D_PHASE, D_BIAS, D_PERIOD, D_WIDTH, D_DELAY = range(9)
@@ -50,8 +49,8 @@ R_COEF = 14
 N_REF_FIELDS = R_COEF + 4 * 8
 SEG_BASIC, SEG_POLY, SEG_HARMONIC = 0, 1, 2
 
-# Loops of the cascade and channels of AFC, in this order everywhere.
-LOOPS = ("x", "y", "z", "phi", "theta", "psi")
+# Loops of the cascade and channels of AFC, in this order everywhere: the same tuple.
+LOOPS = DOF
 
 # Divergence criteria vector.
 B_TILT, B_POS, B_RATE = range(3)

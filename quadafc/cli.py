@@ -37,6 +37,8 @@ import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
+from quadafc.vocabulary import DOF
+
 EXIT_OK, EXIT_BUG, EXIT_USAGE, EXIT_DIVERGED = 0, 1, 2, 3
 
 #: Memory a recorded sample costs while ``run`` builds its outputs: the engine's arrays
@@ -51,7 +53,7 @@ CSV_BYTES_PER_SAMPLE = 700
 #: (they are computed at every step whatever --save-every).
 RECORDING_WARN_BYTES = 1 << 30
 
-_CHANNELS = ("x", "y", "z", "phi", "theta", "psi")
+_CHANNELS = DOF
 
 log = logging.getLogger("quadafc")
 

@@ -9,6 +9,8 @@ from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 
+from quadafc.vocabulary import DOF
+
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
@@ -313,7 +315,7 @@ SCHEME_COLORS = {
     "st-fpid": "#9467bd",
     "st-fpid-afc": "#ff7f0e",
 }
-_STATE = ("x", "y", "z", "phi", "theta", "psi")
+_STATE = DOF
 
 
 def disturbances_figure(t: np.ndarray, sine: np.ndarray, pulse: np.ndarray, unit: str) -> Figure:

@@ -19,6 +19,7 @@ import numpy as np
 
 from quadafc._jit import kernel
 from quadafc.analysis.metrics import WINDOW_METRICS, tail_samples
+from quadafc.vocabulary import TRACKED
 
 __all__ = ["N_ACC", "N_CFG", "finalize", "finalize_window", "init_accumulators", "run_config",
            "supports"]  # fmt: skip
@@ -136,7 +137,7 @@ def finalize(acc: np.ndarray, ycfg: np.ndarray, g: np.ndarray, n: int, dt: float
     """Whole-run metrics of one completed run from its accumulators (same keys as
     axis_metrics), per axis."""
     out = {}
-    for a, name in enumerate(("x", "y", "z", "psi")):
+    for a, name in enumerate(TRACKED):
         ac = acc[a]
         change = ycfg[a, 1] - ycfg[a, 0]
         m = {"settling_time": math.nan, "peak_time": float(ac[PEAK_IDX] * dt),
@@ -166,11 +167,11 @@ def finalize_window(acc: np.ndarray, g: np.ndarray, dt: float) -> dict | None:
     if k0 < 0:
         return None
     if k0 > k1:
-        return {a: dict.fromkeys(WINDOW_METRICS, math.nan) for a in ("x", "y", "z", "psi")}
+        return {a: dict.fromkeys(WINDOW_METRICS, math.nan) for a in TRACKED}
     n = k1 - k0 + 1
     n_tail = k1 + 1 - int(g[G_WTAIL])
     out = {}
-    for a, name in enumerate(("x", "y", "z", "psi")):
+    for a, name in enumerate(TRACKED):
         ac = acc[a]
         out[name] = {
             "steady_state_error": float(ac[W_TAIL_ABS] / n_tail),

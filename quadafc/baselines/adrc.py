@@ -116,11 +116,12 @@ from quadafc.control import NumbaController
 from quadafc.control.cascade import TABLE4_GAINS
 from quadafc.errors import ConfigError, require_number
 from quadafc.records import M_STATE, M_TS, M_UPREV, R_ACC, R_POS, R_VEL
+from quadafc.vocabulary import INPUT_CHANNELS
 
 __all__ = ["ADRC", "CHANNELS", "WC_ATTITUDE", "WC_TRANSLATION", "WO_RATIO", "eso_gains"]
 
 #: The ADRC channels, in the order of U1..U4.
-CHANNELS = ("z", "phi", "theta", "psi")
+CHANNELS = INPUT_CHANNELS
 #: Default bandwidths of the rule (module docstring), rad/s.
 WC_TRANSLATION = math.sqrt(TABLE4_GAINS["x"].kp)
 WC_ATTITUDE = 10.0 * WC_TRANSLATION

@@ -25,6 +25,7 @@ from quadafc._layout import LOOPS
 from quadafc.control._config import channel_tuple, from_table, per_channel
 from quadafc.errors import require_choice, require_number
 from quadafc.model.params import VehicleParams
+from quadafc.vocabulary import INPUT_CHANNELS
 
 __all__ = ["GRAVITY_FORMS", "THRUST_FOR_ATTITUDE", "AFCConfig", "nominal_inertia"]
 
@@ -77,7 +78,7 @@ class AFCConfig:
         without AFC on z.
     """
 
-    channels: tuple[str, ...] = ("z", "phi", "theta", "psi")
+    channels: tuple[str, ...] = INPUT_CHANNELS
     inertia_factor: float = 1.0
     inertia: dict[str, float] = field(default_factory=dict)
     weight: Any = 1.0

@@ -38,6 +38,7 @@ from quadafc.control.fuzzy import (
     plan_size,
 )
 from quadafc.errors import ConfigError, require_choice
+from quadafc.vocabulary import INPUT_CHANNELS
 
 __all__ = ["ALPHA_RULES", "KD_RULES", "KP_RULES", "SelfTuningConfig"]
 
@@ -112,7 +113,7 @@ class SelfTuningConfig:
         over [2, 5] and uses it unmapped (docs/paper-notes.md).
     """
 
-    loops: tuple[str, ...] = ("z", "phi", "theta", "psi")
+    loops: tuple[str, ...] = INPUT_CHANNELS
     kp_range: tuple[float, float] = (0.5, 1.5)
     kd_range: tuple[float, float] = (0.5, 1.5)
     error_scale: Any = None

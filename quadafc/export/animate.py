@@ -26,6 +26,7 @@ import numpy as np
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write, checkpoint, read_text
 from quadafc.results_folder import clean_leftovers
+from quadafc.vocabulary import DOF
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -41,7 +42,7 @@ __all__ = [
 ]
 
 #: Columns an animation needs; the reference and U1 are drawn when present.
-REQUIRED = ("t", "x", "y", "z", "phi", "theta", "psi")
+REQUIRED = ("t", *DOF)
 #: Columns drawn when present: checked finite with the required ones.
 _OPTIONAL = ("x_ref", "y_ref", "z_ref", "U1")
 #: Most frames a movie may have: a GIF holds every frame in memory (about 0.2 MB each).

@@ -39,6 +39,7 @@ from quadafc._layout import (
     SEG_POLY,
 )
 from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
+from quadafc.vocabulary import TRACKED
 
 __all__ = [
     "Circle",
@@ -54,7 +55,7 @@ __all__ = [
     "reference_from_dict",
 ]
 
-_AXES = ("x", "y", "z", "psi")
+_AXES = TRACKED
 
 
 @dataclass(frozen=True)

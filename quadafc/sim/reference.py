@@ -14,15 +14,16 @@ import numpy as np
 
 from quadafc.scenario import Scenario
 from quadafc.signals.disturbances import Pulse, Sine, Step
+from quadafc.vocabulary import DOF
 
 __all__ = ["simulate_reference"]
 
-_LOOPS = ("x", "y", "z", "phi", "theta", "psi")
+_LOOPS = DOF
 
 
 def _disturbance(scn: Scenario, t: float) -> list[float]:
     d = [0.0] * 6
-    names = ("x", "y", "z", "phi", "theta", "psi")
+    names = DOF
     for c in scn.disturbances:
         if isinstance(c, Sine):
             v = c.amplitude * math.sin(c.omega * t + c.phase) + c.bias

@@ -22,6 +22,7 @@ from quadafc.scenario import Scenario, paper_disturbance
 from quadafc.signals.references import MinimumJerk, PrefilteredStep
 from quadafc.sim.engine import simulate
 from quadafc.sim.result import SimulationResult
+from quadafc.vocabulary import DOF, POSITIONS, TRACKED
 
 __all__ = ["PAPER_TABLE5", "PAPER_TABLE6", "StudyConfig", "StudyResult", "run_study"]
 
@@ -40,7 +41,7 @@ PAPER_TABLE6 = {
 }
 #: Improvement percentages the paper's text quotes (x, y, z).
 PAPER_IMPROVEMENT = {"sine": (59.0, 60.0, 17.0), "pulse": (63.0, 65.0, 18.0)}
-AXES = ("x", "y", "z", "psi")
+AXES = TRACKED
 TRANSIENT = AFTER_TRANSIENT  # s; "after the transient" metrics start here (metrics.window)
 
 
@@ -194,7 +195,7 @@ def _tables(r: SimulationResult, names: list[str], cfg: StudyConfig) -> dict[str
         late = {c: _jerk_rms(r, names.index(n), cfg, TRANSIENT) for c, n in runs.items()}
         rows = []
         for case, run in runs.items():
-            for i, axis in enumerate(("x", "y", "z")):
+            for i, axis in enumerate(POSITIONS):
                 ours, base = vals[case][i], vals[CASES[1]][i]
                 pb = paper[CASES[1]][i]
                 ilafc = case == CASES[2]
@@ -280,19 +281,19 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
     err = {
         (scheme, a, d, w): value(scheme, d, a, col)
         for scheme in ("pid-ilafc", "pid-flafc")
-        for a in ("x", "y", "z")
+        for a in POSITIONS
         for d, w, col in cases
     }
     wins = {
         a: {(d, w): err["pid-ilafc", a, d, w] < err["pid-flafc", a, d, w] for d, w, _ in cases}
-        for a in ("x", "y", "z")
+        for a in POSITIONS
     }
     rule = (
         f"reproduced: ILAFC lower in all {len(cases)} cases (sine and pulse, whole run and "
         f"after 5 s); partly: in at least {PARTLY * len(cases):g}"
     )
     measure = "RMS error [m], ILAFC vs FLAFC, whole run and after 5 s"
-    for a in ("x", "y", "z"):
+    for a in POSITIONS:
         rows.append(
             {
                 "claim": f"ILAFC performs better than FLAFC: {a}",
@@ -308,15 +309,15 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
             }
         )
     total = {
-        (scheme, d, w): sum(err[scheme, a, d, w] for a in ("x", "y", "z"))
+        (scheme, d, w): sum(err[scheme, a, d, w] for a in POSITIONS)
         for scheme in ("pid-ilafc", "pid-flafc")
         for d, w, _ in cases
     }
     sum_wins = {(d, w): total["pid-ilafc", d, w] < total["pid-flafc", d, w] for d, w, _ in cases}
     # the axes that decide the sum: those whose own comparison goes the sum's way in every case
-    deciding = [a for a in ("x", "y", "z") if wins[a] == sum_wins]
+    deciding = [a for a in POSITIONS if wins[a] == sum_wins]
     others = []
-    for a in ("x", "y", "z"):
+    for a in POSITIONS:
         if a not in deciding:
             against = [f"{d} {w}" for (d, w), ok in wins[a].items() if ok != sum_wins[d, w]]
             others.append(f"{a} goes the other way in {', '.join(against)}")
@@ -342,7 +343,7 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
     for d in DISTURBANCES:
         order = sorted(
             SCHEMES,
-            key=lambda s, d=d: sum(value(s, d, a, "rms_error_after_5s") for a in ("x", "y", "z")),
+            key=lambda s, d=d: sum(value(s, d, a, "rms_error_after_5s") for a in POSITIONS),
         )
         ranks[d] = order.index("st-fpid-afc") + 1
     top = {d: ranks[d] <= 2 for d in DISTURBANCES}
@@ -457,8 +458,8 @@ SENSITIVITY = {
     "jerk by central differences": {"jerk_method": "central"},
     "jerk by Savitzky-Golay": {"jerk_method": "savgol"},
     "disturbance on all six channels": {
-        "channels": ("x", "y", "z", "phi", "theta", "psi"),
-        "jerk_channels": ("x", "y", "z", "phi", "theta", "psi"),
+        "channels": DOF,
+        "jerk_channels": DOF,
     },
     # docs/paper-notes.md, "Body jerk": the one setting found that brings the whole-run z
     # jerk near Tables 5-6 (it leaves x and y about twice the paper's).

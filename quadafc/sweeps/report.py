@@ -11,6 +11,7 @@ import pandas as pd
 
 from quadafc.analysis.metrics import WINDOW_SUFFIX, metric_unit
 from quadafc.io import atomic_write, write_csv
+from quadafc.vocabulary import TRACKED
 
 __all__ = ["describe_metric", "summarize", "sweep_figures", "write_sweep_report"]
 
@@ -79,7 +80,7 @@ def summarize(df: pd.DataFrame) -> pd.DataFrame:
     ``settling_time``: the runs that never settled, docs/metrics.md), which the statistics
     leave out; and each scheme's divergence rate, over the runs that ran (samples skipped
     as invalid under ``on_invalid = "skip"`` are not runs)."""
-    metrics = [c for c in df.columns if c.split(".", 1)[0] in ("x", "y", "z", "psi")]
+    metrics = [c for c in df.columns if c.split(".", 1)[0] in TRACKED]
     rows = []
     for scheme, g in df.groupby("scheme", sort=False):
         ok = g[g.outcome == "completed"]

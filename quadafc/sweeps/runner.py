@@ -35,13 +35,14 @@ from typing import Any
 
 import pandas as pd
 
-from quadafc.analysis.metrics import AFTER_TRANSIENT, WINDOW_METRICS, WINDOW_SUFFIX
+from quadafc.analysis.metrics import AFTER_TRANSIENT, METRIC_NAMES, WINDOW_METRICS, WINDOW_SUFFIX
 from quadafc.analysis.online import supports
 from quadafc.errors import ConfigError
 from quadafc.io import atomic_write
 from quadafc.results_folder import clean_leftovers
 from quadafc.sim.engine import simulate, simulate_metrics
 from quadafc.sweeps.spec import _SUB_BATCH, SweepSpec
+from quadafc.vocabulary import TRACKED
 
 _log = logging.getLogger(__name__)
 
@@ -52,9 +53,8 @@ except ImportError:  # not POSIX: the exclusive manifest creation alone guards t
 
 __all__ = ["read_sweep", "run_chunk", "run_sweep", "table_columns"]
 
-_AXES = ("x", "y", "z", "psi")
-_METRICS = ("settling_time", "peak_time", "overshoot", "rise_time", "steady_state_error",
-            "rms_error", "iae", "ise", "rms_jerk")  # fmt: skip
+_AXES = TRACKED
+_METRICS = METRIC_NAMES
 #: The same figures over the metrics window (docs/sweeps.md, "The table"): AXIS.NAME_window.
 _WINDOW_METRICS = tuple(k + WINDOW_SUFFIX for k in WINDOW_METRICS)
 _FORMAT = 2  # of the sweep folder; 1 had manifest.json's "done" list and no checksums

@@ -70,10 +70,11 @@ from quadafc.errors import (
 from quadafc.io import read_toml, set_path
 from quadafc.scenario import Scenario
 from quadafc.sweeps.spec import _top, load_base, private_error
+from quadafc.vocabulary import TRACKED
 
 __all__ = ["TuneResult", "TuneSpec", "load_tune_spec", "tune"]
 
-_AXES = ("x", "y", "z", "psi")
+_AXES = TRACKED
 #: One generation is one batch: beyond this the batch's memory and time are a mistake.
 MAX_RUNS_PER_GENERATION = 100_000
 MAX_GENERATIONS = 100_000
