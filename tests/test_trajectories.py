@@ -298,6 +298,30 @@ class _RecordProbe(qa.NumbaController):
         return np.array([scenario.vehicle.mass * scenario.vehicle.gravity])
 
 
+class _DeclaresInertia(_RecordProbe):
+    inertia_probes = tuple(f"ref{i}" for i in (5, 4, 3, 2, 1, 0))
+
+
+def test_a_controller_declares_which_probes_are_its_inertia():
+    """``SimulationResult.inertia`` holds the probes a controller declares as its estimated
+    inertia (``inertia_probes``), whatever their names; without a declaration it is zero;
+    a declaration that names no probe of the controller is refused by name."""
+    from quadafc.errors import ConfigError
+    from quadafc.sim.loop import Simulation
+
+    s = Scenario(reference=Circle(radius=1.0, speed=1.5, ramp_time=0.5), duration=0.3)
+    r = simulate(s, controller=_DeclaresInertia(), engine="python", save_every=1)
+    np.testing.assert_array_equal(r.inertia[0], r.probes[0][:, [5, 4, 3, 2, 1, 0]])
+    assert np.abs(r.inertia[0]).max() > 0.1  # the reference's values, not zeros
+    plain = simulate(s, controller=_RecordProbe(), engine="python", save_every=1)
+    assert not plain.inertia.any()
+    bad = _DeclaresInertia()
+    bad.inertia_probes = ("ref0", "IN_x")
+    with pytest.raises(ConfigError) as e:
+        Simulation([s], bad)
+    assert e.value.field == "controller.inertia_probes" and "IN_x" in str(e.value)
+
+
 @pytest.mark.parametrize("engine", ["compiled", "python"])
 def test_a_user_controller_reads_the_jerk(engine):
     """The probe copies ``ref`` at each control sample; the recorded sample k holds what

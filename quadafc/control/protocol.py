@@ -12,7 +12,9 @@ A compiled controller is any object with
 - ``init_state(scenario) -> array (n_state,)``: its state at t = 0.
 
 Optional: ``name`` (str; shown in messages), ``probes`` (dict name -> state index,
-recorded every saved sample into ``SimulationResult.probes``) and ``needs_accel`` (bool,
+recorded every saved sample into ``SimulationResult.probes``), ``inertia_probes`` (six of
+those names, x ... psi, that hold an estimated inertia: also recorded as
+``SimulationResult.inertia``) and ``needs_accel`` (bool,
 default True: whether ``meas[M_ACC]`` must be filled, which costs one extra evaluation of
 the model per control sample).
 
@@ -62,6 +64,7 @@ class NumbaController:
     state_size: int = 0
     needs_accel: bool = True
     probes: dict[str, int] = {}  # noqa: RUF012 (read-only default)
+    inertia_probes: tuple[str, ...] = ()
 
     @property
     def name(self) -> str:

@@ -138,7 +138,13 @@ class CascadeScheme:
         if not self.afc:
             return {}
         o = self.layout.x["afc"]
-        return {f"IN_{c}": o + i for i, c in enumerate(LOOPS)}
+        return dict(zip(self.inertia_probes, range(o, o + len(LOOPS)), strict=True))
+
+    @property
+    def inertia_probes(self) -> tuple[str, ...]:
+        """The probes that hold the estimated inertia of each loop (x ... psi), recorded
+        as ``SimulationResult.inertia``; none without AFC."""
+        return tuple(f"IN_{c}" for c in LOOPS) if self.afc else ()
 
     # -- code ------------------------------------------------------------------------------
     def source(self) -> str:

@@ -36,9 +36,9 @@ from quadafc.sim.loop import (
     precompile,
 )
 from quadafc.sim.result import (
-    INERTIA_PROBES,
     SimulationResult,
     empty_series,
+    inertia_columns,
     metrics_entries,
     outcomes_from,
 )
@@ -291,8 +291,8 @@ def _run_compiled(
                 arrays[key] = out[key]
             else:
                 arrays[key][idx, :, : out[key].shape[2]] = out[key]
-        if sim.probe_names[:6] == INERTIA_PROBES:
-            arrays["inertia"][idx] = out["probes"][:, :, :6]
+        if sim.inertia_cols is not None:
+            arrays["inertia"][idx] = out["probes"][:, :, sim.inertia_cols]
         n_valid[idx] = out["n_valid"]
         status[idx] = sim.status
         t_fail[idx] = sim.failure_time
@@ -410,7 +410,9 @@ def _run_python(
     t_grid = _time_grid(plant, save_every)
     b = len(scenarios)
     n = t_grid.size
-    probes = dict(getattr(getattr(controller, "controller", None), "probes", {}) or {})
+    inner = getattr(controller, "controller", None)
+    probes = dict(getattr(inner, "probes", {}) or {})
+    cols = inertia_columns(inner, tuple(probes))
     probe_idx = np.array(list(probes.values()), dtype=np.int64)
     out = empty_series(b, n, probe_idx.size)
     dt, n_steps, n_sub = plant.dt, plant.n_steps, plant.n_sub
@@ -493,8 +495,8 @@ def _run_python(
         if not active.any():
             break
     names = [tuple(probes)] * b
-    if tuple(probes)[:6] == INERTIA_PROBES:
-        out["inertia"] = out["probes"][:, :, :6].copy()
+    if cols is not None:
+        out["inertia"] = out["probes"][:, :, cols]
     outcomes, divs = outcomes_from(status, t_fail, bad)
     return SimulationResult(t_grid, out, n_valid, outcomes, divs, scenarios, "python", clipped,
                             names)  # fmt: skip

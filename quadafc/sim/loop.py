@@ -42,7 +42,7 @@ from quadafc.model.actuators import AS_SAT, initial_forces
 from quadafc.signals.disturbances import pack as pack_disturbances
 from quadafc.sim.loop_record import LoopRecord
 from quadafc.sim.pipeline import ROLES, Pipeline
-from quadafc.sim.result import INERTIA_PROBES, SimulationResult, empty_series, outcomes_from
+from quadafc.sim.result import SimulationResult, empty_series, inertia_columns, outcomes_from
 from quadafc.sim.stages import Stages, aux_blocks, fixed_widths, pack_stages, stages_for
 
 __all__ = ["KERNELS", "LANE_MIN_BATCH", "LANE_WIDTH", "Simulation", "lane_module", "loop_module"]
@@ -548,6 +548,7 @@ class Simulation:
         self.AUX = np.zeros((b, len(self.aux_names)))
         probes = dict(getattr(controller, "probes", {}) or {})
         self.probe_names = tuple(probes)
+        self.inertia_cols = inertia_columns(controller, self.probe_names)
         self.probe_idx = np.array([int(v) for v in probes.values()], dtype=np.int64)
         if self.probe_idx.size and (self.probe_idx.min() < 0 or
                                     self.probe_idx.max() >= self.X.shape[1]):  # fmt: skip
@@ -662,8 +663,8 @@ class Simulation:
         arrays = {k: np.concatenate([s[k] for s in segments], axis=1) for k in keys}
         n = arrays["state"].shape[1]
         arrays["inertia"] = np.zeros((*arrays["state"].shape[:2], 6))
-        if self.probe_names[:6] == INERTIA_PROBES:
-            arrays["inertia"] = arrays["probes"][:, :, :6].copy()
+        if self.inertia_cols is not None:
+            arrays["inertia"] = arrays["probes"][:, :, self.inertia_cols]
         n_valid = np.sum([s["n_valid"] for s in segments], axis=0).astype(np.int64)
         t = np.arange(n, dtype=np.float64) * (save_every * self.plant.dt)
         outcomes, divs = outcomes_from(self.status, self.failure_time, self.failure_state)

@@ -19,6 +19,7 @@ from quadafc.analysis.metrics import (
     window_metrics,
 )
 from quadafc.errors import ConfigError
+from quadafc.vocabulary import TRACKED
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -46,7 +47,7 @@ COLUMNS: tuple[str, ...] = (
     *(f"d_{c}" for c in CHANNELS),
 )  # fmt: skip
 
-METRIC_AXES = ("x", "y", "z", "psi")
+METRIC_AXES = TRACKED
 
 _UNITS = {
     "t": "s", "x": "m", "y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad",
@@ -111,8 +112,19 @@ class Divergence:
         return f"diverged at t = {self.time:.4f} s: {vals}"
 
 
-#: Probe names of the built-in AFC schemes' estimated inertia, recorded as ``inertia``.
-INERTIA_PROBES = tuple(f"IN_{c}" for c in CHANNELS)
+def inertia_columns(controller: Any, probe_names: tuple[str, ...]) -> list[int] | None:
+    """Where, among ``probe_names`` (the controller's probes, in order), the estimated
+    inertia the controller declares sits: its ``inertia_probes`` (six probe names, x ...
+    psi; the built-in AFC schemes' ``IN_x`` ... ``IN_psi``), recorded as
+    ``SimulationResult.inertia``. None when it declares none."""
+    names = tuple(getattr(controller, "inertia_probes", ()) or ())
+    if not names:
+        return None
+    if len(names) != len(CHANNELS) or any(n not in probe_names for n in names):
+        raise ConfigError("controller.inertia_probes", names,
+                          f"{len(CHANNELS)} names among its probes {list(probe_names)} "
+                          f"(the inertia of {', '.join(CHANNELS)})")  # fmt: skip
+    return [probe_names.index(n) for n in names]
 
 
 def outcomes_from(status, t_fail, bad) -> tuple[list[Outcome], list[Divergence | None]]:
