@@ -25,21 +25,14 @@ import copy
 import itertools
 from typing import Any
 
+from quadafc.sim._lanify import store_counts, stored
+
 
 def _is_inner(fn: ast.FunctionDef) -> bool:
     args = [a.arg for a in fn.args.args]
     if args[:2] != ["Z", "l"]:
         return False
     return any("forceinline" in ast.unparse(d) for d in fn.decorator_list)
-
-
-def _stored(fn: ast.FunctionDef) -> set[str]:
-    out = {a.arg for a in fn.args.args}
-    for st in fn.body:
-        for n in ast.walk(st):
-            if isinstance(n, ast.Name) and not isinstance(n.ctx, ast.Load):
-                out.add(n.id)
-    return out - {"Z", "l"}
 
 
 def _returns(body: list[ast.stmt]) -> list[ast.Return]:
@@ -127,7 +120,7 @@ class _Inliner:
             return None
         params = [a.arg for a in fn.args.args][2:]
         k = next(self.count)
-        names = {n: f"{n}_i{k}" for n in _stored(fn)}
+        names = {n: f"{n}_i{k}" for n in stored(fn) - {"Z", "l"}}
         out: list[ast.stmt] = []
         for p, a in zip(params, call.args[2:], strict=True):
             out.append(ast.Assign([ast.Name(names[p], ast.Store())], copy.deepcopy(a)))
@@ -155,10 +148,7 @@ def _hoist(fn: ast.FunctionDef) -> None:
     ``fn``, from names assigned nowhere in ``fn`` (parameters, globals) or by a statement
     moved already, never ``l`` (every element a lane reads is ``Z[... + l]``; one without
     it is lane 0's ``same_in_every_lane`` value)."""
-    stores: dict[str, int] = {}
-    for n in ast.walk(fn):
-        if isinstance(n, ast.Name) and not isinstance(n.ctx, ast.Load):
-            stores[n.id] = stores.get(n.id, 0) + 1
+    stores = store_counts(fn)
     for a in fn.args.args:
         stores.pop(a.arg, None)
 

@@ -267,10 +267,8 @@ def _segments(body: list[ast.stmt], scalars: set[str], uniform: set[str],
     hoisted: set[str] = set()
     items: list[Any] = []
     current: list[ast.stmt] = []
-    stores: dict[str, int] = {}  # a local assigned again (bad = bad | ...) is the lane's own
-    for n in (n for st in body for n in ast.walk(st)):
-        if isinstance(n, ast.Name) and not isinstance(n.ctx, ast.Load):
-            stores[n.id] = stores.get(n.id, 0) + 1
+    stores = store_counts(ast.Module(body=body, type_ignores=[]))  # a local assigned again
+    # (bad = bad | ...) is the lane's own
     for st in body:
         target = st.targets[0] if isinstance(st, ast.Assign) and len(st.targets) == 1 else None
         if (isinstance(target, ast.Name) and isinstance(st, ast.Assign)
@@ -372,13 +370,18 @@ def _body(tree: ast.FunctionDef) -> list[ast.stmt]:
     return body
 
 
-def _stored(tree: ast.FunctionDef) -> set[str]:
-    out = {a.arg for a in tree.args.args}
-    for stmt in tree.body:
-        for node in ast.walk(stmt):
-            if isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
-                out.add(node.id)
+def store_counts(node: ast.AST) -> dict[str, int]:
+    """How often each name is assigned in ``node`` (a local assigned once is hoistable)."""
+    out: dict[str, int] = {}
+    for n in ast.walk(node):
+        if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store):
+            out[n.id] = out.get(n.id, 0) + 1
     return out
+
+
+def stored(tree: ast.FunctionDef) -> set[str]:
+    """The parameters and the names assigned in ``tree``."""
+    return {a.arg for a in tree.args.args} | set(store_counts(tree))
 
 
 def _function(name: str, params: list[str], body: list[ast.stmt]) -> ast.FunctionDef:
@@ -448,7 +451,7 @@ class Lanifier:
             stmts = [_Substitute(params[i], value).visit(copy.deepcopy(st)) for st in stmts]
         shapes = {params[i]: n for i, n in widths}
         rw = _Rewrite(self, fn, arrays, shapes, set(params) - set(arrays), top=False)
-        rw.local = _stored(tree) - set(arrays)
+        rw.local = stored(tree) - set(arrays)
         body = [s for s in (rw.visit(stmt) for stmt in stmts) if s is not None]
         body = [x for s in body for x in (s if isinstance(s, list) else [s])]
         sig = ["Z", "l"] + [f"o_{p}" if m else p for p, m in zip(params, mask, strict=True)]
@@ -496,7 +499,7 @@ class Lanifier:
             tree.args.args.append(ast.arg("result"))
         offs = {p: ast.Name(f"o_{p}", ast.Load()) for p in arrays}
         rw = _Rewrite(self, fn, offs, dict(shapes or {}), scalars, top=True)
-        rw.local = _stored(tree) - set(arrays)
+        rw.local = stored(tree) - set(arrays)
         body = [s for s in (rw.visit(stmt) for stmt in _body(tree)) if s is not None]
         body = [x for s in body for x in (s if isinstance(s, list) else [s])]
         reads = [ast.parse(f"{s} = Z[o_{s} * W + l]").body[0] for s in params if s in scalars]

@@ -198,26 +198,25 @@ def wind_force(ws, vp, d, dtot):
         dtot[i] = d[i]
 
 
+def _aux_parts(stages: Stages) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
+    """The recorded columns of the actuators, the sensors and the wind, in this order."""
+    return (actuators.AUX_NAMES if stages.actuators == "rotors" else (),
+            sensors.AUX_NAMES if stages.sensors == "imu" else (),
+            WIND_AUX if stages.wind else ())  # fmt: skip
+
+
 def aux_blocks(stages: Stages) -> tuple[int, int, int]:
     """Where the actuators', the sensors' and the wind's recorded columns start in
     :func:`aux_names`. Each stage receives its own block as its ``aux`` argument; the loops
     hold these offsets as constants, so a stage's lane loop writes rows LLVM can tell
     apart."""
-    rotors = len(actuators.AUX_NAMES) if stages.actuators == "rotors" else 0
-    imu = len(sensors.AUX_NAMES) if stages.sensors == "imu" else 0
-    return 0, rotors, rotors + imu
+    act, sens, _ = (len(p) for p in _aux_parts(stages))
+    return 0, act, act + sens
 
 
 def aux_names(stages: Stages) -> tuple[str, ...]:
     """The columns a loop with ``stages`` records, in order."""
-    out: tuple[str, ...] = ()
-    if stages.actuators == "rotors":
-        out += actuators.AUX_NAMES
-    if stages.sensors == "imu":
-        out += sensors.AUX_NAMES
-    if stages.wind:
-        out += WIND_AUX
-    return out
+    return tuple(n for part in _aux_parts(stages) for n in part)
 
 
 def fixed_widths(stages: Stages) -> tuple[int, int, int, int, int]:
