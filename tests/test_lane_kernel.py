@@ -276,6 +276,20 @@ def _returns(a, b):
     b[0] = a[1]
 
 
+def _lane_named_local(a, b):
+    l = a[0] + 1.0  # the lane rewrite's own index name, on purpose
+    b[0] = l
+
+
+def _helper_with_l(a, i):
+    l = a[i]
+    return l
+
+
+def _calls_helper_with_l(a, b):
+    b[0] = _helper_with_l(a, 0)
+
+
 def _final_return(a, k):
     return k * a[0] + a[1]
 
@@ -289,6 +303,10 @@ def test_lanify_refuses_what_it_cannot_rewrite():
         Lanifier().top(_builtin, "f", ("a", "b"))
     with pytest.raises(NotLaneable, match="return"):
         Lanifier().top(_returns, "f", ("a", "b"))
+    # a local named l (the lane index) would silently overwrite it, in the kernel or a callee
+    for fn in (_lane_named_local, _calls_helper_with_l):
+        with pytest.raises(NotLaneable, match="assigns 'l', a name the rewrite uses"):
+            Lanifier().top(fn, "f", ("a", "b"))
 
 
 def test_a_final_return_is_stored_in_a_row():

@@ -221,6 +221,7 @@ class _Rewrite(ast.NodeTransformer):
 
 
 _UNROLL = 32  # longest constant loop unrolled
+_RESERVED = frozenset(("W", "Z", "l"))  # the lane buffer, its width and the lane index
 
 
 def _is_uniform_marker(target: Any) -> bool:
@@ -360,6 +361,9 @@ def _source_tree(fn: Any) -> ast.FunctionDef:
         raise NotLaneable(f"{getattr(fn, '__name__', fn)}: no Python source ({e})") from None
     if not isinstance(tree, ast.FunctionDef):
         raise NotLaneable(f"{fn.__name__}: not a function definition")
+    taken = sorted(stored(tree) & _RESERVED)
+    if taken:  # the rewrite's own names: a local l would overwrite the lane index
+        raise NotLaneable(f"{fn.__name__}: assigns {taken[0]!r}, a name the rewrite uses")
     return tree
 
 
@@ -413,7 +417,7 @@ class Lanifier:
 
     def global_name(self, fn: Any, name: str) -> str:
         """The generated module's name for global ``name`` of ``fn``'s module."""
-        if name in ("W", "Z", "l"):
+        if name in _RESERVED:
             raise NotLaneable(f"{fn.__module__}.{fn.__name__}: uses the name {name!r}")
         if name not in fn.__globals__:
             if hasattr(builtins, name):
