@@ -212,7 +212,7 @@ def _flafc_inertia(scn, e, y, nominal=2.0):
     from quadafc.control.afc import A_ON, A_PER
     from quadafc.control.fuzzy import _MAX_CAND, MAX_OUT_SETS
 
-    p_fz = fi.pack(scn, dict.fromkeys(LOOPS, nominal))
+    p_fz = fi.pack(scn.fuzzy_inertia, dict.fromkeys(LOOPS, nominal))
     p_afc = np.zeros(6 * A_PER)
     p_afc[A_ON::A_PER] = 1.0
     x = np.zeros(12)

@@ -27,10 +27,12 @@ def _afc(scheme="pid-afc", duration=3.0, **afc):
 def test_defaults_are_the_net_form_and_the_post_afc_thrust():
     c = AFCConfig()
     assert (c.gravity, c.thrust_for_attitude) == ("net", "post_afc")
-    p = afc_block.pack(_afc())
+    s = _afc()
+    p = afc_block.pack(s.afc, s.vehicle)
     assert p.shape == (afc_block.N_PARAM,)
     assert p[afc_block.A_GRAVITY] == 0.0 and p[afc_block.A_THRUST] == 0.0
-    p = afc_block.pack(_afc(gravity="accelerometer", thrust_for_attitude="pre_afc"))
+    s = _afc(gravity="accelerometer", thrust_for_attitude="pre_afc")
+    p = afc_block.pack(s.afc, s.vehicle)
     assert p[afc_block.A_GRAVITY] == 1.0 and p[afc_block.A_THRUST] == 1.0
     assert p[afc_block.A_GACC] == Scenario().vehicle.gravity
 

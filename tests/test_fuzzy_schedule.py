@@ -29,7 +29,7 @@ materialize()  # call the kernels' dispatchers directly (compiled once per test 
 
 def _st_params(output_sets: str = "clipped") -> np.ndarray:
     scn = Scenario(scheme="st-fpid", self_tuning=SelfTuningConfig(output_sets=output_sets))
-    return st.pack(scn, {n: scn.pid.gains[n].ki for n in LOOPS})
+    return st.pack(scn.self_tuning, scn.pid.gains)
 
 
 def _edges_and_random(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -216,7 +216,7 @@ def _flafc_params(system=None) -> np.ndarray:
 
     cfg = FuzzyInertiaConfig() if system is None else FuzzyInertiaConfig(system=system)
     scn = Scenario(scheme="pid-flafc", fuzzy_inertia=cfg)
-    return fi.pack(scn, dict.fromkeys(LOOPS, 0.02))
+    return fi.pack(scn.fuzzy_inertia, dict.fromkeys(LOOPS, 0.02))
 
 
 def test_flafc_takes_the_plan_only_for_ordered_sets():

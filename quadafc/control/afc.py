@@ -119,17 +119,18 @@ N_PARAM = 6 * A_PER + 3
 N_STATE = 6  # the estimated inertia IN per channel
 
 
-def pack(scn: Any) -> np.ndarray:
-    """Parameter slots of the AFC block for scenario ``scn``, shape (N_PARAM,)."""
+def pack(afc: AFCConfig, vehicle: VehicleParams) -> np.ndarray:
+    """Parameter slots of the AFC block for settings ``afc`` on ``vehicle`` (its inertias,
+    for the crude approximation, and its g), shape (N_PARAM,)."""
     out = np.zeros(N_PARAM)
-    in0 = scn.afc.initial_inertia(scn.vehicle)
+    in0 = afc.initial_inertia(vehicle)
     for c, name in enumerate(LOOPS):
-        out[c * A_PER + A_ON] = 1.0 if name in scn.afc.channels else 0.0
+        out[c * A_PER + A_ON] = 1.0 if name in afc.channels else 0.0
         out[c * A_PER + A_IN0] = in0[name]
-        out[c * A_PER + A_WF] = scn.afc.weight[name]
-    out[A_GRAVITY] = float(GRAVITY_FORMS.index(scn.afc.gravity))
-    out[A_GACC] = scn.vehicle.gravity
-    out[A_THRUST] = float(THRUST_FOR_ATTITUDE.index(scn.afc.thrust_for_attitude))
+        out[c * A_PER + A_WF] = afc.weight[name]
+    out[A_GRAVITY] = float(GRAVITY_FORMS.index(afc.gravity))
+    out[A_GACC] = vehicle.gravity
+    out[A_THRUST] = float(THRUST_FOR_ATTITUDE.index(afc.thrust_for_attitude))
     return out
 
 

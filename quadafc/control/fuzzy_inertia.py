@@ -145,9 +145,10 @@ FZ_PLAN = FZ_ORDERED + 1
 N_PARAM = FZ_PLAN + plan_size(3)
 
 
-def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
-    """Parameter slots of the fuzzy-inertia block, shape (N_PARAM,)."""
-    fz = scn.fuzzy_inertia
+def pack(fz: FuzzyInertiaConfig, nominal: dict[str, float]) -> np.ndarray:
+    """Parameter slots of the fuzzy-inertia block for settings ``fz``, shape (N_PARAM,);
+    ``nominal`` is the controller's belief of each channel's inertia, which the output
+    range scales."""
     mf1, mf2, rules, mf_out = fz.system.arrays()
     # The kernel takes the centroid over 0..1: a system with another output range (a .fis
     # with Range=[0 2]) is mapped onto it affinely, which maps its centroid the same way

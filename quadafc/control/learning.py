@@ -72,10 +72,10 @@ L_PER = 5
 N_PARAM = 6 * L_PER
 
 
-def pack(scn: Any, nominal: dict[str, float]) -> np.ndarray:
-    """Parameter slots of the learning block, shape (N_PARAM,); ``nominal`` is the
-    controller's belief of each channel's inertia, which the rates and bounds scale."""
-    lc = scn.learning
+def pack(lc: LearningConfig, nominal: dict[str, float]) -> np.ndarray:
+    """Parameter slots of the learning block for settings ``lc``, shape (N_PARAM,);
+    ``nominal`` is the controller's belief of each channel's inertia, which the rates and
+    bounds scale."""
     out = np.zeros(N_PARAM)
     for c, name in enumerate(LOOPS):
         o = c * L_PER

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -12,6 +11,7 @@ from quadafc.control.cascade import CascadePIDConfig
 from quadafc.control.protocol import CompiledAdapter
 from quadafc.control.registry import make_controller
 from quadafc.control.schemes import CascadeScheme
+from quadafc.control.settings import ControlConfig
 from quadafc.errors import require_number
 from quadafc.model.params import VehicleParams
 
@@ -57,10 +57,10 @@ class CascadePID(CompiledAdapter):
     ) -> None:
         cdt = require_number("control_dt", control_dt, positive=True)
         self.config = config or CascadePIDConfig()
-        ctx = SimpleNamespace(pid=self.config, vehicle=vehicle or VehicleParams(),
-                              control_sample_time=cdt)  # fmt: skip
+        settings = ControlConfig(vehicle=vehicle or VehicleParams(), pid=self.config,
+                                 control_dt=cdt)  # fmt: skip
         self.config.pack_loops(cdt)  # the derivative filter must be stable at this rate
-        super().__init__(CascadeScheme(name="pid"), ctx)
+        super().__init__(CascadeScheme(name="pid"), settings)
 
     def __repr__(self) -> str:
         return f"CascadePID({self.config!r}, control_dt={self.control_dt:g})"

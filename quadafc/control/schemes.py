@@ -29,6 +29,7 @@ from quadafc.control.afc import nominal_inertia
 from quadafc.control.cascade import N_CASCADE
 from quadafc.control.fuzzy import _MAX_CAND
 from quadafc.control.layout import Block, Layout
+from quadafc.control.settings import ControlSettings
 from quadafc.errors import require_choice
 
 __all__ = ["BUILTIN", "CascadeScheme"]
@@ -37,7 +38,7 @@ N_WORK = template.W_CAND + _MAX_CAND
 _INERTIA = {"fixed": 0, "learned": 1, "fuzzy": 2}
 
 
-def _nominal(scn: Any) -> dict[str, float]:
+def _nominal(scn: ControlSettings) -> dict[str, float]:
     # The controller's belief of each channel's inertia: the configured absolute IN where
     # given (so a sweep that perturbs the vehicle keeps the controller's model fixed), else
     # the vehicle's value. Learning bounds and the fuzzy range are relative to it.
@@ -84,12 +85,9 @@ class CascadeScheme:
         if afc:
             blocks.append(Block("afc", afc_block.N_PARAM, afc_block.N_STATE, self._pack_afc))
             if inertia == "learned":
-                blocks.append(
-                    Block("learning", learning.N_PARAM, 0, lambda s: learning.pack(s, _nominal(s)))
-                )
+                blocks.append(Block("learning", learning.N_PARAM, 0, self._pack_learning))
             if inertia == "fuzzy":
-                blocks.append(Block("fuzzy_inertia", fuzzy_inertia.N_PARAM, 0,
-                                    lambda s: fuzzy_inertia.pack(s, _nominal(s))))  # fmt: skip
+                blocks.append(Block("fuzzy_inertia", fuzzy_inertia.N_PARAM, 0, self._pack_fuzzy))
         if self.gains == "fuzzy":
             blocks.append(Block("self_tuning", selftuning.N_PARAM, 0, self._pack_st))
         blocks += [Block("rates", 0, 12), Block("work", 0, N_WORK)]
@@ -103,8 +101,8 @@ class CascadeScheme:
         return base + {"fixed": "-afc", "learned": "-ilafc", "fuzzy": "-flafc"}[self.inertia]
 
     # -- packing ---------------------------------------------------------------------------
-    def _pack_afc(self, scn: Any) -> np.ndarray:
-        out = afc_block.pack(scn)
+    def _pack_afc(self, scn: ControlSettings) -> np.ndarray:
+        out = afc_block.pack(scn.afc, scn.vehicle)
         if self.inertia == "fuzzy":  # IN starts at the low end; the first sample sets it
             nominal = _nominal(scn)
             lo = scn.fuzzy_inertia.inertia_range[0]
@@ -113,14 +111,22 @@ class CascadeScheme:
         return out
 
     @staticmethod
-    def _pack_st(scn: Any) -> np.ndarray:
-        return selftuning.pack(scn, {n: scn.pid.gains[n].ki for n in LOOPS})
+    def _pack_learning(scn: ControlSettings) -> np.ndarray:
+        return learning.pack(scn.learning, _nominal(scn))
 
-    def params(self, scenario: Any) -> np.ndarray:
+    @staticmethod
+    def _pack_fuzzy(scn: ControlSettings) -> np.ndarray:
+        return fuzzy_inertia.pack(scn.fuzzy_inertia, _nominal(scn))
+
+    @staticmethod
+    def _pack_st(scn: ControlSettings) -> np.ndarray:
+        return selftuning.pack(scn.self_tuning, scn.pid.gains)
+
+    def params(self, scenario: ControlSettings) -> np.ndarray:
         """Parameter vector for ``scenario``, shape (layout.n_param,)."""
         return self.layout.pack(scenario)
 
-    def init_state(self, scenario: Any) -> np.ndarray:
+    def init_state(self, scenario: ControlSettings) -> np.ndarray:
         return self.layout.init(scenario)
 
     @property

@@ -14,8 +14,9 @@ alpha are Zhao's tables sampled the same way (docs/paper-notes.md).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -37,8 +38,12 @@ from quadafc.control.fuzzy import (
     centroid_terms,
     plan_size,
 )
+from quadafc.control.pid import PIDGains
 from quadafc.errors import ConfigError, require_choice
 from quadafc.vocabulary import INPUT_CHANNELS
+
+if TYPE_CHECKING:  # (settings imports this module's config)
+    from quadafc.control.settings import ControlSettings
 
 __all__ = ["ALPHA_RULES", "KD_RULES", "KP_RULES", "SelfTuningConfig"]
 
@@ -160,10 +165,10 @@ ST_AL_PLAN = ST_GAIN_PLAN + plan_size(2)
 N_PARAM = ST_AL_PLAN + plan_size(4)
 
 
-def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
-    """Parameter slots of the gain schedule, shape (N_PARAM,); ``ki`` is each loop's
-    configured integral gain (the schedule computes Ki only where it is non-zero)."""
-    st = scn.self_tuning
+def pack(st: SelfTuningConfig, gains: Mapping[str, PIDGains]) -> np.ndarray:
+    """Parameter slots of the gain schedule ``st`` around each loop's configured ``gains``
+    (Table 4's by default), shape (N_PARAM,). The schedule computes Ki only where the
+    configured Ki is non-zero."""
     gain_sets = np.array([as_trapezoid(m) for m in GAIN_SETS])
     kp_range, kd_range = st.kp_range, st.kd_range
     if st.output_sets == "unclipped":  # the kernel's centroid is over 0..1: rescale onto it
@@ -174,16 +179,16 @@ def pack(scn: Any, ki: dict[str, float]) -> np.ndarray:
     out = np.zeros(N_PARAM)
     for i, name in enumerate(LOOPS):
         sb = i * S_PER
-        g = scn.pid.gains[name]
+        g = gains[name]
         out[sb + S_ON] = 1.0 if name in st.loops else 0.0
         out[sb + S_KPMIN], out[sb + S_KPMAX] = kp_range[0] * g.kp, kp_range[1] * g.kp
         out[sb + S_KDMIN], out[sb + S_KDMAX] = kd_range[0] * g.kd, kd_range[1] * g.kd
         out[sb + S_ESCALE] = st.error_scale[name]
         out[sb + S_DESCALE] = st.rate_scale[name]
-        out[sb + S_KIMODE] = 1.0 if st.integral == "zhao" and ki[name] > 0 else 0.0
+        out[sb + S_KIMODE] = 1.0 if st.integral == "zhao" and g.ki > 0 else 0.0
         # Ki when the schedule does not compute it: "table4" keeps the configured one, a
         # PD loop under "zhao" stays PD
-        out[sb + S_KI] = ki[name] if st.integral == "table4" else 0.0
+        out[sb + S_KI] = g.ki if st.integral == "table4" else 0.0
     out[ST_IN : ST_IN + 20] = np.ravel([as_trapezoid(m) for m in INPUT_SETS])
     out[ST_KP_RULES : ST_KP_RULES + 25] = np.ravel(st.kp_rules)
     out[ST_KD_RULES : ST_KD_RULES + 25] = np.ravel(st.kd_rules)
@@ -293,13 +298,15 @@ def _gain_centroid(p, o, q, s00, s01, s10, s11):
     return p[g - 2] + (m0 + m1 + m2) / area
 
 
-def scheduled_gains(scenario: Any, loop: str, error: float, rate: float) -> tuple[float, ...]:
+def scheduled_gains(
+    scenario: ControlSettings, loop: str, error: float, rate: float
+) -> tuple[float, ...]:
     """(Kp, Ki, Kd) the schedule gives loop ``loop`` of ``scenario`` at error ``error`` and
     error rate ``rate``, from the compiled kernel (Table 4's gains on unscheduled loops)."""
     if loop not in LOOPS:
         raise ConfigError("loop", loop, "one of " + ", ".join(LOOPS))
     i = LOOPS.index(loop)
-    p = pack(scenario, {n: scenario.pid.gains[n].ki for n in LOOPS})
+    p = pack(scenario.self_tuning, scenario.pid.gains)
     if p[i * S_PER + S_ON] == 0.0:
         g = scenario.pid.gains[loop]
         return (g.kp, g.ki, g.kd)
