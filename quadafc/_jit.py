@@ -51,12 +51,15 @@ _DONE = False
 __all__ = [
     "JIT",
     "KERNEL",
+    "LANE_CALL",
+    "PER_LANE",
     "LazyIntrinsic",
     "LazyKernel",
     "cache_root",
     "dependencies",
     "entry_point",
     "kernel",
+    "lanes_assume",
     "lazy_intrinsic",
     "load_module",
     "materialize",
@@ -123,10 +126,37 @@ def _bind_intrinsic(li: LazyIntrinsic) -> None:
         setattr(mod, li.__name__, li.value)
 
 
-def kernel(fn: Callable | None = None, *, nrt: bool = False, **options: Any) -> Any:
-    """Declare a compiled kernel. ``nrt=True`` for kernels that allocate arrays."""
+#: Attribute of a kernel's Python function that :func:`kernel`'s ``lane_call`` sets.
+LANE_CALL = "_quadafc_lane_call"
+#: Attribute set by ``lanes=False``: the lane rewrite refuses the kernel.
+PER_LANE = "_quadafc_per_lane"
+
+
+def kernel(
+    fn: Callable | None = None,
+    *,
+    nrt: bool = False,
+    lane_call: bool = False,
+    lanes: bool = True,
+    **options: Any,
+) -> Any:
+    """Declare a compiled kernel. ``nrt=True`` for kernels that allocate arrays.
+
+    ``lanes=False``: the lane rewrite (:mod:`quadafc.sim._lanify`) refuses a step that
+    calls this kernel, so the lane kernel calls that step per lane: for a kernel whose
+    data-dependent shortcuts make it faster per lane than any lane layout measured.
+
+    ``lane_call=True``: in the lane kernel, keep this kernel's rewrite a function that its
+    callers call (inlined by LLVM) instead of splicing its text into every caller
+    (:mod:`quadafc.sim._inline`). For a large kernel called from several places (the fuzzy
+    inferences, once per loop): spliced, the fuzzy schemes' lane controller was thousands
+    of lines, which Numba compiles in time that grows faster than its length."""
 
     def wrap(f: Callable) -> LazyKernel:
+        if lane_call:
+            setattr(f, LANE_CALL, True)
+        if not lanes:
+            setattr(f, PER_LANE, True)
         opts = {**(JIT if nrt else KERNEL), **options}
         lk = LazyKernel(f, opts)
         with _LOCK:
@@ -145,6 +175,17 @@ def same_in_every_lane(x):
     reads it from lane 0, so the rows it indexes are the same in every lane and the accesses
     stay contiguous (vectorisable). Only for values that are equal in every lane."""
     return x
+
+
+@kernel
+def lanes_assume(cond):
+    """``cond`` itself. Marks the fast branch of ``if lanes_assume(cond): ... else: ...``:
+    the lane rewrite (:mod:`quadafc.sim._lanify`) keeps only that branch, so a general
+    fallback in the ``else`` (one that keeps loops LLVM cannot vectorise) is compiled for
+    the scalar loop only. The controller then says, with ``lanes_ready(params)``, whether
+    ``cond`` holds in every lane of a batch; when it does not, the lane kernel calls the
+    controller's scalar step per lane."""
+    return cond
 
 
 @functools.cache

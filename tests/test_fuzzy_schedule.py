@@ -49,6 +49,33 @@ def test_partition_pair_is_trap_bit_for_bit():
         assert np.array_equal(fast, w), x
 
 
+def _trap_branches(x, a, b, c, d):
+    """The membership as early returns (what the select form in F.trap replaced)."""
+    if x < a or x > d:
+        return 0.0
+    if x >= b and x <= c:
+        return 1.0
+    if x < b:
+        return (x - a) / (b - a)
+    return (d - x) / (d - c)
+
+
+def test_trap_as_selects_is_the_branches_bit_for_bit():
+    """On every breakpoint, next to it, between and outside, with vertical edges (a == b,
+    c == d) and triangles (b == c)."""
+    rng = np.random.default_rng(8)
+    for _ in range(400):
+        a, b, c, d = np.sort(rng.choice([0.0, 0.5, 1.0, 2.0, 3.5, 4.0], 4))
+        if a == d:
+            continue
+        pts = np.array([a, b, c, d])
+        xs = np.concatenate([pts, np.nextafter(pts, -9.0), np.nextafter(pts, 9.0),
+                             rng.uniform(a - 1.0, d + 1.0, 20)])  # fmt: skip
+        for x in xs:
+            assert F.trap(x, a, b, c, d) == _trap_branches(x, a, b, c, d), (x, a, b, c, d)
+    assert np.isnan(F.trap(np.nan, 0.0, 1.0, 1.0, 2.0))
+
+
 def _ordered_random(rng: np.random.Generator, n: int) -> np.ndarray:
     """Ordered sets from sorted breakpoints; some rounded (vertical sides, touching feet),
     some triangles."""
@@ -109,8 +136,11 @@ def test_centroid_terms_on_random_ordered_systems():
         if rng.uniform() < 0.3:
             lo, hi = sets.min(), sets.max()
         if hi - lo > 1e-3:
-            tails = int(F.centroid_plan(sets, lo, hi)[1])
-            assert 2 + 12 * n + F.TAIL * tails <= F.plan_size(n)
+            plan = F.centroid_plan(sets, lo, hi)
+            tails = plan[2 + 12 * n :].reshape(4, 6, n)  # set lo, hi; overlap lo, hi
+            assert int(plan[1]) == np.count_nonzero(np.any(tails != 0.0, axis=1))
+            assert not np.any(tails[2:, :, n - 1])  # (n - 1 overlaps)
+            assert plan.size == F.plan_size(n)
             worst = max(worst, _compare(sets, lo, hi, rng, 20))
     assert worst <= 1e-12
 

@@ -25,7 +25,7 @@ from quadafc import (
     paper_disturbance,
     simulate,
 )
-from quadafc._jit import same_in_every_lane
+from quadafc._jit import lanes_assume, same_in_every_lane
 from quadafc.control import SCHEMES
 from quadafc.model.dynamics import _derivative
 from quadafc.model.params import VehicleParams
@@ -322,6 +322,33 @@ def test_a_final_return_is_stored_in_a_row():
     np.testing.assert_array_equal(rows[3], rows[2] * rows[0] + rows[1])
 
 
+def _assumes_positive(a, out):
+    if lanes_assume(a[0] > 0.0):
+        out[0] = a[0] * 2.0
+    else:  # a fallback with a loop: the scalar loop's only
+        for _ in range(int(a[1])):
+            out[0] += a[0]
+
+
+def test_lanes_assume_keeps_the_fast_branch_only():
+    """``if lanes_assume(c): A else: B`` is A in the lanes (no loop left, B never
+    compiled there) and the whole branch in the scalar kernel."""
+    lz = Lanifier()
+    lz.top(_assumes_positive, "f", ("a", "out"), options="", loop_free=True)
+    body = lz.source().split("\n\n\n", 1)[1]
+    assert "range(int(" not in body and "lanes_assume" not in body
+    ns = {"W": 4, "np": np}
+    exec(body, ns)
+    z = np.zeros(3 * 4)
+    rows = z.reshape(-1, 4)
+    rows[0] = [1.0, 2.0, 3.0, 4.0]
+    ns["f"](z, 0, 2)  # a at rows 0-1, out at row 2
+    np.testing.assert_array_equal(rows[2], 2.0 * rows[0])
+    out = np.zeros(1)
+    numba.njit(_assumes_positive)(np.array([-1.5, 3.0]), out)  # scalar: the fallback runs
+    assert out[0] == -4.5
+
+
 def _flag(a, out):
     bad = False  # assigned again below: each lane's own, never hoisted out of the lane loop
     bad = bad | (a[0] > 1.0)
@@ -444,11 +471,14 @@ class _LoopingPD(NumbaController):
 
 
 def test_which_controllers_are_rewritten_for_lanes(user_pd):
-    """The cascade schemes without a fuzzy block and the user PD (straight-line code once
-    constant loops are unrolled) are rewritten; a step with a loop of data-dependent length
-    is called per lane, with the same numbers either way."""
+    """The cascade schemes but the fuzzy gain schedule's, and the user PD (straight-line
+    code once constant loops are unrolled), are rewritten; a step with a loop of
+    data-dependent length, or a kernel declared per lane (ST-FPID's schedule), is called
+    per lane, with the same numbers either way."""
     for ctrl, want in ((controller_for(Scenario(scheme="pid")), True),
                        (controller_for(Scenario(scheme="pid-ilafc")), True),
+                       (controller_for(Scenario(scheme="pid-flafc")), True),
+                       (controller_for(Scenario(scheme="st-fpid")), False),  # lanes=False
                        (user_pd.CascadedPD(), True), (_LoopingPD(), False)):  # fmt: skip
         sim = Simulation([Scenario(duration=0.01)] * LANE_MIN_BATCH, ctrl, kernel="lanes")
         sim.advance(1)
@@ -457,6 +487,31 @@ def test_which_controllers_are_rewritten_for_lanes(user_pd):
     a = simulate(scns, controller=_LoopingPD(), kernel="scalar")
     b = simulate(scns, controller=_LoopingPD(), kernel="lanes")
     _same(a, b)
+
+
+def test_flafc_with_a_system_the_lanes_do_not_take_runs_per_lane():
+    """PID-FLAFC's lane rewrite takes the closed-form centroid without tails. A batch in
+    which one lane has unordered output sets (the general centroid), or sets that the
+    output universe cuts on an edge (tails), calls the scheme per lane; either way the
+    lanes equal the scalar loop."""
+    from quadafc.control.fuzzy import MamdaniSystem
+    from quadafc.control.fuzzy_inertia import SML, TABLE1, FuzzyInertiaConfig
+
+    unordered = MamdaniSystem(SML, SML, ((-0.5, 0.0, 0.7), (0.0, 0.5, 1.0), (0.3, 1.0, 1.5)),
+                              TABLE1, (0.0, 1.0))  # fmt: skip
+    # ordered, but 0 cuts Small's rising edge and 1 Large's falling one: two tails
+    tails = MamdaniSystem(SML, SML, ((-0.5, 0.1, 0.5), (0.1, 0.5, 0.9), (0.5, 0.9, 1.5)),
+                          TABLE1, (0.0, 1.0))  # fmt: skip
+    ctrl = controller_for(Scenario(scheme="pid-flafc"))
+    for system, want in ((None, True), (unordered, False), (tails, False)):
+        scns = _batch("pid-flafc", n=LANE_MIN_BATCH, duration=0.5)
+        if system is not None:
+            scns[3] = scns[3].replace(fuzzy_inertia=FuzzyInertiaConfig(system=system))
+        sim = Simulation(scns, ctrl, kernel="lanes")
+        sim.advance(1)
+        assert bool(sim._lanes.LANE_CTL) is want
+        if system is not None:
+            _same(*_both(scns))
 
 
 def test_paper_disturbances_through_lanes_match():

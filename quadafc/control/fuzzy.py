@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import kernel
+from quadafc._jit import kernel, lanes_assume
 from quadafc.errors import ConfigError, require_number
 
 __all__ = ["MamdaniSystem"]
@@ -30,17 +30,20 @@ MAX_OUT_SETS = 5
 _MAX_CAND = 4 * MAX_OUT_SETS + 2 * MAX_OUT_SETS * MAX_OUT_SETS + 4 * 10 + 2
 
 
-@kernel
+@kernel(forceinline=True)
 def trap(x, a, b, c, d):
     """Trapezoidal membership (a <= b <= c <= d); a triangle is (a, b, b, c). An edge of
-    zero width (a == b or c == d) is a vertical side."""
-    if x < a or x > d:
-        return 0.0
-    if x >= b and x <= c:
-        return 1.0
-    if x < b:
-        return (x - a) / (b - a)
-    return (d - x) / (d - c)
+    zero width (a == b or c == d) is a vertical side.
+
+    Written as selects and one division (of the edge x is on; a vertical edge's gives inf
+    or NaN, never selected), so that inside the lane kernel's loop it vectorises: with
+    early returns, or a division per edge, LLVM kept the loop scalar. Inlined
+    into every caller: Numba compiles a function before it links its callees, so a call
+    would stay a call."""
+    rising = x < b
+    m = (x - a if rising else d - x) / (b - a if rising else d - c)
+    m = 1.0 if (x >= b) & (x <= c) else m
+    return 0.0 if (x < a) | (x > d) else m
 
 
 @kernel
@@ -193,19 +196,23 @@ def _centroid_ordered(p, o_out, n, w, o_clip, lo, hi):
 # and overlap k's the smaller of levels k and k+1, so neither needs an index; their six
 # numbers (cap, A1, A2, M1, M2, M3) are stored as six rows of n (structure of arrays). A
 # plan with two set indices per term made ST-FPID's gain schedule 65 instead of 55 ns per
-# loop and sample. The tails (only a universe cutting a sloped edge has any) follow, each
-# with its two set indices.
+# loop and sample. A shape has at most two tails, one where lo cuts its rising edge and
+# one where hi cuts its falling edge; they follow in four more blocks of six rows of n (the
+# sets' lo and hi tails, the overlaps' lo and hi tails), zero where a shape has none. A
+# tail's level is its shape's, so no term takes an index from the plan: the lane rewrite
+# unrolls the loops (constant n) into code that vectorises; a term of cap 0 adds exactly 0.
 
 #: Rows of a term in a centroid plan: the cap on its clip level, then A1, A2, M1, M2, M3.
 T_CAP, T_A1, T_A2, T_M1, T_M2, T_M3 = range(6)
-#: Numbers per tail term: the two sets whose smaller clip level cuts it, then the six.
-TAIL = 8
+#: Blocks of 6 x n numbers in a plan: set terms, overlap terms, then the tails of the sets
+#: (lo, hi) and of the overlaps (lo, hi).
+PLAN_BLOCKS = 6
 
 
 def plan_size(n: int) -> int:
     """Length of the centroid plan of ``n`` output sets: the reference x and the number of
-    tails, 6 rows of n set terms, 6 rows of n overlap terms, at most 2 tails per shape."""
-    return 2 + 12 * n + TAIL * 2 * (2 * n - 1)
+    tails, then :data:`PLAN_BLOCKS` blocks of 6 rows of n terms."""
+    return 2 + PLAN_BLOCKS * 6 * n
 
 
 def ordered(sets: Any) -> bool:
@@ -220,12 +227,17 @@ def ordered(sets: Any) -> bool:
     return True
 
 
+_NO_TERM = (0.0,) * 6
+_Term = list[float]
+
+
 def _shape_terms(a: float, b: float, c: float, d: float, h: float, lo: float, hi: float,
-                 x_ref: float) -> tuple[list[float], list[list[float]]]:  # fmt: skip
-    """The main term and the tails of the integral over [lo, hi] of min(level, f), f rising
-    from (a, 0) to (b, h), flat to c, falling to (d, 0): (cap, A1, A2, M1, M2, M3) each."""
+                 x_ref: float) -> tuple[_Term, _Term | None, _Term | None]:  # fmt: skip
+    """The main term and the lo and hi tails (None where lo or hi cuts no sloped edge) of
+    the integral over [lo, hi] of min(level, f), f rising from (a, 0) to (b, h), flat to c,
+    falling to (d, 0): (cap, A1, A2, M1, M2, M3) each."""
     if hi <= a or lo >= d:
-        return [0.0] * 6, []
+        return list(_NO_TERM), None, None
     wr, wf = (b - a) / h, (d - c) / h
 
     def f(x: float) -> float:
@@ -236,19 +248,19 @@ def _shape_terms(a: float, b: float, c: float, d: float, h: float, lo: float, hi
         return [cap, sign * (d - a), -sign * (wr + wf) / 2, sign * (d * d - a * a) / 2,
                 -sign * (a * wr + d * wf) / 2, sign * (wf * wf - wr * wr) / 6]  # fmt: skip
 
-    tails = []
+    lo_tail = hi_tail = None
     cap = h
     if lo > a:
         if lo < b:  # lo cuts the rising edge: subtract the part left of it
-            tails.append(term(-1.0, a, wr, lo, 0.0, f(lo)))
+            lo_tail = term(-1.0, a, wr, lo, 0.0, f(lo))
         else:  # lo is past the rising edge: the shape starts at lo with a vertical side
             a, wr, cap = lo, 0.0, min(cap, f(lo))
     if hi < d:
         if hi > c:  # hi cuts the falling edge
-            tails.append(term(-1.0, hi, 0.0, d, wf, f(hi)))
+            hi_tail = term(-1.0, hi, 0.0, d, wf, f(hi))
         else:
             d, wf, cap = hi, 0.0, min(cap, f(hi))
-    return term(1.0, a, wr, d, wf, cap), tails
+    return term(1.0, a, wr, d, wf, cap), lo_tail, hi_tail
 
 
 def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
@@ -260,11 +272,17 @@ def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
         raise ValueError("centroid_plan: the sets are not ordered (use the general centroid)")
     n = len(m)
     x_ref = 0.5 * (lo + hi)
-    main = np.zeros((2, 6, n))  # set terms, overlap terms; rows cap, A1, A2, M1, M2, M3
-    tails: list[list[float]] = []
+    # blocks: set terms, overlap terms, set lo/hi tails, overlap lo/hi tails; rows cap,
+    # A1, A2, M1, M2, M3
+    blocks = np.zeros((PLAN_BLOCKS, 6, n))
+    tails = 0
     for k, (a, b, c, d) in enumerate(m):
-        main[0, :, k], extra = _shape_terms(a, b, c, d, 1.0, lo, hi, x_ref)
-        tails += [[k, k, *t] for t in extra]
+        main, lo_tail, hi_tail = _shape_terms(a, b, c, d, 1.0, lo, hi, x_ref)
+        blocks[0, :, k] = main
+        for block, t in ((2, lo_tail), (3, hi_tail)):
+            if t is not None:
+                blocks[block, :, k] = t
+                tails += 1
     for k in range(n - 1):
         (_, _, c, d), (a, b, _, _) = m[k], m[k + 1]  # set k falls over [c, d], k+1 rises
         if d <= a:
@@ -272,14 +290,20 @@ def centroid_plan(sets: Any, lo: float, hi: float) -> np.ndarray:
         wf, wr = d - c, b - a  # both > 0 unless a vertical side ends the overlap
         v0 = (d - a) / (wr + wf)  # the tent's top, where the two edges cross
         x0 = a + v0 * wr
-        t, extra = _shape_terms(a, x0, x0, d, v0, lo, hi, x_ref)
-        main[1, :, k] = [t[0], *(-v for v in t[1:])]  # subtracted
-        tails += [[k, k + 1, t[0], *(-v for v in t[1:])] for t in extra]
+        main, lo_tail, hi_tail = _shape_terms(a, x0, x0, d, v0, lo, hi, x_ref)
+        for block, t in ((1, main), (4, lo_tail), (5, hi_tail)):
+            if t is not None:  # subtracted: the signs go into the terms, the cap stays
+                blocks[block, :, k] = [t[0], *(-v for v in t[1:])]
+                tails += block > 1
     out = np.zeros(plan_size(n))
-    out[0], out[1] = x_ref, len(tails)
-    out[2 : 2 + 12 * n] = main.ravel()
-    out[2 + 12 * n : 2 + 12 * n + TAIL * len(tails)] = np.ravel(tails)
+    out[0], out[1] = x_ref, tails
+    out[2:] = blocks.ravel()
     return out
+
+
+def has_tails(p: np.ndarray, o_plan: int) -> np.ndarray:
+    """Per row of parameter rows ``p`` (..., n), whether the plan at ``o_plan`` has tails."""
+    return np.asarray(p)[..., o_plan + 1] != 0.0
 
 
 @kernel
@@ -292,33 +316,49 @@ def _term(c, p, q, stride):
 
 
 @kernel
+def _set_terms(p, q, n, w, o_clip, area, moment):
+    """``area`` and ``moment`` plus the set terms in the block at ``p[q:]``: term k at set
+    k's level (added one by one, in order)."""
+    for k in range(n):
+        da, dm = _term(min(w[o_clip + k], p[q + k]), p, q + k, n)
+        area += da
+        moment += dm
+    return area, moment
+
+
+@kernel
+def _overlap_terms(p, q, n, w, o_clip, area, moment):
+    """``area`` and ``moment`` plus the overlap terms in the block at ``p[q:]``: term k at
+    the smaller of the levels of sets k and k + 1 (its sign is in its coefficients)."""
+    for k in range(n - 1):
+        da, dm = _term(min(w[o_clip + k], w[o_clip + k + 1], p[q + k]), p, q + k, n)
+        area += da
+        moment += dm
+    return area, moment
+
+
+@kernel(lane_call=True)
 def centroid_terms(p, o_plan, n, w, o_clip, lo, hi):
     """Exact centroid over [lo, hi] of max_k min(clip_k, mf_k) for ``n`` ordered sets, from
     their plan ``p[o_plan:]`` (:func:`centroid_plan`); clip levels ``w[o_clip:]``;
     (lo + hi) / 2 if the aggregate is empty. The same value as :func:`_centroid_ordered` to
     roundoff (tests/test_fuzzy_schedule.py). A term at level 0 adds exactly 0, so none is
-    skipped (a branch on it measured slower); a constant ``n`` lets the loops unroll."""
-    area = 0.0
-    moment = 0.0
+    skipped (a branch on it measured slower); a constant ``n`` lets the loops unroll. The
+    tails are evaluated only when the plan has any (none do in the paper's systems); the
+    lane kernel, where that branch would be a select that every lane pays for (a sixth of
+    FLAFC's controller), leaves them out (:func:`~quadafc._jit.lanes_assume`): a batch
+    with a plan that has tails (:func:`has_tails`) calls its scheme per lane."""
     q = o_plan + 2
-    for k in range(n):  # each set
-        c = min(w[o_clip + k], p[q + k])
-        da, dm = _term(c, p, q + k, n)
-        area += da
-        moment += dm
-    q += 6 * n
-    for k in range(n - 1):  # each overlap, subtracted (the signs are in the terms)
-        c = min(w[o_clip + k], w[o_clip + k + 1], p[q + k])
-        da, dm = _term(c, p, q + k, n)
-        area += da
-        moment += dm
-    q += 6 * n
-    for _ in range(int(p[o_plan + 1])):  # tails: none unless the universe cuts an edge
-        c = min(w[o_clip + int(p[q])], w[o_clip + int(p[q + 1])], p[q + 2])
-        da, dm = _term(c, p, q + 2, 1)
-        area += da
-        moment += dm
-        q += TAIL
+    b = 6 * n
+    area, moment = _set_terms(p, q, n, w, o_clip, 0.0, 0.0)
+    area, moment = _overlap_terms(p, q + b, n, w, o_clip, area, moment)
+    if lanes_assume(p[o_plan + 1] == 0.0):  # no tails unless the universe cuts an edge:
+        pass  # none in the paper's systems, and the lane kernel takes none (has_tails)
+    else:
+        area, moment = _set_terms(p, q + 2 * b, n, w, o_clip, area, moment)
+        area, moment = _set_terms(p, q + 3 * b, n, w, o_clip, area, moment)
+        area, moment = _overlap_terms(p, q + 4 * b, n, w, o_clip, area, moment)
+        area, moment = _overlap_terms(p, q + 5 * b, n, w, o_clip, area, moment)
     if area <= 1e-300:
         return 0.5 * (lo + hi)
     return p[o_plan] + moment / area
@@ -401,25 +441,27 @@ def _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand):
     return moment / area
 
 
-@kernel
+@kernel(lane_call=True)
 def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
     """Rule strengths into ``w[o_clip:o_clip+n_out]``: max over rules (i, j) -> k of
-    min(mu1_i(x1), mu2_j(x2)); the rule table ``p[o_rules:]`` is n1 x n2, row-major."""
+    min(mu1_i(x1), mu2_j(x2)); the rule table ``p[o_rules:]`` is n1 x n2, row-major, -1
+    where no rule fires.
+
+    Every rule is compared with every output set (a select, no index taken from the table),
+    so with constant counts the lane rewrite unrolls it into straight-line code that
+    vectorises; an index read from the table would be a scatter, which does not."""
     for k in range(n_out):
         w[o_clip + k] = 0.0
     for i in range(n1):
         o = o_mf1 + 4 * i
         m1 = trap(x1, p[o], p[o + 1], p[o + 2], p[o + 3])
-        if m1 <= 0.0:
-            continue
         for j in range(n2):
-            r = int(p[o_rules + i * n2 + j])
-            if r < 0:  # no rule for this pair
-                continue
-            o = o_mf2 + 4 * j
-            v = min(m1, trap(x2, p[o], p[o + 1], p[o + 2], p[o + 3]))
-            if v > w[o_clip + r]:
-                w[o_clip + r] = v
+            q = o_mf2 + 4 * j
+            v = min(m1, trap(x2, p[q], p[q + 1], p[q + 2], p[q + 3]))
+            r = p[o_rules + i * n2 + j]
+            for k in range(n_out):
+                c = w[o_clip + k]
+                w[o_clip + k] = v if r == k and v > c else c
 
 
 @kernel
@@ -430,22 +472,20 @@ def memberships(x, p, o_mf, n, w, o_mu):
         w[o_mu + i] = trap(x, p[o], p[o + 1], p[o + 2], p[o + 3])
 
 
-@kernel
+@kernel(lane_call=True)
 def fire_memberships(w, o_mu1, n1, o_mu2, n2, p, o_rules, o_clip, n_out):
-    """Rule strengths from precomputed memberships (several rule tables, one fuzzification)."""
+    """Rule strengths from precomputed memberships (several rule tables, one fuzzification);
+    the same selects as :func:`fire`."""
     for k in range(n_out):
         w[o_clip + k] = 0.0
     for i in range(n1):
         m1 = w[o_mu1 + i]
-        if m1 <= 0.0:
-            continue
         for j in range(n2):
-            r = int(p[o_rules + i * n2 + j])
-            if r < 0:
-                continue
             v = min(m1, w[o_mu2 + j])
-            if v > w[o_clip + r]:
-                w[o_clip + r] = v
+            r = p[o_rules + i * n2 + j]
+            for k in range(n_out):
+                c = w[o_clip + k]
+                w[o_clip + k] = v if r == k and v > c else c
 
 
 @kernel

@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import kernel
+from quadafc._jit import kernel, lanes_assume
 from quadafc._layout import LOOPS
 from quadafc.control._config import (
     OUTPUT_SETS,
@@ -30,8 +30,10 @@ from quadafc.control.fuzzy import (
     MamdaniSystem,
     centroid_plan,
     centroid_terms,
-    fire,
+    fire_memberships,
+    has_tails,
     infer,
+    memberships,
     ordered,
     plan_size,
 )
@@ -176,6 +178,14 @@ def pack(fz: FuzzyInertiaConfig, nominal: dict[str, float]) -> np.ndarray:
     return out
 
 
+def lanes_ready(p: np.ndarray) -> bool:
+    """Whether every row of this block's parameters ``p`` (..., N_PARAM) meets what the
+    lane kernel's rewrite of :func:`fuzzy_inertia` assumes: ordered output sets, whose
+    centroid plan has no tails."""
+    p = np.asarray(p)
+    return bool(np.all(p[..., FZ_ORDERED] != 0.0) and not np.any(has_tails(p, FZ_PLAN)))
+
+
 @kernel
 def fuzzy_inertia(p, o, p_afc, meas, o_state, x, o_in, o_eprev, first, w, o_clip, o_cand):
     """FLAFC (paper III.D.1, Table 1): IN per channel from |e| and |y| through the Mamdani
@@ -183,7 +193,9 @@ def fuzzy_inertia(p, o, p_afc, meas, o_state, x, o_in, o_eprev, first, w, o_clip
     attitude errors need this sample's set-points, which need the AFC terms): the same
     one-sample delay as the AFC measurements. ``y`` is ``meas[o_state + c]``. Ordered
     output sets (Table 1's) take :func:`~quadafc.control.fuzzy.centroid_terms`, whose
-    constants :func:`pack` computed; any other system the general kink sweep."""
+    constants :func:`pack` computed; any other system the general kink sweep, which the
+    lane kernel leaves out (:func:`~quadafc._jit.lanes_assume`): a batch with such a
+    system calls the scheme per lane (:meth:`CascadeScheme.lanes_ready`)."""
     for c in range(6):
         fb = o + c * F_PER
         if p[p_afc + c * A_PER + A_ON] == 0.0:
@@ -191,8 +203,10 @@ def fuzzy_inertia(p, o, p_afc, meas, o_state, x, o_in, o_eprev, first, w, o_clip
         e = 0.0 if first else x[o_eprev + c]
         en = min(abs(e) / p[fb + F_ESCALE], 1.0)
         yn = min(abs(meas[o_state + c]) / p[fb + F_YSCALE], 1.0)
-        if p[o + FZ_ORDERED] != 0.0:  # the closed form with its constants precomputed
-            fire(en, yn, p, o + FZ_E, 3, o + FZ_Y, 3, o + FZ_RULES, w, o_clip, 3)
+        if lanes_assume(p[o + FZ_ORDERED] != 0.0):  # the closed form, constants precomputed
+            memberships(en, p, o + FZ_E, 3, w, o_cand)  # (the candidates' scratch)
+            memberships(yn, p, o + FZ_Y, 3, w, o_cand + 3)
+            fire_memberships(w, o_cand, 3, o_cand + 3, 3, p, o + FZ_RULES, o_clip, 3)
             n = centroid_terms(p, o + FZ_PLAN, 3, w, o_clip, 0.0, 1.0)
         else:
             n = infer(en, yn, p, o + FZ_E, 3, o + FZ_Y, 3, o + FZ_RULES, o + FZ_OUT, 3, 0.0,

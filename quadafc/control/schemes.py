@@ -129,6 +129,19 @@ class CascadeScheme:
     def init_state(self, scenario: ControlSettings) -> np.ndarray:
         return self.layout.init(scenario)
 
+    def lanes_ready(self, params: np.ndarray) -> bool:
+        """Whether the lane kernel may run this scheme's lane rewrite for parameter rows
+        ``params`` (B, n_param): what its fuzzy blocks assume there
+        (:func:`quadafc._jit.lanes_assume`) holds in every row (ordered output sets whose
+        centroid plans have no tails: the paper's systems). Otherwise the lane kernel
+        calls the scheme per lane."""
+        p = np.asarray(params)
+        for name, block in (("fuzzy_inertia", fuzzy_inertia), ("self_tuning", selftuning)):
+            o = self.layout.p.get(name)
+            if o is not None and not block.lanes_ready(p[..., o : o + block.N_PARAM]):
+                return False
+        return True
+
     @property
     def self_tuning(self) -> bool:
         """True when the gains come from the fuzzy schedule."""

@@ -36,6 +36,7 @@ from quadafc.control.fuzzy import (
     as_trapezoid,
     centroid_plan,
     centroid_terms,
+    has_tails,
     plan_size,
 )
 from quadafc.control.pid import PIDGains
@@ -203,6 +204,13 @@ def pack(st: SelfTuningConfig, gains: Mapping[str, PIDGains]) -> np.ndarray:
     return out
 
 
+def lanes_ready(p: np.ndarray) -> bool:
+    """Whether every row of this block's parameters ``p`` (..., N_PARAM) meets what the
+    lane kernel's rewrite of :func:`st_gains` assumes: alpha's centroid plan has no tails
+    (Kp' and Kd''s never have, checked in :func:`pack`)."""
+    return not np.any(has_tails(p, ST_AL_PLAN))
+
+
 @kernel
 def scheduled(p, o, i):
     """Whether loop ``i`` is scheduled."""
@@ -228,7 +236,7 @@ def _partition_pair(x, p, o_mf):
     return k, mu0, mu1
 
 
-@kernel
+@kernel(lanes=False)
 def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     """Fuzzy self-tuning gains (kp, ki, kd) of loop ``i``, after Zhao, Tomizuka & Isaka
     (1993), from the normalised error and its rate (paper III.D.2): Kp = Kp_min +
@@ -239,20 +247,27 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     The numbers of the generic Mamdani kernels (all five sets of each input fuzzified, all
     25 rules of each table fired, :func:`~quadafc.control.fuzzy.centroid`) with less work,
     272 -> 34 ns per loop and sample: each input lies in at most two adjacent sets
-    (:func:`_partition_pair`), so only the 2 x 2 block of rules at (k, l) can fire, and its
+    (:func:`_partition_pair`), so only the 2 x 2 block of rules at (k, m) can fire, and its
     four strengths serve all three tables (rule strengths bit-identical to the generic
     ones); alpha is inferred only where Ki uses it (the z loop by default; phi, theta and
     psi are PD loops); the centroids are the closed form with its constants computed at
     pack time (:func:`~quadafc.control.fuzzy.centroid_terms`), equal to the generic
-    centroid to roundoff (tests/test_fuzzy_schedule.py)."""
+    centroid to roundoff (tests/test_fuzzy_schedule.py).
+
+    Runs per lane in the lane kernel (``lanes=False``). The 2 x 2 block is found by index,
+    which in a lane loop is a gather, and LLVM vectorises no loop that gathers from the
+    buffer it also writes. Laid out without indices instead (all 25 rules of each table
+    compared and selected), the schedule vectorised but did six times the work, and
+    ST-FPID's lane rate was no better than per lane (0.29x PID's, against 0.40x). This
+    kernel's rewrite, scalar inside the lane loop, made ST-FPID-AFC 0.25x."""
     sb = o + i * S_PER
     de = 0.0 if first else (e - e_prev) / ts
     en = min(max(e / p[sb + S_ESCALE], -1.0), 1.0)
     dn = min(max(de / p[sb + S_DESCALE], -1.0), 1.0)
     k, a0, a1 = _partition_pair(en, p, o + ST_IN)
-    l, b0, b1 = _partition_pair(dn, p, o + ST_IN)
+    m, b0, b1 = _partition_pair(dn, p, o + ST_IN)
     s00, s01, s10, s11 = min(a0, b0), min(a0, b1), min(a1, b0), min(a1, b1)
-    r = 5 * k + l  # the block's top-left cell in each row-major table
+    r = 5 * k + m  # the block's top-left cell in each row-major table
     kpn = _gain_centroid(p, o, o + ST_KP_RULES + r, s00, s01, s10, s11)
     kdn = _gain_centroid(p, o, o + ST_KD_RULES + r, s00, s01, s10, s11)
     kp = p[sb + S_KPMIN] + (p[sb + S_KPMAX] - p[sb + S_KPMIN]) * kpn
@@ -260,8 +275,8 @@ def st_gains(p, o, i, e, e_prev, ts, first, w, o_mu, o_clip, o_cand):
     ki = p[sb + S_KI]  # "table4": the configured Ki; "zhao" on a PD loop: 0
     if p[sb + S_KIMODE] != 0.0 and kd > 0.0:  # alpha only where it is used (z by default)
         q = o + ST_AL_RULES + r
-        for m in range(4):
-            w[o_clip + m] = 0.0
+        for j in range(4):
+            w[o_clip + j] = 0.0
         _fire(w, o_clip, p[q], s00)
         _fire(w, o_clip, p[q + 1], s01)
         _fire(w, o_clip, p[q + 5], s10)

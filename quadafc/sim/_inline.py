@@ -181,12 +181,14 @@ def _hoist(fn: ast.FunctionDef) -> None:
     fn.body = block(fn.body)
 
 
-def inline_inner(source: str) -> str:
+def inline_inner(source: str, calls: frozenset[str] = frozenset()) -> str:
     """``source`` (a Lanifier module) with its inner functions spliced into their callers,
     the lane-invariant statements of each lane loop moved before it, and the inner
-    functions no longer called dropped."""
+    functions no longer called dropped. The inner functions named in ``calls`` stay
+    functions, called where they were, with their own callees spliced into them."""
     mod = ast.parse(source)
-    inners = {f.name: f for f in mod.body if isinstance(f, ast.FunctionDef) and _is_inner(f)}
+    inners = {f.name: f for f in mod.body if isinstance(f, ast.FunctionDef) and _is_inner(f)
+              and f.name not in calls}  # fmt: skip
     il = _Inliner(inners)
     body: list[ast.stmt] = []
     for node in mod.body:

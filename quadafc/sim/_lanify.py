@@ -40,7 +40,14 @@ import textwrap
 import types
 from typing import Any
 
-from quadafc._jit import KERNEL, options_source, same_in_every_lane
+from quadafc._jit import (
+    KERNEL,
+    LANE_CALL,
+    PER_LANE,
+    lanes_assume,
+    options_source,
+    same_in_every_lane,
+)
 
 __all__ = ["Lanifier", "NotLaneable"]
 
@@ -142,6 +149,12 @@ class _Rewrite(ast.NodeTransformer):
         return self.generic_visit(node)
 
     def visit_If(self, node: ast.If) -> Any:
+        if self._assumed(node.test):  # lanes_assume(c): the lanes take the fast branch
+            out: list[ast.stmt] = []
+            for stmt in node.body:
+                r = self.visit(stmt)
+                out.extend([] if r is None else r if isinstance(r, list) else [r])
+            return out or [ast.Pass()]
         known, value = _static(node.test, self.glob)
         if known:
             out: list[ast.stmt] = []
@@ -181,9 +194,15 @@ class _Rewrite(ast.NodeTransformer):
                     return out or [ast.Pass()]
         return self.generic_visit(node)
 
+    def _assumed(self, node: ast.expr) -> bool:
+        return (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                and _is_marker(self.glob.get(node.func.id), lanes_assume))  # fmt: skip
+
     def visit_Call(self, node: ast.Call) -> Any:
+        if self._assumed(node):
+            return ast.Constant(True)
         if (isinstance(node.func, ast.Name) and len(node.args) == 1 and not node.keywords
-                and _is_uniform_marker(self.glob.get(node.func.id))):  # fmt: skip
+                and _is_marker(self.glob.get(node.func.id), same_in_every_lane)):  # fmt: skip
             # same_in_every_lane(x): x read from lane 0, so the rows it indexes do not vary
             return _Replace("l", ast.Constant(0)).visit(self.visit(node.args[0]))
         offsets = [self._offset(a) for a in node.args]
@@ -197,8 +216,9 @@ class _Rewrite(ast.NodeTransformer):
             raise NotLaneable(f"{self._where()}: hands an array to {node.func.id!r}, which is "
                               "not a module-level function with Python source")  # fmt: skip
         consts = []  # integer arguments known here (a set count): the callee's loops unroll
+        bounds = _bounding_params(target)
         for i, (a, o) in enumerate(zip(node.args, offsets, strict=True)):
-            known, value = _static(a, self.glob) if o is None else (False, None)
+            known, value = _static(a, self.glob) if o is None and i in bounds else (False, None)
             if known and isinstance(value, int) and not isinstance(value, bool):
                 consts.append((i, value))
         mask = tuple(o is not None for o in offsets)
@@ -224,8 +244,28 @@ _UNROLL = 32  # longest constant loop unrolled
 _RESERVED = frozenset(("W", "Z", "l"))  # the lane buffer, its width and the lane index
 
 
-def _is_uniform_marker(target: Any) -> bool:
-    return getattr(target, "py_func", target) is getattr(same_in_every_lane, "py_func", 0)
+def _bounding_params(target: Any) -> frozenset[int]:
+    """Positions of ``target``'s parameters that may bound a loop: read in a ``range(...)``
+    or handed on to a call. Only those are specialised on a constant argument (a set
+    count, so the callee's loops unroll); a channel index stays a parameter, so one
+    rewrite serves every channel."""
+    fn = getattr(target, "py_func", target)
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+    except (OSError, TypeError, IndexError, SyntaxError):
+        return frozenset()
+    if not isinstance(tree, ast.FunctionDef):
+        return frozenset()
+    params = [a.arg for a in tree.args.args]
+    used: set[str] = set()
+    for n in ast.walk(tree):
+        if isinstance(n, ast.Call):
+            used |= {m.id for a in n.args for m in ast.walk(a) if isinstance(m, ast.Name)}
+    return frozenset(i for i, p in enumerate(params) if p in used)
+
+
+def _is_marker(target: Any, marker: Any) -> bool:
+    return getattr(target, "py_func", target) is getattr(marker, "py_func", 0)
 
 
 def _jumps(stmts: list[ast.stmt]) -> bool:
@@ -361,6 +401,8 @@ def _source_tree(fn: Any) -> ast.FunctionDef:
         raise NotLaneable(f"{getattr(fn, '__name__', fn)}: no Python source ({e})") from None
     if not isinstance(tree, ast.FunctionDef):
         raise NotLaneable(f"{fn.__name__}: not a function definition")
+    if getattr(fn, PER_LANE, False):
+        raise NotLaneable(f"{fn.__name__}: declared to run per lane (kernel(lanes=False))")
     taken = sorted(stored(tree) & _RESERVED)
     if taken:  # the rewrite's own names: a local l would overwrite the lane index
         raise NotLaneable(f"{fn.__name__}: assigns {taken[0]!r}, a name the rewrite uses")
@@ -409,6 +451,7 @@ class Lanifier:
         self._imports: dict[str, str] = {}  # alias -> import line
         self._defs: dict[tuple, tuple[str, str]] = {}  # (function, array mask) -> (name, text)
         self._order: list[tuple] = []
+        self._calls: set[str] = set()  # rewrites of lane_call kernels: kept as functions
         self._shared = {getattr(k, "py_func", k): v for k, v in (shared or {}).items()}
         self.shared_calls: dict[int, tuple[tuple[int, int, str], ast.expr]] = {}
 
@@ -445,6 +488,8 @@ class Lanifier:
             raise NotLaneable(f"{where}: calls {fn.__name__} with {len(mask)} arguments")
         name = f"_{fn.__module__.replace('.', '_')}__{fn.__name__}__L{len(self._defs)}"
         self._defs[key] = (name, "")  # (recursion guard)
+        if getattr(fn, LANE_CALL, False):
+            self._calls.add(name)
         arrays = {p: ast.Name(f"o_{p}", ast.Load()) for p, m in zip(params, mask, strict=True) if m}
         stmts = _body(tree)
         for i, value in consts:  # the parameter's loads become the constant
@@ -560,5 +605,5 @@ class Lanifier:
         if inline:
             from quadafc.sim._inline import inline_inner
 
-            text = inline_inner(text)
+            text = inline_inner(text, frozenset(self._calls))
         return "\n".join(lines) + "\n\n\n" + text

@@ -347,8 +347,17 @@ def _compile_main() -> None:
 def _lane_module_for(ctrl: Any, scn: Any) -> Any:
     """The lane kernel a batch of ``ctrl`` on scenarios like ``scn`` runs (its stages and
     sizes)."""
-    sizes = (np.asarray(ctrl.params(scn)).size, np.asarray(ctrl.init_state(scn)).size)
-    return lane_module(ctrl, stages_for(scn, ctrl), sizes=sizes)
+    params = np.asarray(ctrl.params(scn))
+    sizes = (params.size, np.asarray(ctrl.init_state(scn)).size)
+    return lane_module(ctrl, stages_for(scn, ctrl), sizes=_rewrite_sizes(ctrl, params, sizes))
+
+
+def _rewrite_sizes(ctrl: Any, params: np.ndarray, sizes: tuple[int, int]) -> tuple[int, int] | None:
+    """``sizes`` when the lane kernel may rewrite ``ctrl``'s step for lanes with parameter
+    rows ``params``, None (call it per lane) when its ``lanes_ready`` says the rewrite's
+    assumptions (:func:`quadafc._jit.lanes_assume`) fail for one of them."""
+    ready = getattr(ctrl, "lanes_ready", None)
+    return sizes if ready is None or ready(np.atleast_2d(params)) else None
 
 
 def precompile(pairs: list[tuple[Any, ...]]) -> None:
@@ -613,8 +622,8 @@ class Simulation:
         mod, align = self.module, 1
         if self.uses_lanes:
             if self._lanes is None:
-                self._lanes = lane_module(self.controller, self.pipeline,
-                                          sizes=(self.P.shape[1], self.X.shape[1]))  # fmt: skip
+                sizes = _rewrite_sizes(self.controller, self.P, (self.P.shape[1], self.X.shape[1]))
+                self._lanes = lane_module(self.controller, self.pipeline, sizes=sizes)
             mod, align = self._lanes, self._lanes.W
         _announce(mod, self.name + self.stages.label)
         args = (self.record(out, n_valid), k0, k1, save_every, self.do_metrics)
