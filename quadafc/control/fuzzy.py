@@ -441,15 +441,15 @@ def _centroid_general(p, o_out, n, w, o_clip, lo, hi, o_cand):
     return moment / area
 
 
-@kernel(lane_call=True)
+@kernel
 def fire(x1, x2, p, o_mf1, n1, o_mf2, n2, o_rules, w, o_clip, n_out):
     """Rule strengths into ``w[o_clip:o_clip+n_out]``: max over rules (i, j) -> k of
     min(mu1_i(x1), mu2_j(x2)); the rule table ``p[o_rules:]`` is n1 x n2, row-major, -1
     where no rule fires.
 
     Every rule is compared with every output set (a select, no index taken from the table),
-    so with constant counts the lane rewrite unrolls it into straight-line code that
-    vectorises; an index read from the table would be a scatter, which does not."""
+    as in :func:`fire_memberships`, which the lane kernel runs (an index read from the table
+    would be a scatter, which does not vectorise)."""
     for k in range(n_out):
         w[o_clip + k] = 0.0
     for i in range(n1):

@@ -149,13 +149,8 @@ class _Rewrite(ast.NodeTransformer):
         return self.generic_visit(node)
 
     def visit_If(self, node: ast.If) -> Any:
-        if self._assumed(node.test):  # lanes_assume(c): the lanes take the fast branch
-            out: list[ast.stmt] = []
-            for stmt in node.body:
-                r = self.visit(stmt)
-                out.extend([] if r is None else r if isinstance(r, list) else [r])
-            return out or [ast.Pass()]
-        known, value = _static(node.test, self.glob)
+        # lanes_assume(c): the lanes take the fast branch, as a branch on a constant
+        known, value = (True, True) if self._assumed(node.test) else _static(node.test, self.glob)
         if known:
             out: list[ast.stmt] = []
             for stmt in node.body if value else node.orelse:
@@ -249,11 +244,7 @@ def _bounding_params(target: Any) -> frozenset[int]:
     or handed on to a call. Only those are specialised on a constant argument (a set
     count, so the callee's loops unroll); a channel index stays a parameter, so one
     rewrite serves every channel."""
-    fn = getattr(target, "py_func", target)
-    try:
-        tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
-    except (OSError, TypeError, IndexError, SyntaxError):
-        return frozenset()
+    tree = _parsed(getattr(target, "py_func", target))
     if not isinstance(tree, ast.FunctionDef):
         return frozenset()
     params = [a.arg for a in tree.args.args]
@@ -394,11 +385,19 @@ class _Substitute(ast.NodeTransformer):
         return node
 
 
-def _source_tree(fn: Any) -> ast.FunctionDef:
+def _parsed(fn: Any) -> ast.stmt | Exception:
+    """The first statement of ``fn``'s source, or why there is none."""
     try:
-        tree = ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
+        return ast.parse(textwrap.dedent(inspect.getsource(fn))).body[0]
     except (OSError, TypeError, IndexError, SyntaxError) as e:
-        raise NotLaneable(f"{getattr(fn, '__name__', fn)}: no Python source ({e})") from None
+        return e
+
+
+def _source_tree(fn: Any) -> ast.FunctionDef:
+    parsed = _parsed(fn)
+    if isinstance(parsed, Exception):
+        raise NotLaneable(f"{getattr(fn, '__name__', fn)}: no Python source ({parsed})")
+    tree = parsed
     if not isinstance(tree, ast.FunctionDef):
         raise NotLaneable(f"{fn.__name__}: not a function definition")
     if getattr(fn, PER_LANE, False):
