@@ -6,8 +6,12 @@ given and what is allowed, so the CLI can print it on one line.
 
 from __future__ import annotations
 
+import functools
 import numbers
-from typing import Any
+import warnings
+from collections.abc import Callable
+from types import MappingProxyType
+from typing import Any, TypeVar
 
 __all__ = [
     "ConfigError",
@@ -17,9 +21,12 @@ __all__ = [
     "SimulationDiverged",
     "from_kind_table",
     "hide_value",
+    "renamed",
+    "renamed_keys",
     "require_int",
     "require_number",
     "require_seed",
+    "same_key",
 ]
 
 #: Longest value representation a message quotes; longer ones are cut (a message is one line
@@ -178,8 +185,93 @@ def from_kind_table(data: Any, field: str, kinds: dict[str, type], default: str 
     data = dict(data)
     kind = require_choice(f"{field}.kind", data.pop("kind", default), tuple(kinds))
     cls = kinds[kind]
+    data = renamed_keys(cls, data, field)
     allowed = [k for k in cls.__dataclass_fields__ if k != "kind"]
     for key in data:
         if key not in allowed:
             raise ConfigError(f"{field}.{key}", data[key], f"a {kind} key: " + ", ".join(allowed))
     return cls, data
+
+
+_C = TypeVar("_C", bound=type)
+
+#: Every key's other spellings across the renamed classes (``delay`` -> {``start_time``}).
+_SPELLINGS: dict[str, set[str]] = {}
+
+
+def renamed(**old_to_new: str) -> Callable[[_C], _C]:
+    """Class decorator for a (frozen) dataclass one of whose fields has a new name.
+
+    ``@renamed(delay="start_time")``: the constructor still takes ``delay=`` (and warns with
+    a :class:`DeprecationWarning`), reading ``obj.delay`` gives ``obj.start_time`` (and
+    warns), and a table loader given the old key takes it silently (:func:`renamed_keys`):
+    files and saved manifests written with the old key keep loading unchanged. The class
+    gains ``RENAMED``, the mapping from old to new names."""
+
+    def wrap(cls: _C) -> _C:
+        fields = getattr(cls, "__dataclass_fields__", {})
+        for old, new in old_to_new.items():
+            if new not in fields or old in fields:
+                raise TypeError(f"{cls.__name__}: {old} -> {new} is not a renamed field")
+        init = cls.__init__
+
+        @functools.wraps(init)
+        def __init__(self: Any, *args: Any, **kw: Any) -> None:
+            for old, new in old_to_new.items():
+                if old in kw:
+                    if new in kw:
+                        raise TypeError(
+                            f"{cls.__name__}() got both {new}= and {old}= (its old name)"
+                        )
+                    warnings.warn(
+                        f"{cls.__name__}({old}=...) is now {cls.__name__}({new}=...)",
+                        DeprecationWarning,
+                        stacklevel=2,
+                    )
+                    kw[new] = kw.pop(old)
+            init(self, *args, **kw)
+
+        cls.__init__ = __init__  # type: ignore[misc]
+        for old, new in old_to_new.items():
+            setattr(cls, old, property(_old_reader(cls.__name__, old, new),
+                                       doc=f"The old name of ``{new}``."))  # fmt: skip
+        cls.RENAMED = MappingProxyType(dict(old_to_new))  # type: ignore[attr-defined]
+        for old, new in old_to_new.items():
+            _SPELLINGS.setdefault(old, set()).add(new)
+            _SPELLINGS.setdefault(new, set()).add(old)
+        return cls
+
+    return wrap
+
+
+def _old_reader(owner: str, old: str, new: str) -> Callable[[Any], Any]:
+    def get(self: Any) -> Any:
+        warnings.warn(f"{owner}.{old} is now {owner}.{new}", DeprecationWarning, stacklevel=2)
+        return getattr(self, new)
+
+    return get
+
+
+def renamed_keys(cls: type, data: dict[str, Any], field: str) -> dict[str, Any]:
+    """``data`` (a table for ``cls``) with every old key of ``cls.RENAMED`` under its new
+    name; both spellings at once are a :class:`ConfigError` naming ``field.old``."""
+    names = getattr(cls, "RENAMED", None)
+    if not names or not any(old in data for old in names):
+        return data
+    out = dict(data)
+    for old, new in names.items():
+        if old in out:
+            if new in out:
+                why = f"{new} (the name now) or {old} (its old name), not both"
+                raise ConfigError(f"{field}.{old}", out[old], f"{why}; {new} = {out[new]!r}")
+            out[new] = out.pop(old)
+    return out
+
+
+def same_key(table: dict[str, Any], key: str) -> str:
+    """The key of ``table`` that ``key`` names: ``key`` itself, or the other spelling of a
+    renamed key that ``table`` already holds (then a value set there replaces it rather than
+    standing beside it, which :func:`renamed_keys` would refuse)."""
+    if key in table:
+        return key
+    return next((k for k in sorted(_SPELLINGS.get(key, ())) if k in table), key)

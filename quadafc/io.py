@@ -24,7 +24,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from quadafc.errors import ConfigError
+from quadafc.errors import ConfigError, renamed_keys, same_key
 
 __all__ = [
     "CSV_DIGITS",
@@ -277,6 +277,7 @@ def from_table(cls: type, data: Any, prefix: str, **extra: Any) -> Any:
 
     if not isinstance(data, dict):
         raise ConfigError(prefix, data, "a table")
+    data = renamed_keys(cls, data, prefix)
     names = [f.name for f in dataclasses.fields(cls) if not f.name.startswith("_")]
     for k in data:
         if k not in names:
@@ -288,7 +289,8 @@ def from_table(cls: type, data: Any, prefix: str, **extra: Any) -> Any:
 def set_path(d: dict, path: str, value: Any, prefix: str = "parameters") -> None:
     """Set ``value`` at a dotted path such as ``disturbance[0].amplitude`` in the nested
     table ``d`` (tables made on the way); a path through a missing list item or a non-table
-    is a :class:`ConfigError` naming ``prefix.path``."""
+    is a :class:`ConfigError` naming ``prefix.path``. A path naming a renamed key
+    (``disturbance[0].delay``) sets the key the table already has under either name."""
     parts = path.split(".")
     node: Any = d
     for i, part in enumerate(parts):
@@ -306,7 +308,7 @@ def set_path(d: dict, path: str, value: Any, prefix: str = "parameters") -> None
                 node = lst[k]
             continue
         if last:
-            node[name] = value
+            node[same_key(node, name)] = value
         else:
             nxt = node.setdefault(name, {})
             if not isinstance(nxt, dict):

@@ -91,7 +91,7 @@ def paper_disturbance(
         return ()
     if kind == "sine":
         return (Sine(amplitude=1.0, frequency=1.0, unit=unit, channels=channels),)
-    return (Pulse(amplitude=1.0, period=2.0, width=30.0, delay=1.0, channels=channels),)
+    return (Pulse(amplitude=1.0, period=2.0, width=30.0, start_time=1.0, channels=channels),)
 
 
 @dataclass(frozen=True)

@@ -148,7 +148,7 @@ def test_table4_integral_keeps_the_configured_ki():
     user = scn.replace(pid=CascadePIDConfig(gains={"z": {"ki": 2.5}}))
     assert scheduled_gains(user, "z", 0.1, -0.3)[1] == 2.5
     # and the run: its z loop integrates (a constant disturbance leaves no offset)
-    step = Step(amplitude=0.5, time=5.0, channels=("z",))
+    step = Step(amplitude=0.5, start_time=5.0, channels=("z",))
     for mode in ("zhao", "table4"):
         run = simulate(scn.replace(self_tuning=SelfTuningConfig(integral=mode), duration=15.0,
                                    disturbances=(step,)))  # fmt: skip

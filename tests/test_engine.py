@@ -129,7 +129,7 @@ def test_control_sample_time_holds_inputs():
 
 
 def test_divergence_stops_and_reports_without_nan():
-    huge = (Pulse(amplitude=500.0, period=1.0, width=50.0, delay=0.2, channels=("phi",)),)
+    huge = (Pulse(amplitude=500.0, period=1.0, width=50.0, start_time=0.2, channels=("phi",)),)
     scn = Scenario(disturbances=huge, duration=5.0)
     r = simulate(scn)
     assert r.outcomes[0] == "diverged"

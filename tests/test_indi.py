@@ -13,7 +13,7 @@ from quadafc.baselines.indi import DEFAULT_KD_ATT, DEFAULT_KP_ATT, INDI, butterw
 from quadafc.sim.checker import check_controller
 
 PATH = "quadafc.baselines.indi:INDI"
-MOMENT = (qa.Step(amplitude=1.0, time=0.5, channels=("phi", "theta")),)  # rad/s^2
+MOMENT = (qa.Step(amplitude=1.0, start_time=0.5, channels=("phi", "theta")),)  # rad/s^2
 
 
 def indi(**options) -> qa.Scenario:

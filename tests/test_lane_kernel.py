@@ -62,10 +62,10 @@ def _batch(scheme: str, n: int = B, duration: float = 3.0, **kw) -> list[Scenari
         x0[5] = rng.normal(0.0, 0.2)
         dist = [Sine(amplitude=rng.uniform(0.5, 2.0), frequency=rng.uniform(0.2, 2.0),
                      phase=rng.uniform(0, 3), channels=("z", "x")),
-                Pulse(amplitude=rng.uniform(-1, 1), period=1.3, width=40.0, delay=0.25,
+                Pulse(amplitude=rng.uniform(-1, 1), period=1.3, width=40.0, start_time=0.25,
                       channels=("y", "theta"))]  # fmt: skip
         if i % 3 == 0:
-            dist.append(Step(amplitude=0.3, time=0.7, channels=("psi",)))
+            dist.append(Step(amplitude=0.3, start_time=0.7, channels=("psi",)))
         out.append(Scenario(scheme=scheme, duration=duration, initial_state=tuple(x0),
                             disturbances=tuple(dist[: 1 + i % 3]), **kw))  # fmt: skip
     return out
@@ -138,8 +138,8 @@ def test_diverging_lanes_are_masked_and_reported():
     its samples up to the failure, are those of the scalar loop."""
     scns = _batch("pid", duration=2.0)
     for i in (0, 5, 9, 17):
-        scns[i] = scns[i].replace(disturbances=(Step(amplitude=-4000.0, time=0.1 * (1 + i % 4),
-                                                     channels=("phi",)),))  # fmt: skip
+        kick = Step(amplitude=-4000.0, start_time=0.1 * (1 + i % 4), channels=("phi",))
+        scns[i] = scns[i].replace(disturbances=(kick,))
     a, b = _both(scns, save_every=3)
     assert sum(d is not None for d in a.divergences) == 4
     _same(a, b)
@@ -151,7 +151,7 @@ def test_diverging_lanes_are_masked_and_reported():
 
 
 def test_every_lane_of_a_chunk_diverging_stops_the_chunk():
-    scns = [s.replace(disturbances=(Step(amplitude=-4000.0, time=0.05, channels=("phi",)),))
+    scns = [s.replace(disturbances=(Step(amplitude=-4000.0, start_time=0.05, channels=("phi",)),))
             for s in _batch("pid", n=LANE_WIDTH, duration=1.0)]  # fmt: skip
     a, b = _both(scns)
     assert all(d is not None for d in b.divergences)
@@ -239,8 +239,8 @@ def test_lane_disturbances_equal_the_scalar_evaluation(shared):
     m = lane_module(controller_for(Scenario()))
     w = m.W
     comps = [Sine(amplitude=2.0, frequency=1.5, phase=0.3, bias=0.1, channels=("x", "psi")),
-             Pulse(amplitude=-1.5, period=0.4, width=25.0, delay=0.2, channels=("z",)),
-             Step(amplitude=0.7, time=0.3, channels=("phi", "y"))]  # fmt: skip
+             Pulse(amplitude=-1.5, period=0.4, width=25.0, start_time=0.2, channels=("z",)),
+             Step(amplitude=0.7, start_time=0.3, channels=("phi", "y"))]  # fmt: skip
     scns = [Scenario(disturbances=tuple(comps[: 1 + (0 if shared else lane) % 3]))
             for lane in range(w)]  # fmt: skip
     plant = Plant(scns)

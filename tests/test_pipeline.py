@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from quadafc import ConfigError, Scenario, Simulation
-from quadafc._layout import D_AMP, D_CHANNEL, D_DELAY, D_KIND
+from quadafc._layout import D_AMP, D_CHANNEL, D_KIND, D_START
 from quadafc.model.dynamics import _derivative
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
 from quadafc.signals.disturbances import Step, _disturbance_at
@@ -34,11 +34,11 @@ JIT = {"nogil": True, "error_model": "numpy", "_nrt": False}
 
 @numba.njit(**JIT)
 def ramp_disturbance_at(table, n, t, out):
-    """The package's disturbance kernel, plus a ramp kind: amp (t - delay) after delay."""
+    """The package's disturbance kernel, plus a ramp kind: amp (t - start_time) after start_time."""
     _disturbance_at(table, n, t, out)
     for j in range(n):
         if table[j, D_KIND] == KIND_RAMP:
-            v = table[j, D_AMP] * max(t - table[j, D_DELAY], 0.0)
+            v = table[j, D_AMP] * max(t - table[j, D_START], 0.0)
             mask = int(table[j, D_CHANNEL])
             for c in range(6):
                 if mask & (1 << c):
@@ -73,7 +73,7 @@ def _run(scns, ctrl, pipeline, kernel, ramp):
 def custom():
     n = 2 * LANE_WIDTH + 3
     scns = [Scenario(scheme="pid-afc", duration=1.5,
-                     disturbances=(Step(amplitude=0.5 + 0.1 * i, time=0.2 + 0.05 * i,
+                     disturbances=(Step(amplitude=0.5 + 0.1 * i, start_time=0.2 + 0.05 * i,
                                         channels=("z", "x")),))
             for i in range(n)]  # fmt: skip
     ctrl = controller_for(scns[0])

@@ -162,7 +162,10 @@ def _built_scenarios() -> list[tuple[str, Scenario]]:
                 ),
             ),
         ),
-        ("step-ref", Scenario(reference=StepReference(x=-2.5, y=0.0, z=3.0, psi=0.1, time=1.5))),
+        (
+            "step-ref",
+            Scenario(reference=StepReference(x=-2.5, y=0.0, z=3.0, psi=0.1, start_time=1.5)),
+        ),
         (
             "min-jerk",
             Scenario(reference=MinimumJerk(x=2.0, psi=-0.2, duration=3.0, start_time=0.5)),

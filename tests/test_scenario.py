@@ -174,7 +174,10 @@ def test_partial_gains_in_the_api():
         {"reference": MinimumJerk(psi=-0.4)},
         {"reference": Waypoints(((0.0, 1, 1, 1, 0.0), (5.0, 1, 1, 1, 1.0)))},
         # The reference holds the initial pose (psi = 0.6 rad) until the step at 2 s.
-        {"initial_state": (0.0,) * 5 + (0.6,) + (0.0,) * 6, "reference": StepReference(time=2.0)},
+        {
+            "initial_state": (0.0,) * 5 + (0.6,) + (0.0,) * 6,
+            "reference": StepReference(start_time=2.0),
+        },
         {"pid": CascadePIDConfig(attitude_limit_deg=10.0), "reference": StepReference(psi=0.2)},
     ],
 )

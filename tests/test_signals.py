@@ -70,7 +70,7 @@ def test_minimum_jerk_boundary_conditions():
 
 def test_step_and_waypoint_references():
     t = np.array([0.0, 0.99, 1.0, 2.5, 3.0, 10.0])
-    s = ref(StepReference(1, 2, 3, 0.1, time=1.0), t)
+    s = ref(StepReference(1, 2, 3, 0.1, start_time=1.0), t)
     np.testing.assert_array_equal(s[:2], 0)
     np.testing.assert_array_equal(s[2:], np.tile([1, 2, 3, 0.1], (4, 1)))
     w = Waypoints(((1.0, 1, 0, 1, 0), (3.0, 1, 1, 1, 0)), interpolation="hold")
@@ -94,7 +94,7 @@ def test_prefiltered_step_is_the_closed_form_with_exact_derivatives():
 
     tau, t0 = 0.4, 0.5
     p0, p1 = np.array([0.2, -0.1, 0.0, 0.05]), np.array([1.0, 2.0, -1.0, 0.3])
-    r = PrefilteredStep(*p1, time=t0, tau=tau)
+    r = PrefilteredStep(*p1, start_time=t0, tau=tau)
     t = np.linspace(0.0, 4.0, 4001)
     full = evaluate_with_derivatives(r, t, p0)
     decay = np.exp(-np.clip(t - t0, 0.0, None) / tau)[:, None]

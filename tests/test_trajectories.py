@@ -46,7 +46,7 @@ CASES = {
     "min_snap": (SNAP, tuple(p[0] for p in SNAP.points), 7.0),
     "min_jerk": (MinimumJerk(x=2.0, y=-1.0, psi=0.3, duration=3.0, start_time=0.5),
                  (0.5, 3.5), 5.0),
-    "prefiltered_step": (PrefilteredStep(x=0.5, z=2.0, time=0.5, tau=0.3), (0.5,), 4.0),
+    "prefiltered_step": (PrefilteredStep(x=0.5, z=2.0, start_time=0.5, tau=0.3), (0.5,), 4.0),
 }  # fmt: skip
 
 

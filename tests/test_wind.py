@@ -174,7 +174,7 @@ def test_preset_numbers_at_10_m() -> None:
 
 def test_gust_shape() -> None:
     dt = 0.01
-    g = Gust(amplitude=3.0, direction=(3.0, 0.0, 4.0), start=1.0, duration=2.0)
+    g = Gust(amplitude=3.0, direction=(3.0, 0.0, 4.0), start_time=1.0, duration=2.0)
     assert g.direction == (0.6, 0.0, 0.8)
     w = wind_series(WindConfig(gusts=(g,)), dt, 401)
     k = np.arange(401)
@@ -187,7 +187,7 @@ def test_gust_shape() -> None:
     np.testing.assert_allclose(np.linalg.norm(w, axis=1), 3.0 * np.abs(w[:, 0]) / 1.8)
     np.testing.assert_allclose(w, g.at(k * dt), atol=1e-15)  # the Python reference
     # by length: swept at the airspeed; two gusts add
-    by_len = Gust(amplitude=1.0, direction=(0, 0, -1), start=0.5, length=5.0)
+    by_len = Gust(amplitude=1.0, direction=(0, 0, -1), start_time=0.5, length=5.0)
     cfg = WindConfig(steady=(1.0, 0.0, 0.0), airspeed=10.0, gusts=(g, by_len))
     w2 = wind_series(cfg, dt, 401)
     np.testing.assert_allclose(w2[75], [1.0, 0.0, -1.0], rtol=1e-15)  # peak at 0.5 + 0.25 s
@@ -261,7 +261,7 @@ def test_round_trip() -> None:
     toml = {
         "steady": [1, 0, 0],
         "turbulence": "light",
-        "gust": [{"amplitude": 2, "direction": [0, 0, 1], "start": 1, "duration": 2}],
+        "gust": [{"amplitude": 2, "direction": [0, 0, 1], "start_time": 1, "duration": 2}],
     }
     assert WindConfig.from_dict(toml).gusts[0] == Gust(2.0, (0.0, 0.0, 1.0), 1.0, 2.0)
 
@@ -291,7 +291,10 @@ def test_round_trip() -> None:
         ({"gust": [{"amplitude": 1}]}, r"wind.gust\[0\].duration"),
         ({"gust": [{"amplitude": 1, "duration": 1, "length": 2}]}, r"wind.gust\[0\].duration"),
         ({"gust": [{"amplitude": 1, "length": 0}]}, r"wind.gust\[0\].length"),
-        ({"gust": [{"amplitude": 1, "duration": 1, "start": -1}]}, r"wind.gust\[0\].start"),
+        (
+            {"gust": [{"amplitude": 1, "duration": 1, "start_time": -1}]},
+            r"wind.gust\[0\].start_time",
+        ),
         (
             {"gust": [{"amplitude": 1, "duration": 1, "direction": [0, 0, 0]}]},
             r"wind.gust\[0\].direction",

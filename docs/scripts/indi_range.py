@@ -22,7 +22,7 @@ base = Scenario(
     duration=T,
     reference=StepReference(0.0, 0.0, 1.0),
     initial_state=(0.0, 0.0, 1.0, 0.1, -0.1, 0.05) + (0.0,) * 6,
-    disturbances=(Step(amplitude=1.0, time=1.0, channels=("phi", "theta")),),
+    disturbances=(Step(amplitude=1.0, start_time=1.0, channels=("phi", "theta")),),
 )
 r = simulate([base.replace(controller={"effectiveness_factor": f, "thrust": thrust}) for f in fs])
 print(f"thrust = {thrust!r}")

@@ -22,7 +22,7 @@ PSI = (-1e-3, -1e-4, 0.0, 1e-4, 1e-3)
 
 
 def main() -> None:
-    dist = (Step(amplitude=1.0, time=3.0, channels=("z", "phi", "theta")),)
+    dist = (Step(amplitude=1.0, start_time=3.0, channels=("z", "phi", "theta")),)
     grid = list(itertools.product(PHI, PSI))
     scenarios = [
         Scenario(

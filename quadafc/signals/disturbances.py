@@ -21,18 +21,24 @@ from quadafc._layout import (
     D_AMP,
     D_BIAS,
     D_CHANNEL,
-    D_DELAY,
     D_KIND,
     D_OMEGA,
     D_PERIOD,
     D_PHASE,
+    D_START,
     D_WIDTH,
     KIND_PULSE,
     KIND_SINE,
     KIND_STEP,
     N_DIST_FIELDS,
 )
-from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
+from quadafc.errors import (
+    ConfigError,
+    from_kind_table,
+    renamed,
+    require_choice,
+    require_number,
+)
 
 __all__ = ["Disturbance", "Pulse", "Sine", "Step", "disturbance_from_dict", "evaluate"]
 
@@ -99,26 +105,27 @@ class Sine:
         return r
 
 
+@renamed(delay="start_time")
 @dataclass(frozen=True)
 class Pulse:
     """Simulink Pulse Generator (time based).
 
-    Output is ``amplitude`` on ``[delay + k period, delay + k period + width% period)`` for
-    k = 0, 1, ... and 0 elsewhere, including before ``delay``.
+    Output is ``amplitude`` on ``[start_time + k period, start_time + k period + width%
+    period)`` for k = 0, 1, ... and 0 elsewhere, including before ``start_time``.
 
     Parameters
     ----------
     amplitude : float
     period : float, s
     width : float, percent of the period, in (0, 100]
-    delay : float, s (Simulink "phase delay")
+    start_time : float, s (Simulink's "phase delay"; ``delay``, its old name, is accepted)
     channels : sequence of str
     """
 
     amplitude: float = 1.0
     period: float = 2.0
     width: float = 30.0
-    delay: float = 1.0
+    start_time: float = 1.0
     channels: tuple[str, ...] = ("z",)
     kind: ClassVar[str] = "pulse"
 
@@ -129,33 +136,37 @@ class Pulse:
         if w > 100:
             raise ConfigError("disturbance.width", self.width, "a percentage in (0, 100]")
         _set(self, "width", w)
-        _set(self, "delay", require_number("disturbance.delay", self.delay, nonneg=True))
+        st = require_number("disturbance.start_time", self.start_time, nonneg=True)
+        _set(self, "start_time", st)
         _set(self, "channels", _channels("disturbance.channels", self.channels))
 
     def _row(self) -> list[float]:
         r = [0.0] * N_DIST_FIELDS
         r[D_KIND], r[D_AMP], r[D_PERIOD] = KIND_PULSE, self.amplitude, self.period
-        r[D_WIDTH], r[D_DELAY] = self.width / 100.0, self.delay
+        r[D_WIDTH], r[D_START] = self.width / 100.0, self.start_time
         return r
 
 
+@renamed(time="start_time")
 @dataclass(frozen=True)
 class Step:
-    """Simulink Step: 0 before ``time``, ``amplitude`` from ``time`` on."""
+    """Simulink Step: 0 before ``start_time``, ``amplitude`` from ``start_time`` on
+    (``time``, its old name, is accepted)."""
 
     amplitude: float = 1.0
-    time: float = 0.0
+    start_time: float = 0.0
     channels: tuple[str, ...] = ("z",)
     kind: ClassVar[str] = "step"
 
     def __post_init__(self) -> None:
         _set(self, "amplitude", require_number("disturbance.amplitude", self.amplitude))
-        _set(self, "time", require_number("disturbance.time", self.time, nonneg=True))
+        st = require_number("disturbance.start_time", self.start_time, nonneg=True)
+        _set(self, "start_time", st)
         _set(self, "channels", _channels("disturbance.channels", self.channels))
 
     def _row(self) -> list[float]:
         r = [0.0] * N_DIST_FIELDS
-        r[D_KIND], r[D_AMP], r[D_DELAY] = KIND_STEP, self.amplitude, self.time
+        r[D_KIND], r[D_AMP], r[D_START] = KIND_STEP, self.amplitude, self.start_time
         return r
 
 
@@ -201,12 +212,12 @@ def _disturbance_at(table, n, t, out):
                 + table[j, D_BIAS]
             )
         elif kind == KIND_PULSE:
-            tau = (t - table[j, D_DELAY]) / table[j, D_PERIOD]
+            tau = (t - table[j, D_START]) / table[j, D_PERIOD]
             k = math.floor(tau + _EDGE)
             if k >= 0.0 and tau - k < table[j, D_WIDTH] - _EDGE:
                 v = table[j, D_AMP]
         elif kind == KIND_STEP:
-            if t >= table[j, D_DELAY] - _EDGE:
+            if t >= table[j, D_START] - _EDGE:
                 v = table[j, D_AMP]
         mask = int(table[j, D_CHANNEL])
         for c in range(6):

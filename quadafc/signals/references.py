@@ -38,7 +38,13 @@ from quadafc._layout import (
     SEG_HARMONIC,
     SEG_POLY,
 )
-from quadafc.errors import ConfigError, from_kind_table, require_choice, require_number
+from quadafc.errors import (
+    ConfigError,
+    from_kind_table,
+    renamed,
+    require_choice,
+    require_number,
+)
 from quadafc.vocabulary import TRACKED
 
 __all__ = [
@@ -58,9 +64,11 @@ __all__ = [
 _AXES = TRACKED
 
 
+@renamed(time="start_time")
 @dataclass(frozen=True)
 class StepReference:
-    """Set-point step at ``time`` [s] from the initial pose to (x, y, z [m], psi [rad]).
+    """Set-point step at ``start_time`` [s] from the initial pose to (x, y, z [m], psi [rad])
+    (``time``, its old name, is accepted).
 
     The paper's default scenario: x = y = z = 1 m, psi = 0, from t = 0.
     """
@@ -69,28 +77,28 @@ class StepReference:
     y: float = 1.0
     z: float = 1.0
     psi: float = 0.0
-    time: float = 0.0
+    start_time: float = 0.0
     kind: ClassVar[str] = "step"
 
     def __post_init__(self) -> None:
-        for a in (*_AXES, "time"):
-            object.__setattr__(
-                self, a, require_number(f"reference.{a}", getattr(self, a), nonneg=a == "time")
-            )
+        for a in (*_AXES, "start_time"):
+            v = require_number(f"reference.{a}", getattr(self, a), nonneg=a == "start_time")
+            object.__setattr__(self, a, v)
 
     def segments(self, start: Sequence[float]) -> np.ndarray:
         target = [self.x, self.y, self.z, self.psi]
-        rows = [_seg(0.0, 0.0, start, start)] if self.time > 0 else []
-        rows.append(_seg(self.time, 0.0, target, target))
+        rows = [_seg(0.0, 0.0, start, start)] if self.start_time > 0 else []
+        rows.append(_seg(self.start_time, 0.0, target, target))
         return np.array(rows)
 
 
+@renamed(time="start_time")
 @dataclass(frozen=True)
 class PrefilteredStep:
-    """Set-point step at ``time`` [s] through a first-order prefilter 1 / (tau s + 1).
+    """Set-point step at ``start_time`` [s] through a first-order prefilter 1 / (tau s + 1).
 
-    From the initial pose p0 to p1 = (x, y, z [m], psi [rad]):
-    r(t) = p1 + (p0 - p1) exp(-(t - time) / tau) for t >= time, p0 before; its velocity
+    From the initial pose p0 to p1 = (x, y, z [m], psi [rad]), with t0 = ``start_time``:
+    r(t) = p1 + (p0 - p1) exp(-(t - t0) / tau) for t >= t0, p0 before; its velocity
     (p1 - p0) exp(-(t - time) / tau) / tau and acceleration -(p1 - p0) exp(...) / tau^2
     are exact. The paper does not describe its reference; a step shaped this way is the
     closest explanation found for its jerk figures (docs/paper-notes.md, "Body jerk").
@@ -101,8 +109,8 @@ class PrefilteredStep:
         Target position, m.
     psi : float
         Target yaw, rad.
-    time : float
-        Step time, s (>= 0).
+    start_time : float
+        Step time, s (>= 0; ``time``, its old name, is accepted).
     tau : float
         Prefilter time constant, s (> 0; 0.4 s by default).
     """
@@ -111,21 +119,21 @@ class PrefilteredStep:
     y: float = 1.0
     z: float = 1.0
     psi: float = 0.0
-    time: float = 0.0
+    start_time: float = 0.0
     tau: float = 0.4
     kind: ClassVar[str] = "prefiltered_step"
 
     def __post_init__(self) -> None:
-        for a in (*_AXES, "time", "tau"):
+        for a in (*_AXES, "start_time", "tau"):
             v = require_number(
-                f"reference.{a}", getattr(self, a), nonneg=a == "time", positive=a == "tau"
+                f"reference.{a}", getattr(self, a), nonneg=a == "start_time", positive=a == "tau"
             )
             object.__setattr__(self, a, v)
 
     def segments(self, start: Sequence[float]) -> np.ndarray:
         target = [self.x, self.y, self.z, self.psi]
-        rows = [_seg(0.0, 0.0, start, start)] if self.time > 0 else []
-        rows.append(_seg(self.time, 0.0, start, target, self.tau))
+        rows = [_seg(0.0, 0.0, start, start)] if self.start_time > 0 else []
+        rows.append(_seg(self.start_time, 0.0, start, target, self.tau))
         return np.array(rows)
 
 

@@ -115,7 +115,15 @@ import numpy as np
 
 from quadafc._jit import kernel
 from quadafc._random import key_halves, normal, normal_py
-from quadafc.errors import ConfigError, is_real, require_choice, require_int, require_number
+from quadafc.errors import (
+    ConfigError,
+    is_real,
+    renamed,
+    renamed_keys,
+    require_choice,
+    require_int,
+    require_number,
+)
 
 __all__ = [
     "FT",
@@ -197,6 +205,7 @@ def _unknown_keys(field: str, data: dict[str, Any], names: Sequence[str]) -> Non
             raise ConfigError(f"{field}.{k}", data[k], "one of " + ", ".join(names))
 
 
+@renamed(start="start_time")
 @dataclass(frozen=True)
 class Gust:
     """A discrete full 1-cosine gust (see the module docstring).
@@ -207,8 +216,8 @@ class Gust:
         Peak speed A, m/s (signed: a negative amplitude blows against ``direction``).
     direction : three floats
         World-frame direction; normalised here (a zero vector is refused).
-    start : float
-        s, >= 0.
+    start_time : float
+        s, >= 0 (``start``, its old name, is accepted).
     duration : float or None
         s, > 0: the whole gust, from zero back to zero.
     length : float or None
@@ -218,7 +227,7 @@ class Gust:
 
     amplitude: float
     direction: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    start: float = 0.0
+    start_time: float = 0.0
     duration: float | None = None
     length: float | None = None
 
@@ -232,7 +241,7 @@ class Gust:
         if abs(norm - 1.0) > 8e-16:  # a unit vector is kept as given: normalising is idempotent
             d = (d[0] / norm, d[1] / norm, d[2] / norm)
         _set(self, "direction", d)
-        _set(self, "start", require_number(f"{f}.start", self.start, nonneg=True))
+        _set(self, "start_time", require_number(f"{f}.start_time", self.start_time, nonneg=True))
         if (self.duration is None) == (self.length is None):
             given = "both" if self.duration is not None else "neither"
             raise ConfigError(
@@ -256,7 +265,7 @@ class Gust:
         """The gust's velocity at times ``t`` [s], shape (..., 3), m/s: a Python reference
         of what the kernel computes (``airspeed`` as for :meth:`duration_at`)."""
         t = np.asarray(t, dtype=np.float64)
-        s = (t - self.start) / self.duration_at(airspeed)
+        s = (t - self.start_time) / self.duration_at(airspeed)
         v = np.where((s >= 0) & (s <= 1), 0.5 * self.amplitude * (1 - np.cos(_TWO_PI * s)), 0.0)
         return v[..., None] * np.asarray(self.direction)
 
@@ -265,6 +274,7 @@ class Gust:
         """Build from one ``[[wind.gust]]`` table; errors name ``field`` (``wind.gust[0]``)."""
         if not isinstance(data, dict):
             raise ConfigError(field, data, "a table (a [[wind.gust]] entry)")
+        data = renamed_keys(cls, data, field)
         _unknown_keys(field, data, [f.name for f in fields(cls)])
         if "amplitude" not in data:
             raise ConfigError(f"{field}.amplitude", None, "a finite number (required)")
@@ -277,7 +287,7 @@ class Gust:
         out: dict[str, Any] = {
             "amplitude": self.amplitude,
             "direction": list(self.direction),
-            "start": self.start,
+            "start_time": self.start_time,
         }
         if self.duration is not None:
             out["duration"] = self.duration
@@ -509,7 +519,7 @@ def pack(cfg: WindConfig, dt: float, key: tuple[float, float]) -> np.ndarray:
     for j, g in enumerate(cfg.gusts):
         b = WP_GUST + j * N_GUST
         wp[b + G_VX : b + G_VZ + 1] = [g.amplitude * d for d in g.direction]
-        wp[b + G_START] = g.start
+        wp[b + G_START] = g.start_time
         wp[b + G_DURATION] = g.duration_at(cfg.airspeed)
     return wp
 

@@ -28,11 +28,11 @@ def _disturbance(scn: Scenario, t: float) -> list[float]:
         if isinstance(c, Sine):
             v = c.amplitude * math.sin(c.omega * t + c.phase) + c.bias
         elif isinstance(c, Pulse):
-            tau = (t - c.delay) / c.period
+            tau = (t - c.start_time) / c.period
             k = math.floor(tau + 1e-9)
             v = c.amplitude if k >= 0 and tau - k < c.width / 100 - 1e-9 else 0.0
         elif isinstance(c, Step):
-            v = c.amplitude if t >= c.time - 1e-9 else 0.0
+            v = c.amplitude if t >= c.start_time - 1e-9 else 0.0
         else:  # pragma: no cover - guarded by Scenario
             raise TypeError(c)
         for ch in c.channels:

@@ -83,10 +83,10 @@ def _reference_text(scn) -> str:
     ref = scn.reference
     target = f"x = {ref.x:g} m, y = {ref.y:g} m, z = {ref.z:g} m, psi = {ref.psi:g} rad"
     if ref.kind == "step":
-        return f"a step at t = {ref.time:g} s to {target} (the paper's raw set-points)"
+        return f"a step at t = {ref.start_time:g} s to {target} (the paper's raw set-points)"
     if ref.kind == "prefiltered_step":
         return (
-            f"a step at t = {ref.time:g} s to {target} through a first-order prefilter of "
+            f"a step at t = {ref.start_time:g} s to {target} through a first-order prefilter of "
             f"time constant {ref.tau:g} s"
         )
     if ref.kind == "min_jerk":

@@ -37,7 +37,7 @@ PARAM_UNITS = {
     "rotor_inertia": "kg m^2", "k1": "1/s", "k2": "1/s", "k3": "1/s", "k4": "1/s",
     "k5": "1/s", "k6": "1/s", "amplitude": "m/s^2 or rad/s^2", "bias": "m/s^2 or rad/s^2",
     "phase": "rad", "frequency": "Hz or rad/s", "delay": "s", "period": "s", "width": "%",
-    "time": "s",
+    "time": "s", "start_time": "s", "start": "s",
 }  # fmt: skip
 
 #: A metric whose completed values span more than this ratio (max / min, all > 0) is drawn

@@ -80,7 +80,7 @@ def batches() -> dict[str, list]:
                 x0[:3] = rng.normal(0.0, 0.3, 3)
                 dist = [Sine(amplitude=rng.uniform(0.5, 1.5), frequency=rng.uniform(0.3, 1.5),
                              channels=("z", "phi")),
-                        Pulse(amplitude=rng.uniform(-1, 1), period=0.9, width=30.0, delay=0.2,
+                        Pulse(amplitude=rng.uniform(-1, 1), period=0.9, width=30.0, start_time=0.2,
                               channels=("x",))]  # fmt: skip
                 base = Scenario.from_dict({"scheme": scheme, **tables, "seed": 100 + i})
                 scns.append(base.replace(duration=DURATION, initial_state=tuple(x0),
