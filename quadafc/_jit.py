@@ -56,6 +56,7 @@ __all__ = [
     "LazyIntrinsic",
     "LazyKernel",
     "cache_root",
+    "compile_for",
     "dependencies",
     "entry_point",
     "kernel",
@@ -457,6 +458,30 @@ def load_module(
         _LOADED[name] = mod
         _BY_SOURCE[memo] = mod
         return mod
+
+
+def compile_for(module: types.ModuleType, function: str, args: tuple) -> None:
+    """Compile ``module.function`` for ``args`` (the values it is about to be called with)
+    unless this process has it: under a lock on the module's file, so that processes
+    needing the same kernel at once (a Dask cluster's workers starting a sweep, test
+    workers) compile it once between them, the others waiting, then loading the machine
+    code from the disk cache as any later process does. Where there is no cache file (an
+    in-memory module) or no ``fcntl`` (not POSIX), each process compiles its own."""
+    disp = getattr(module, function)
+    sig = tuple(disp.typeof_pyval(a) for a in args)
+    if sig in disp.overloads:
+        return
+    f = getattr(module, "__file__", None)
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        fcntl = None
+    if not f or fcntl is None:
+        disp.compile(sig)
+        return
+    with open(Path(f).with_suffix(".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)  # released when the file is closed
+        disp.compile(sig)
 
 
 def is_compiled(module: types.ModuleType, function: str) -> bool:

@@ -279,6 +279,46 @@ def test_cache_is_reused_across_processes_and_never_stale(tmp_path):
     assert out3[0] == "2.5"
 
 
+_TWIN = textwrap.dedent("""\
+    import quadafc as qa
+    from quadafc.sim.loop import loop_module
+    from user_pd import CascadedPD
+    print("ready", flush=True)
+    qa.simulate(qa.Scenario(duration=0.01), controller=CascadedPD())
+    stats = loop_module(CascadedPD()).run_batch.stats
+    print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))
+    """)
+
+
+def test_processes_needing_a_kernel_at_once_compile_it_once(tmp_path, monkeypatch, user_pd):
+    """Two processes start the same uncompiled loop together: one compiles it (a cache
+    miss), the other waits on the module's lock and loads that machine code (hits only).
+    The test holds the lock until both have started, so without it they would both
+    compile."""
+    import fcntl
+
+    from quadafc.sim.loop import loop_module
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("QUADAFC_CACHE_DIR", str(cache))
+    lock = Path(loop_module(user_pd.CascadedPD()).__file__).with_suffix(".lock")
+    env = {**os.environ, "PYTHONPATH": str(ROOT / "examples")}
+    with open(lock, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        procs = [subprocess.Popen([sys.executable, "-c", _TWIN], stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, env=env)
+                 for _ in range(2)]  # fmt: skip
+        for p in procs:
+            assert p.stdout.readline().strip() == "ready", p.stderr.read()
+    outs = [p.communicate() for p in procs]
+    assert all(p.returncode == 0 for p in procs), [e for _, e in outs]
+    (hits_a, misses_a), (hits_b, misses_b) = sorted(
+        (int(h), int(m)) for h, m in (o.split() for o, _ in outs)
+    )
+    assert hits_a == 0 and misses_a > 0  # compiled
+    assert hits_b > 0 and misses_b == 0  # loaded what the other compiled
+
+
 def test_import_is_light_and_versioned():
     code = ("import sys, quadafc, importlib.metadata as m\n"
             "print('numba' in sys.modules, 'pandas' in sys.modules, 'dask' in sys.modules)\n"

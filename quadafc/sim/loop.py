@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc._jit import JIT, KERNEL, is_compiled, load_module, options_source
+from quadafc._jit import JIT, KERNEL, compile_for, is_compiled, load_module, options_source
 from quadafc._layout import N_DIST_FIELDS, N_STATE
 from quadafc.analysis.metrics import MetricsConfig
 from quadafc.analysis.online import N_CFG, init_accumulators
@@ -628,6 +628,7 @@ class Simulation:
         _announce(mod, self.name + self.stages.label)
         args = (self.record(out, n_valid), k0, k1, save_every, self.do_metrics)
         try:
+            compile_for(mod, "run_batch", (0, b, *args))  # once per machine, not per process
             _run_threaded(mod.run_batch, b, args, align)
         except Exception as e:
             if type(e).__module__.split(".")[0] != "numba":
