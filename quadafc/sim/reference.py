@@ -78,7 +78,7 @@ def simulate_reference(scn: Scenario, duration: float | None = None) -> np.ndarr
     ``duration`` seconds; returns the state at every step, shape (n + 1, 12)."""
     if scn.scheme != "pid" or scn.pid.output_limits or scn.reference.kind != "step":
         raise ValueError("the reference implementation covers the PID step scenario only")
-    if scn.reference.time != 0:
+    if scn.reference.start_time != 0:
         raise ValueError("the reference implementation covers a step at t = 0 only")
     dt, ts = scn.dt, scn.control_sample_time
     n = round((duration if duration is not None else scn.duration) / dt)
