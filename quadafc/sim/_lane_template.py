@@ -2,17 +2,18 @@
 ``W`` scenarios in lock-step, vectorised across them.
 
 :mod:`quadafc.sim.loop` writes a copy per controller and pipeline with the block between
-the ``stages`` markers replaced by the lane versions :mod:`quadafc.sim._lanify` writes from
-the scalar loop module's own kernels: every role of the pipeline
-(:mod:`quadafc.sim.pipeline`: sensors, actuators, motors, wind, the divergence tests,
-omega_r), the plant step (the scalar loop's :func:`plant_step`, distributed so that its
-derivatives vectorise), the online metrics and, where the rewrite applies, the
-controller's step as ``ctl_lanes``. Nothing of the physics, the stages or the controller
-is written here: this file keeps the gather, the time loop and the scatter.
+the ``stages`` markers replaced by: the import of the pipeline's lane stages (a module of
+its own, :mod:`quadafc.sim._lane_stages_template`: every role of the pipeline, the plant
+step, the disturbance signals, the online metrics, the reference, and the rows of ``Z``
+they use; compiled once for all controllers) and, where the rewrite applies, the
+controller's step rewritten for lanes as ``ctl_lanes``. Nothing of the physics, the stages
+or the controller is written here: this file keeps the gather, the time loop and the
+scatter.
 
 Layout: a chunk's quantities live in one structure-of-arrays buffer ``Z``, row ``r`` of lane
-``l`` at ``Z[r * W + l]``: the fixed rows ``Z_*`` below, then the stage arrays whose widths
-the stages fix (at constant rows too), the sensors' state, and the wind's parameters and
+``l`` at ``Z[r * W + l]``: the stages' fixed rows and the stage arrays whose widths the
+stages fix (all at constant rows), the controller's rows, the sensors' state, and the
+wind's parameters and
 the disturbance table, whose widths are the batch's (their offsets are computed in
 :func:`run_batch`). Every loop over ``l`` is one LLVM can vectorise where the
 stage allows. A controller the rewrite cannot take (``LANE_CTL = False``) is called per
@@ -28,7 +29,8 @@ vector code on its own terms; tests/test_lane_kernel.py measures the difference 
 scheme and stage combination.
 """
 
-# ruff: noqa: I001
+# ruff: noqa: I001, F403, F405
+# (F403, F405: the stages, W and their rows come from the stage module's star import)
 import math
 
 import numba
@@ -37,7 +39,6 @@ import numpy as np
 from quadafc._layout import N_DIST_FIELDS, N_STATE, N_VEHICLE
 from quadafc.analysis.online import N_ACC, N_CFG
 from quadafc.records import N_MEAS, N_REF
-from quadafc.signals.references import _reference_at, _reference_full
 from quadafc.sim._loop_template import (
     CA_BAD, CA_CLIP, CA_D, CA_S, CA_STATUS, CA_TFAIL, CA_U, CA_W2, CA_WR,
 )  # fmt: skip
@@ -45,152 +46,35 @@ from quadafc.sim._loop_template import (
 # <stages>
 from quadafc._jit import JIT, KERNEL
 from quadafc.control._cascade_step import step as ctl_step
+from quadafc.sim._lane_stages_template import *
 
 _CACHE = False
 _KERNEL = KERNEL  # the package kernels' options (the generated copy holds them as text)
 _JIT = JIT
-W = 8
 LANE_CTL = False  # the controller's step rewritten for lanes (ctl_lanes), else per lane
 NP = 0  # its parameter and state rows (LANE_CTL)
 NX = 0
-# the widths of the stage arrays that are fixed by the stages (quadafc.sim.stages.fixed_widths)
-N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = 0, 0, 0, 0, 0
-# where each stage's recorded columns start (quadafc.sim.stages.aux_blocks)
-AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = 0, 0, 0
-
-
-def derivative_lanes(Z, o_s, o_u1, o_u2, o_u3, o_u4, o_omega_r, o_vp, o_d, o_out):
-    pass
 
 
 def ctl_lanes(Z, o_p, o_x, o_meas, o_ref, o_u):
     pass
 
 
-def accumulate_lanes(Z, o_acc, o_ycfg, o_g, k, o_s, o_ref, o_accel, dt):
-    pass
-
-
-def signals_lanes(Z, o_dist, o_nd, t, o_d):
-    pass
-
-
-def wind_lanes(Z, o_wp, o_ws, k, t, o_vp, o_d, o_dtot, o_aux):
-    pass
-
-
-def sensor_lanes(Z, o_sp, o_ss, o_as_, c, t, ts, o_s, o_u, o_wr, o_vp, o_d, o_meas, o_scratch,
-                 o_aux):  # fmt: skip
-    pass
-
-
-def actuator_lanes(Z, o_ap, o_as_, o_u_cmd, ts, o_u, o_w2, o_vp, o_aux, o_result):
-    pass
-
-
-def motor_lanes(Z, o_ap, o_as_, o_u, o_w2, o_vp, o_wr, o_result):
-    pass
-
-
-def omega_r_lanes(Z, o_w2, o_result):
-    pass
-
-
-def bad_accel_lanes(Z, o_f, o_result):
-    pass
-
-
-def diverged_lanes(Z, o_s, o_bounds, o_result):
-    pass
-
-
-def plant_lanes(Z, o_s, o_u, o_wr, o_vp, o_dist, o_nd, t, t1, dt, o_d, o_k1, o_k2, o_k3, o_k4,
-                o_tmp, o_ws, o_dtot):  # fmt: skip
-    pass
-
-
 # </stages>
 
-# Rows of the chunk buffer Z (each W wide). Offsets handed to a kernel are named constants:
-# Numba specialises a call on literal ints, which lets LLVM prove the rows apart (an
-# expression such as Z_U + 1 arrives as a plain int64, and the derivative then ran 3x slower).
-Z_S = 0  # plant state (12)
-Z_K1 = 12  # RK4 stages (4 x 12)
-Z_ACCEL = 18  # the accelerations in K1
-Z_K2 = 24
-Z_K3 = 36
-Z_K4 = 48
-Z_TMP = 60  # the RK4 stage's state (12)
-Z_U = 72  # input applied to the plant (4)
-Z_U1, Z_U2, Z_U3 = 73, 74, 75
-Z_W2 = 76  # squared rotor speeds (4)
-Z_WR = 80  # omega_r
-Z_D = 81  # disturbance signals at the current step (6), reused from the last RK4 stage
-Z_VP = 87  # vehicle (24)
-Z_BOUND = 111  # divergence bounds (3)
-Z_LIVE = 114  # 1 running, 0 masked (diverged, finished before, or padding)
-Z_FLAG = 115  # set this step when the lane diverges
-Z_CLIP = 116  # clipped rotor-samples in this call
-Z_NCLIP = 117  # rotors clipped at this sample
-Z_ND = 118  # the number of disturbance components
-Z_DSHARED = 119  # (lane 0) every lane of the chunk has lane 0's disturbance
-Z_DTOT = 120  # total disturbance the plant sees (6)
-Z_SBUF = 126  # the sensors' scratch (48)
-Z_MEAS = 174  # the controller's measurement, reference and command records
-Z_REF = Z_MEAS + N_MEAS
-Z_UC = Z_REF + N_REF
-Z_ACC = Z_UC + 4  # the online metrics' accumulators (4 x N_ACC), settings (4 x 2, N_CFG)
-Z_YCFG = Z_ACC + 4 * N_ACC
-Z_G = Z_YCFG + 8
-Z_P = Z_G + N_CFG  # the controller's parameters (NP) and state (NX) (LANE_CTL)
+# Rows of the chunk buffer Z (each W wide) after the stages' (quadafc.sim._lane_stages_template,
+# up to Z_CTL). Offsets handed to a kernel are named constants: Numba specialises a call on
+# literal ints, which lets LLVM prove the rows apart (an expression such as Z_U + 1 arrives as
+# a plain int64, and the derivative then ran 3x slower).
+Z_P = Z_CTL  # the controller's parameters (NP) and state (NX) (LANE_CTL)
 Z_X = Z_P + NP
 Z_END = Z_X + NX
-# The stage arrays whose widths the stages fix start at constant rows, so that a stage's
-# loop over the lanes reads and writes rows LLVM can tell apart; the sensors' state (its
-# delay lines' length is the batch's) starts at a constant row and ends where the batch
-# says.
-Z_SP = Z_END  # the sensors' parameters
-Z_AP = Z_SP + N_SPW  # the actuators' parameters
-Z_AS = Z_AP + N_APW  # and state
-Z_WS = Z_AS + N_ASW  # the wind's state
-Z_AUX = Z_WS + N_WSW  # the stages' recorded columns
-Z_SS = Z_AUX + N_AUXW  # the sensors' state
-Z_AUX_A = Z_AUX + AUX_ACTUATORS  # each stage's own block of the recorded columns
-Z_AUX_S = Z_AUX + AUX_SENSORS
-Z_AUX_W = Z_AUX + AUX_WIND
+# The sensors' state (its delay lines' length is the batch's) starts at a constant row and
+# ends where the batch says.
+Z_SS = Z_END
 # off: the rows whose start depends on the batch: the wind's parameters, the disturbance
 # table, and its end
 O_WP, O_DIST, O_END = 0, 1, 2
-
-
-@numba.njit(cache=_CACHE, **_KERNEL)
-def _reference_lanes(Z, lanes, nl, segs, nseg, t, REF, full, shared):
-    """The reference of every live lane at ``t`` into the Z_REF rows: with derivatives
-    (``full``) or the positions only. ``shared``: every lane of the chunk has lane 0's
-    reference, evaluated once and broadcast."""
-    n = N_REF if full else 4
-    if shared:
-        ref = REF[0]
-        if full:
-            _reference_full(segs[lanes[0]], nseg[lanes[0]], t, ref)
-        else:
-            _reference_at(segs[lanes[0]], nseg[lanes[0]], t, ref)
-        for i in range(n):
-            v = ref[i]
-            for l in range(W):
-                Z[(Z_REF + i) * W + l] = v
-        return
-    for l in range(nl):
-        if Z[Z_LIVE * W + l] == 0.0:
-            continue
-        b = lanes[l]
-        ref = REF[l]
-        if full:
-            _reference_full(segs[b], nseg[b], t, ref)
-        else:
-            _reference_at(segs[b], nseg[b], t, ref)
-        for i in range(n):
-            Z[(Z_REF + i) * W + l] = ref[i]
 
 
 @numba.njit(cache=_CACHE, **_KERNEL)

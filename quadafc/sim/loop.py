@@ -49,6 +49,7 @@ __all__ = ["KERNELS", "LANE_MIN_BATCH", "LANE_WIDTH", "Simulation", "lane_module
 
 _TEMPLATE = Path(__file__).with_name("_loop_template.py")
 _LANE_TEMPLATE = Path(__file__).with_name("_lane_template.py")
+_STAGES_TEMPLATE = Path(__file__).with_name("_lane_stages_template.py")
 
 #: Lanes per chunk of the lane kernel (measured in benchmarks/bench_engine.py: 4, 8, 16).
 LANE_WIDTH = 8
@@ -162,24 +163,16 @@ _LANE_STAGES = (
 )
 
 
-def lane_source(
-    controller: Any,
-    loop: Any,
-    width: int = LANE_WIDTH,
-    sizes: tuple[int, int] | None = None,
-    stages: Stages | None = None,
-) -> tuple[str, list[Any], dict[str, Any]]:
-    """The generated lane kernel's text for ``controller`` and its scalar loop module
-    ``loop`` (whose stage kernels and plant step it rewrites for lanes), its root modules
-    and injected globals. With ``sizes`` (the controller's parameter and state lengths)
-    the controller's step is rewritten for lanes when :mod:`quadafc.sim._lanify` can, else
-    (or without ``sizes``) it is called per lane. ``stages`` (the loop's; the paper's when
-    None) decide the widths of the stage arrays laid out at constant rows."""
+def lane_stage_source(
+    loop: Any, width: int = LANE_WIDTH, stages: Stages | None = None
+) -> tuple[str, list[Any]]:
+    """The generated text of the lane stages of the scalar loop module ``loop`` (its stage
+    kernels, plant step and signals, and the online metrics, rewritten for lanes) and its
+    root modules. It depends on the pipeline and ``width`` only, never on the controller,
+    so every controller's lane kernel imports the same module (compiled once)."""
     from quadafc.analysis import online
     from quadafc.sim._lanify import Lanifier, NotLaneable
 
-    fn = step_function(controller)
-    bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
     lz = Lanifier(shared={loop.disturbance_at: (3, 6, "Z_DSHARED")})
     for alias, name, role in _LANE_STAGES:
         kern = getattr(loop, alias)
@@ -196,6 +189,39 @@ def lane_source(
     lz.top(online.accumulate, "accumulate_lanes", ("acc", "ycfg", "g", "s", "ref", "accel"),
            shapes={"acc": online.N_ACC, "ycfg": 2}, uniform=("k", "dt"),
            options=_LANE_OPTS)  # fmt: skip
+    header = [
+        *_OPTIONS,
+        f"W = {int(width)}",
+        "N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = "
+        + ", ".join(str(int(v)) for v in fixed_widths(stages or Stages())),
+        "AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = "
+        + ", ".join(str(v) for v in aux_blocks(stages or Stages())),
+        lz.source(inline=True),
+    ]
+    text = _splice(_template_text(_STAGES_TEMPLATE), header)
+    return "# Generated lane stages; do not edit.\n" + text, [online]
+
+
+def lane_source(
+    controller: Any,
+    loop: Any,
+    width: int = LANE_WIDTH,
+    sizes: tuple[int, int] | None = None,
+    stages: Stages | None = None,
+    stage_module: str = "quadafc.sim._lane_stages_template",
+) -> tuple[str, list[Any], dict[str, Any]]:
+    """The generated lane kernel's text for ``controller`` and its scalar loop module
+    ``loop``, its root modules and injected globals; it imports its stages from the
+    module named ``stage_module`` (:func:`lane_stage_source`'s). With ``sizes`` (the
+    controller's parameter and state lengths) the controller's step is rewritten for
+    lanes when :mod:`quadafc.sim._lanify` can, else (or without ``sizes``) it is called
+    per lane. ``stages`` (the loop's; the paper's when None) decide the widths of the stage
+    arrays laid out at constant rows."""
+    from quadafc.sim._lanify import Lanifier, NotLaneable
+
+    fn = step_function(controller)
+    bind, roots, injected = bind_source(fn, "ctl_step", compile_options(controller))
+    lz = Lanifier()
     lane_ctl = False
     if sizes is not None and not injected:
         try:
@@ -207,23 +233,35 @@ def lane_source(
     np_, nx = sizes if lane_ctl and sizes is not None else (0, 0)
     header = [
         bind.rstrip("\n"),
+        f"from {stage_module} import *  # noqa: F403",
         *_OPTIONS,
-        f"W = {int(width)}",
         f"LANE_CTL = {lane_ctl}",
         f"NP = {int(np_)}",
         f"NX = {int(nx)}",
-        "N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = "
-        + ", ".join(str(int(v)) for v in fixed_widths(stages or Stages())),
-        "AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = "
-        + ", ".join(str(v) for v in aux_blocks(stages or Stages())),
-        lz.source(inline=True),
+        lz.source(inline=True) if lane_ctl else "",
     ]
     text = _splice(_template_text(_LANE_TEMPLATE), header)
     text = f"# Generated lane kernel for {controller_name(controller)!r}; do not edit.\n" + text
-    return text, [*roots, loop, online], injected
+    return text, [*roots, loop], injected
 
 
 _LANE_TEXT: dict[tuple, tuple[str, list[Any], dict[str, Any]]] = {}
+
+
+def lane_stage_module(loop: Any, pipeline: Pipeline, width: int = LANE_WIDTH) -> Any:
+    """The generated, cached lane stages of ``pipeline`` (``loop``, a scalar loop module of
+    it, supplies the stage kernels)."""
+    key = ("stages", loop.__name__, int(width))
+    with _LOCK:
+        cached = _LANE_TEXT.get(key)
+    if cached is None:
+        text, roots = lane_stage_source(loop, width, pipeline.stages)
+        cached = (text, roots, {})
+        with _LOCK:
+            _LANE_TEXT[key] = cached
+    text, roots, _ = cached
+    tag = pipeline.stages.tag + ("_custom" if pipeline.custom else "")
+    return load_module(f"lanestages{tag}_w{int(width)}", text, roots)
 
 
 def lane_module(
@@ -235,6 +273,8 @@ def lane_module(
     """The generated, cached lane kernel for ``controller`` with ``stages`` (as in
     :func:`loop_source`; ``sizes`` as in :func:`lane_source`)."""
     loop = loop_module(controller, stages)
+    pipeline = _pipeline(stages, controller)
+    staged = lane_stage_module(loop, pipeline, width)
     # The rewrite parses and rewrites the stages' and the controller's call trees (~0.1 s):
     # once per loop module, options and sizes in a process, not once per simulate() call.
     fn = step_function(controller)
@@ -242,13 +282,13 @@ def lane_module(
     with _LOCK:
         cached = _LANE_TEXT.get(key)
     if cached is None:
-        cached = lane_source(controller, loop, width, sizes, _pipeline(stages, controller).stages)
+        cached = lane_source(controller, loop, width, sizes, pipeline.stages, staged.__name__)
         with _LOCK:
             _LANE_TEXT[key] = cached
     text, roots, injected = cached
     stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
-    return load_module(f"{stem}{_pipeline(stages, controller).stages.tag}_w{int(width)}", text,
-                       roots, injected=injected)  # fmt: skip
+    return load_module(f"{stem}{pipeline.stages.tag}_w{int(width)}", text,
+                       [*roots, staged], injected=injected)  # fmt: skip
 
 
 def kernel_choice() -> str:
