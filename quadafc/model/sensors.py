@@ -5,7 +5,9 @@ The paper measures perfectly (``model = "ideal"``, the default): the controller 
 true state, and AFC's alpha' is the model's own acceleration at the sample, the
 disturbance included, so AFC is a perfect disturbance observer by construction.
 
-``model = "imu"`` measures at every control sample (the IMU samples at the control rate):
+``model = "imu"`` measures at control samples; each sensor reads at its own ``rate_hz``
+(the control rate divided by a whole number n; by default the control rate) and holds its
+reading over the n - 1 samples in between:
 
 - Accelerometer: specific force in the body frame, R^T (a - g) with g = (0, 0, -g) in the
   paper's z-up world frame (a vehicle at rest reads +g on its z axis). Gyroscope: the body
@@ -13,8 +15,8 @@ disturbance included, so AFC is a perfect disturbance observer by construction.
   which stand for the body rates there, so the gyroscope measures those.
 - Each axis reads truth + constant bias + bias random walk + white noise. The white-noise
   density N ((m/s^2)/sqrt(Hz) or (rad/s)/sqrt(Hz), the datasheet figure) gives the
-  per-sample standard deviation N sqrt(f_s) at the sampling rate f_s = 1 / Ts; the bias walk
-  density K gives a per-sample increment of standard deviation K sqrt(Ts) (the convention
+  per-sample standard deviation N sqrt(f_s) at the sensor's rate f_s; the bias walk
+  density K gives a per-sample increment of standard deviation K sqrt(1 / f_s) (the convention
   of the Allan-variance literature and of Kalibr's IMU noise model).
 - Then an optional Butterworth low-pass filter of order 1 or 2 (``scipy.signal.butter``,
   bilinear transform prewarped to the cut-off, so the gain at the cut-off is -3 dB), started
@@ -25,8 +27,8 @@ disturbance included, so AFC is a perfect disturbance observer by construction.
   state is the pose sensor's position, velocity and attitude and the gyroscope's rates.
 - AFC's alpha': on the force channels the accelerometer turned back into the world-frame
   kinematic acceleration with the measured attitude, R(att) f - g; on the moment channels
-  the backward difference of the measured gyro rates over one sample. T' (with the rotors
-  actuator model; with ideal actuators all three are the input applied): ``afc_thrust =
+  the backward difference of the last two gyro samples over its sample time. T' (with
+  the rotors actuator model; with ideal actuators all three are the input applied): ``afc_thrust =
   "mixer"`` (default) the U1..U4 of the commanded rotor speeds after the mixer clipped them
   to the limits (what the flight controller knows it asked for); ``"command"`` the
   controller's own command before clipping; ``"rotors"`` U from the actual speeds, as an
@@ -116,7 +118,10 @@ class ImuAxis:
     filter_order : {0, 1, 2}
         Butterworth low-pass order (0: none).
     cutoff_hz : float or None
-        The filter's -3 dB frequency, below the Nyquist frequency of the control rate.
+        The filter's -3 dB frequency, below the Nyquist frequency of the sensor's rate.
+    rate_hz : float or None, Hz
+        The sensor's output rate: the control rate divided by a whole number (None: the
+        control rate). Between samples the last reading is held.
     """
 
     noise_density: float = 0.0
@@ -125,6 +130,7 @@ class ImuAxis:
     latency: float = 0.0
     filter_order: int = 0
     cutoff_hz: float | None = None
+    rate_hz: float | None = None
     _prefix: str = field(default="sensors.imu.", repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -132,6 +138,9 @@ class ImuAxis:
         for name in ("noise_density", "bias_walk", "latency"):
             v = require_number(p + name, getattr(self, name), nonneg=True)
             object.__setattr__(self, name, v)
+        if self.rate_hz is not None:
+            rate = require_number(p + "rate_hz", self.rate_hz, positive=True)
+            object.__setattr__(self, "rate_hz", rate)
         object.__setattr__(self, "bias", _vector(p + "bias", self.bias))
         order, fc = _filter_fields(p, self.filter_order, self.cutoff_hz)
         object.__setattr__(self, "filter_order", order)
@@ -151,18 +160,29 @@ class ImuAxis:
 @dataclass(frozen=True)
 class PoseSensor:
     """Position, velocity and attitude measurement (``[sensors.pose]``): white noise as
-    per-sample standard deviations (m, m/s, rad; >= 0) and a latency (s, a whole number of
-    control samples)."""
+    per-sample standard deviations (m, m/s, rad; >= 0), a latency (s, a whole number of
+    control samples) and an output rate ``rate_hz`` (Hz, the control rate divided by a
+    whole number; None: the control rate), the last sample held in between (motion
+    capture at 100-250 Hz, GNSS at 5-10 Hz)."""
 
     position_noise: float = 0.0
     velocity_noise: float = 0.0
     attitude_noise: float = 0.0
     latency: float = 0.0
+    rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
+            if f.name == "rate_hz":
+                if self.rate_hz is not None:
+                    v = require_number("sensors.pose.rate_hz", self.rate_hz, positive=True)
+                    object.__setattr__(self, "rate_hz", v)
+                continue
             v = require_number(f"sensors.pose.{f.name}", getattr(self, f.name), nonneg=True)
             object.__setattr__(self, f.name, v)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
 
 
 @dataclass(frozen=True)
@@ -239,7 +259,7 @@ class SensorConfig:
         out: dict[str, Any] = {"model": self.model}
         out["accelerometer"] = self.accelerometer.to_dict()
         out["gyroscope"] = self.gyroscope.to_dict()
-        out["pose"] = dataclasses.asdict(self.pose)
+        out["pose"] = self.pose.to_dict()
         out["afc_thrust"] = self.afc_thrust
         out["afc_sync"] = self.afc_sync
         out["afc_filter_order"] = self.afc_filter_order
@@ -248,8 +268,10 @@ class SensorConfig:
         return out
 
     def check(self, ts: float) -> None:
-        """Refuse latencies that are not whole control samples and cut-offs at or above the
-        Nyquist frequency of the control rate ``1 / ts``."""
+        """Refuse latencies that are not whole control samples, rates that are not the
+        control rate ``1 / ts`` divided by a whole number, and cut-offs at or above the
+        Nyquist frequency of their sensor's rate."""
+        self.every(ts)
         for key, lat in (("accelerometer.latency", self.accelerometer.latency),
                          ("gyroscope.latency", self.gyroscope.latency),
                          ("pose.latency", self.pose.latency)):  # fmt: skip
@@ -259,17 +281,44 @@ class SensorConfig:
                                   f"a whole number of control samples ({ts:g} s each)")  # fmt: skip
             if round(n) > MAX_LATENCY:
                 raise ConfigError(f"sensors.{key}", lat, f"at most {MAX_LATENCY} control samples")
-        nyq = 0.5 / ts
-        for key, fc in (("accelerometer.cutoff_hz", self.accelerometer.cutoff_hz),
-                        ("gyroscope.cutoff_hz", self.gyroscope.cutoff_hz),
-                        ("afc_cutoff_hz", self.afc_cutoff_hz)):  # fmt: skip
+        na, ng, _ = self.every(ts)
+        for key, fc, nyq in (("accelerometer.cutoff_hz", self.accelerometer.cutoff_hz,
+                              0.5 / (na * ts)),
+                             ("gyroscope.cutoff_hz", self.gyroscope.cutoff_hz, 0.5 / (ng * ts)),
+                             ("afc_cutoff_hz", self.afc_cutoff_hz, 0.5 / ts)):  # fmt: skip
             if fc is not None and fc >= nyq:
                 raise ConfigError(f"sensors.{key}", fc,
                                   f"a cut-off below the Nyquist frequency {nyq:g} Hz")  # fmt: skip
 
+    def every(self, ts: float) -> tuple[int, int, int]:
+        """Control samples per reading of the accelerometer, gyroscope and pose sensor (1:
+        every sample), refusing a rate that is not the control rate ``1 / ts`` divided by a
+        whole number."""
+        parts = (("accelerometer", self.accelerometer), ("gyroscope", self.gyroscope),
+                 ("pose", self.pose))  # fmt: skip
+        return tuple(samples_per_reading(f"sensors.{key}.rate_hz", part.rate_hz, ts)
+                     for key, part in parts)  # type: ignore[return-value]  # fmt: skip
+
     def latencies(self, ts: float) -> tuple[int, int, int]:
         """Latency in control samples of the accelerometer, gyroscope and pose sensor."""
         return tuple(round(x.latency / ts) for x in (self.accelerometer, self.gyroscope, self.pose))  # type: ignore[return-value]
+
+
+def samples_per_reading(key: str, rate: float | None, ts: float) -> int:
+    """Control samples per reading of a sensor at ``rate`` Hz (None: every sample); a rate
+    must be the control rate ``1 / ts`` divided by a whole number (the sensors are read at
+    control samples, and the control rate divides the plant rate)."""
+    if rate is None:
+        return 1
+    fc = 1.0 / ts
+    if rate > fc * (1.0 + 1e-9):
+        raise ConfigError(key, rate, f"at most the control rate {fc:g} Hz (sensors are read "
+                                     "at control samples)")  # fmt: skip
+    n = fc / rate
+    if abs(n - round(n)) > 1e-6 * n:
+        raise ConfigError(key, rate, f"the control rate {fc:g} Hz divided by a whole number "
+                                     f"({fc:g}, {fc / 2:g}, {fc / 3:g}, ... Hz)")  # fmt: skip
+    return round(n)
 
 
 def _short(v: Any) -> Any:
@@ -299,18 +348,21 @@ def butter(order: int, cutoff_hz: float | None, ts: float) -> np.ndarray:
 # (accelerometer, gyroscope) a block; pose; the AFC filter; the delay-line offsets.
 SP_KEY, SP_G, SP_THR, SP_SYNC = 0, 2, 3, 4
 SP_ACC, SP_GYR = 5, 18  # blocks of _B slots
-_B_SIG, _B_WALK, _B_F, _B_BIAS, _B_LAT = 0, 1, 2, 7, 10
-_B = 13  # sigma, walk step, filter (5), bias (3), latency, 2 spare
+_B_SIG, _B_WALK, _B_F, _B_BIAS, _B_LAT, _B_N = 0, 1, 2, 7, 10, 11
+_B = 13  # sigma, walk step, filter (5), bias (3), latency, control samples per reading, spare
 SP_POSE = 31  # position, velocity, attitude sigma, latency
 SP_AF = 35  # the AFC filter (5)
 SP_DL = 40  # offsets in SS of the delay-line groups (accelerometer + U1, gyro + U2-U4, pose)
 SP_DW = 43  # their strides: the batch's largest latency + 1 per group
-N_SP = 46
+SP_POSE_N = 46  # the pose sensor's control samples per reading
+N_SP = 47
 # State slots (SS)
 SS_WALK = 0  # bias walks: accelerometer (3), gyro (3)
 SS_FI = 6  # filter states (2 each): acc 3, gyro 3, U 4, AFC alpha 6, AFC T' 4 = 20 filters
-SS_GPREV = 46  # previous measured gyro (3)
-SS_DL = 49  # delay lines from here
+SS_GPREV = 46  # the gyro sample before the last one delivered (3)
+SS_HOLD = 49  # the last readings, held between samples: acc 3, gyro 3, U 4, pose 9
+SS_AHOLD = 68  # AFC's moment-channel alpha' of the last gyro sample delivered (3)
+SS_DL = 71  # delay lines from here
 
 
 def layout(latencies: tuple[int, int, int]) -> tuple[list[int], int]:
@@ -336,14 +388,19 @@ def pack(cfg: SensorConfig, vehicle_g: float, ts: float, key: tuple[float, float
     out[SP_THR] = {"rotors": 0.0, "mixer": 1.0, "command": 2.0}[cfg.afc_thrust] if rotors else 0.0
     out[SP_SYNC] = 1.0 if cfg.afc_sync else 0.0
     lat = cfg.latencies(ts)
-    for o, ax, n in ((SP_ACC, cfg.accelerometer, lat[0]), (SP_GYR, cfg.gyroscope, lat[1])):
-        out[o + _B_SIG] = ax.noise_density * math.sqrt(1.0 / ts)
-        out[o + _B_WALK] = ax.bias_walk * math.sqrt(ts)
-        out[o + _B_F : o + _B_F + 5] = butter(ax.filter_order, ax.cutoff_hz, ts)
+    every = cfg.every(ts)
+    for o, ax, n, m in ((SP_ACC, cfg.accelerometer, lat[0], every[0]),
+                        (SP_GYR, cfg.gyroscope, lat[1], every[1])):  # fmt: skip
+        t_s = m * ts  # the sensor's own sample time
+        out[o + _B_SIG] = ax.noise_density * math.sqrt(1.0 / t_s)
+        out[o + _B_WALK] = ax.bias_walk * math.sqrt(t_s)
+        out[o + _B_F : o + _B_F + 5] = butter(ax.filter_order, ax.cutoff_hz, t_s)
         out[o + _B_BIAS : o + _B_BIAS + 3] = ax.bias
         out[o + _B_LAT] = n
+        out[o + _B_N] = m
     p = cfg.pose
     out[SP_POSE : SP_POSE + 4] = (p.position_noise, p.velocity_noise, p.attitude_noise, lat[2])
+    out[SP_POSE_N] = every[2]
     out[SP_AF : SP_AF + 5] = butter(cfg.afc_filter_order, cfg.afc_cutoff_hz, ts)
     offsets, _ = layout(widths)
     out[SP_DL : SP_DL + 3] = offsets
@@ -482,39 +539,53 @@ def imu_readings(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     g = sp[SP_G]
     meas[M_T] = t
     meas[M_TS] = ts
+    # a sensor reads at its own samples (every n-th control sample) and holds the reading
+    new_a = c % int(sp[SP_ACC + _B_N]) == 0
+    new_g = c % int(sp[SP_GYR + _B_N]) == 0
+    new_p = c % int(sp[SP_POSE_N]) == 0
     # true specific force in the body frame, R^T (a - g_vec), g_vec = (0, 0, -g)
     _rotation(s[3], s[4], s[5], r)
     fx = f[6]
     fy = f[7]
     fz = f[8] + g
     for i in range(3):
-        sf = r[i] * fx + r[3 + i] * fy + r[6 + i] * fz
-        aux[i] = _imu_axis(sp, ss, SP_ACC, i, sf, z, first)
+        if new_a:
+            sf = r[i] * fx + r[3 + i] * fy + r[6 + i] * fz
+            ss[SS_HOLD + i] = _imu_axis(sp, ss, SP_ACC, i, sf, z, first)
+        aux[i] = ss[SS_HOLD + i]
     for i in range(3):
-        aux[3 + i] = _imu_axis(sp, ss, SP_GYR, 3 + i, s[9 + i], z, first)
+        if new_g:
+            ss[SS_HOLD + 3 + i] = _imu_axis(sp, ss, SP_GYR, 3 + i, s[9 + i], z, first)
+        aux[3 + i] = ss[SS_HOLD + 3 + i]
     # pose sensor: position, velocity, attitude with noise (where configured)
-    sp_p = sp[SP_POSE]
-    sp_v = sp[SP_POSE + 1]
-    sp_a = sp[SP_POSE + 2]
-    for i in range(3):
-        x = s[i]
-        if sp_p != 0.0:
-            x += sp_p * z[12 + i]
-        meas[M_STATE + i] = x
-        v = s[6 + i]
-        if sp_v != 0.0:
-            v += sp_v * z[15 + i]
-        meas[M_STATE + 6 + i] = v
-        a = s[3 + i]
-        if sp_a != 0.0:
-            a += sp_a * z[18 + i]
-        meas[M_STATE + 3 + i] = a
+    if new_p:
+        sp_p = sp[SP_POSE]
+        sp_v = sp[SP_POSE + 1]
+        sp_a = sp[SP_POSE + 2]
+        for i in range(3):
+            x = s[i]
+            if sp_p != 0.0:
+                x += sp_p * z[12 + i]
+            ss[SS_HOLD + 10 + i] = x
+            v = s[6 + i]
+            if sp_v != 0.0:
+                v += sp_v * z[15 + i]
+            ss[SS_HOLD + 16 + i] = v
+            a = s[3 + i]
+            if sp_a != 0.0:
+                a += sp_a * z[18 + i]
+            ss[SS_HOLD + 13 + i] = a
+    for i in range(9):
+        meas[M_STATE + i] = ss[SS_HOLD + 10 + i]
     for i in range(4):
-        thr = sp[SP_THR]
-        v = u[i] if thr == 0.0 else as_[AS_UMIX + i] if thr == 1.0 else as_[AS_UCMD + i]
-        if sp[SP_SYNC] != 0.0:
-            v = _biquad(sp, (SP_ACC if i == 0 else SP_GYR) + _B_F, ss, 6 + i, v, first)
-        meas[M_UPREV + i] = v
+        # the input behind T' is sampled with the readings it goes with (sync), else now
+        if sp[SP_SYNC] == 0.0 or (new_a if i == 0 else new_g):
+            thr = sp[SP_THR]
+            v = u[i] if thr == 0.0 else as_[AS_UMIX + i] if thr == 1.0 else as_[AS_UCMD + i]
+            if sp[SP_SYNC] != 0.0:
+                v = _biquad(sp, (SP_ACC if i == 0 else SP_GYR) + _B_F, ss, 6 + i, v, first)
+            ss[SS_HOLD + 6 + i] = v
+        meas[M_UPREV + i] = ss[SS_HOLD + 6 + i]
 
 
 @kernel
@@ -538,13 +609,24 @@ def imu_delays(sp, ss, c, meas, aux):
 
 
 @kernel
+def delivered(c, latency, every):
+    """Whether the reading a sensor delivers at control sample ``c`` is a new one: it reads
+    every ``every``-th sample and its readings arrive ``latency`` samples late (before the
+    first arrives, the line repeats the first reading)."""
+    return c == 0 or (c >= latency and (c - latency) % every == 0)
+
+
+@kernel
 def imu_afc_inputs(sp, ss, c, ts, meas, aux, r):
     """What AFC reads, from the delayed readings: the measured rates into ``meas``;
     alpha' (the accelerometer back in the world frame with the measured attitude, the
-    backward difference of the measured rates) and T' through the AFC filter into
-    ``meas[M_ACC:]``, ``meas[M_UPREV:]`` and their recorded columns; ``r`` (9) scratch."""
+    backward difference of the gyroscope's last two samples over its sample time, held
+    until the next one arrives) and T' through the AFC filter into ``meas[M_ACC:]``,
+    ``meas[M_UPREV:]`` and their recorded columns; ``r`` (9) scratch."""
     first = c == 0
     g = sp[SP_G]
+    n_g = sp[SP_GYR + _B_N]
+    new_g = delivered(c, int(sp[SP_GYR + _B_LAT]), int(n_g))
     for i in range(3):
         meas[M_STATE + 9 + i] = aux[3 + i]
     _rotation(meas[M_STATE + 3], meas[M_STATE + 4], meas[M_STATE + 5], r)
@@ -558,9 +640,11 @@ def imu_afc_inputs(sp, ss, c, ts, meas, aux, r):
         if i < 3:
             a = alpha0 if i == 0 else alpha1 if i == 1 else alpha2
         else:
-            gm = aux[i]
-            a = 0.0 if first else (gm - ss[SS_GPREV + i - 3]) / ts
-            ss[SS_GPREV + i - 3] = gm
+            if new_g:
+                gm = aux[i]
+                ss[SS_AHOLD + i - 3] = 0.0 if first else (gm - ss[SS_GPREV + i - 3]) / (n_g * ts)
+                ss[SS_GPREV + i - 3] = gm
+            a = ss[SS_AHOLD + i - 3]
         a = _biquad(sp, SP_AF, ss, 10 + i, a, first)
         meas[M_ACC + i] = a
         aux[6 + i] = a
