@@ -11,7 +11,10 @@ rows that matter are the ratios, each against a baseline measured in the same ru
   PID-AFC;
 - PID-FLAFC, ST-FPID, ST-FPID-AFC against PID, metrics only, B lanes;
 - a sweep-like batch (every lane its own mass and disturbance phase, so no chunk shares
-  its disturbance) against the same batch with one scenario repeated (chunks share it).
+  its disturbance) against the same batch with one scenario repeated (chunks share it);
+- the estimators (``[estimator]``) with the realistic scenario's IMU and a 100 Hz motion
+  capture, against the ideal stages' PID-AFC, and each estimator stage's own cost per
+  vehicle-step: the difference of the time per step with it and without it.
 """
 
 from __future__ import annotations
@@ -23,6 +26,8 @@ import os
 from bench_engine import best_of
 
 from quadafc import Scenario
+from quadafc.model.estimator import EstimatorConfig
+from quadafc.model.sensors import SensorConfig
 from quadafc.sim.engine import simulate_metrics
 
 EXAMPLES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "examples")
@@ -55,6 +60,20 @@ def main() -> None:
         r = rate([scn.replace(seed=i) for i in range(b)], reps)
         rows.append((f"PID-AFC, {label}", r, r / base, target))
 
+    mocap = real.sensors.to_dict()
+    mocap["pose"] = {**mocap["pose"], "position_noise": 1e-3, "attitude_noise": 2e-3,
+                     "velocity_noise": 1e-2, "rate_hz": 100.0}  # fmt: skip
+    aided = ideal.replace(sensors=SensorConfig.from_dict(mocap))
+    r_none = rate([aided.replace(seed=i) for i in range(b)], reps)
+    rows.append(("PID-AFC, IMU and 100 Hz motion capture", r_none, r_none / base, ""))
+    steps = 1.0 / ideal.control_sample_time  # control samples per vehicle-second
+    costs = []
+    for model, target in (("complementary", ""), ("ekf", ">= 0.35")):
+        scn = aided.replace(estimator=EstimatorConfig(model=model))
+        r = rate([scn.replace(seed=i) for i in range(b)], reps)
+        rows.append((f"PID-AFC, IMU, motion capture, {model}", r, r / base, target))
+        costs.append((model, (1.0 / r - 1.0 / r_none) / steps * 1e9))
+
     pid = Scenario(scheme="pid", disturbances=real.disturbances, duration=duration)
     pid_rate = rate([pid] * b, reps)
     rows.append(("PID, ideal (baseline)", pid_rate, 1.0, ""))
@@ -74,6 +93,8 @@ def main() -> None:
     print(f"{'case':<52} {'veh-s/s':>10} {'ratio':>7} {'target':>8}")
     for label, r, ratio, target in rows:
         print(f"{label:<52} {r:>10,.0f} {ratio:>7.2f} {target:>8}")
+    for model, ns in costs:
+        print(f"the {model} stage: {ns:,.0f} ns of wall time per vehicle-step")
 
 
 if __name__ == "__main__":

@@ -52,6 +52,7 @@ __all__ = [
     "JIT",
     "KERNEL",
     "LANE_CALL",
+    "LANE_VIEW",
     "PER_LANE",
     "LazyIntrinsic",
     "LazyKernel",
@@ -131,6 +132,8 @@ def _bind_intrinsic(li: LazyIntrinsic) -> None:
 LANE_CALL = "_quadafc_lane_call"
 #: Attribute set by ``lanes=False``: the lane rewrite refuses the kernel.
 PER_LANE = "_quadafc_per_lane"
+#: Attribute set by ``lane_view=True``: the lane rewrite calls the kernel as it is, per lane.
+LANE_VIEW = "_quadafc_lane_view"
 
 
 def kernel(
@@ -139,6 +142,7 @@ def kernel(
     nrt: bool = False,
     lane_call: bool = False,
     lanes: bool = True,
+    lane_view: bool = False,
     **options: Any,
 ) -> Any:
     """Declare a compiled kernel. ``nrt=True`` for kernels that allocate arrays.
@@ -151,13 +155,21 @@ def kernel(
     callers call (inlined by LLVM) instead of splicing its text into every caller
     (:mod:`quadafc.sim._inline`). For a large kernel called from several places (the fuzzy
     inferences, once per loop): spliced, the fuzzy schemes' lane controller was thousands
-    of lines, which Numba compiles in time that grows faster than its length."""
+    of lines, which Numba compiles in time that grows faster than its length.
+
+    ``lane_view=True``: in the lane kernel, call this kernel itself once per lane, its
+    array arguments strided views of the lane's rows (``Z[o * W + l :: W]``): for a kernel
+    whose rewrite unrolls into more code than Numba compiles in reasonable time (the EKF's
+    15 x 15 covariance: more than ten minutes) and whose arithmetic would not vectorise
+    across lanes anyway."""
 
     def wrap(f: Callable) -> LazyKernel:
         if lane_call:
             setattr(f, LANE_CALL, True)
         if not lanes:
             setattr(f, PER_LANE, True)
+        if lane_view:
+            setattr(f, LANE_VIEW, True)
         opts = {**(JIT if nrt else KERNEL), **options}
         lk = LazyKernel(f, opts)
         with _LOCK:

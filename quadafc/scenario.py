@@ -39,6 +39,7 @@ from quadafc.errors import (
 )
 from quadafc.io import atomic_write, read_toml
 from quadafc.model.actuators import ActuatorConfig
+from quadafc.model.estimator import EstimatorConfig
 from quadafc.model.params import VehicleParams
 from quadafc.model.sensors import SensorConfig
 from quadafc.signals.disturbances import Disturbance, Pulse, Sine, disturbance_from_dict
@@ -143,6 +144,9 @@ class Scenario:
     wind : WindConfig
         Steady wind, Dryden turbulence and gusts acting through the drag (``[wind]``);
         none by default.
+    estimator : EstimatorConfig
+        The state estimator between the sensors and the controller (``[estimator]``):
+        none by default (the controller reads the sensors).
     seed : int
         Seeds the sensor noise and the turbulence (``numpy.random.SeedSequence(seed)``): the
         same seed gives the same bits, alone or in any batch.
@@ -168,6 +172,7 @@ class Scenario:
     actuators: ActuatorConfig = field(default_factory=partial(_default, ActuatorConfig))
     sensors: SensorConfig = field(default_factory=partial(_default, SensorConfig))
     wind: WindConfig = field(default_factory=partial(_default, WindConfig))
+    estimator: EstimatorConfig = field(default_factory=partial(_default, EstimatorConfig))
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -210,6 +215,7 @@ class Scenario:
         object.__setattr__(self, "seed", require_seed("seed", self.seed))
         self.actuators.check(self.vehicle)
         self.sensors.check(self.control_sample_time)
+        self.estimator.check(self.sensors, self.control_sample_time)
         _warn_if_yaw_clipped(self)
 
     @property
@@ -257,7 +263,7 @@ class Scenario:
         out["metrics"] = _table(self.metrics)
         out["controller"] = copy.deepcopy(self.controller)
         out["seed"] = self.seed
-        for key in ("actuators", "sensors", "wind"):
+        for key in ("actuators", "sensors", "wind", "estimator"):
             out[key] = _table(getattr(self, key))
         return out
 
@@ -293,6 +299,7 @@ class Scenario:
             "scheme", "name", "duration", "dt", "control_dt", "initial_state", "vehicle", "pid",
             "reference", "disturbance", "divergence", "metrics", "afc", "learning",
             "fuzzy_inertia", "self_tuning", "controller", "actuators", "sensors", "wind", "seed",
+            "estimator",
         }  # fmt: skip
         for key in data:
             if key not in allowed:
@@ -331,7 +338,7 @@ class Scenario:
         if "controller" in data:
             kw["controller"] = data["controller"]
         for key, part in (("actuators", ActuatorConfig), ("sensors", SensorConfig),
-                          ("wind", WindConfig)):  # fmt: skip
+                          ("wind", WindConfig), ("estimator", EstimatorConfig)):  # fmt: skip
             if key in data:
                 kw[key] = _from_table(part, data[key])
         return cls(**kw)
@@ -407,7 +414,7 @@ def _check_types(scn: Scenario) -> None:
         "learning": LearningConfig, "fuzzy_inertia": FuzzyInertiaConfig,
         "self_tuning": SelfTuningConfig, "divergence": DivergenceCriteria,
         "metrics": MetricsConfig, "actuators": ActuatorConfig, "sensors": SensorConfig,
-        "wind": WindConfig,
+        "wind": WindConfig, "estimator": EstimatorConfig,
     }  # fmt: skip
     for name, cls in parts.items():
         v = getattr(scn, name)

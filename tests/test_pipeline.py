@@ -121,6 +121,7 @@ _LANE_NAMES = {
     "derivative_lanes": "derivative", "bad_accel_lanes": "bad_accel",
     "accumulate_lanes": "accumulate", "plant_lanes": "plant_step",
     "diverged_lanes": "diverged", "signals_lanes": "signals_at",
+    "estimator_lanes": "estimator_step",
 }  # fmt: skip
 
 
@@ -155,4 +156,4 @@ def test_both_loops_call_the_stages_in_one_order():
     control = _calls(sim / "_lane_template.py", "_control_lanes")
     lanes = _calls(sim / "_lane_template.py", "_run_chunk", {"_control_lanes": control})
     assert scalar == lanes
-    assert scalar[:4] == ["signals_at", "wind_step", "sensor_step", "ctl_step"]
+    assert scalar[:5] == ["signals_at", "wind_step", "sensor_step", "estimator_step", "ctl_step"]

@@ -144,7 +144,7 @@ class Randomizer:
 
 
 # -- the lanes ----------------------------------------------------------------------------
-_ROWS = ("P", "X", "SP", "SS", "AP", "AS", "WP", "WS", "AUX", "carry")
+_ROWS = ("P", "X", "SP", "SS", "AP", "AS", "WP", "WS", "EP", "ES", "AUX", "carry")
 _PLANT_ROWS = ("x0", "vp", "dist", "nd", "segs", "nseg", "bounds")
 
 

@@ -25,9 +25,9 @@ _CACHE = False
 _KERNEL = KERNEL  # the package kernels' options (the generated copy holds them as text)
 W = 8
 # the widths of the stage arrays that are fixed by the stages (quadafc.sim.stages.fixed_widths)
-N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = 0, 0, 0, 0, 0
+N_SPW, N_APW, N_ASW, N_WSW, N_EPW, N_ESW, N_AUXW = 0, 0, 0, 0, 0, 0, 0
 # where each stage's recorded columns start (quadafc.sim.stages.aux_blocks)
-AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = 0, 0, 0
+AUX_ACTUATORS, AUX_SENSORS, AUX_ESTIMATOR, AUX_WIND = 0, 0, 0, 0
 
 
 def derivative_lanes(Z, o_s, o_u1, o_u2, o_u3, o_u4, o_omega_r, o_vp, o_d, o_out):
@@ -48,6 +48,10 @@ def wind_lanes(Z, o_wp, o_ws, k, t, o_vp, o_d, o_dtot, o_aux):
 
 def sensor_lanes(Z, o_sp, o_ss, o_as_, c, t, ts, o_s, o_u, o_wr, o_vp, o_d, o_meas, o_scratch,
                  o_aux):  # fmt: skip
+    pass
+
+
+def estimator_lanes(Z, o_ep, o_es, o_sp, o_saux, c, t, ts, o_s, o_meas, o_aux):
     pass
 
 
@@ -82,6 +86,8 @@ __all__ = [
     "N_APW",
     "N_ASW",
     "N_AUXW",
+    "N_EPW",
+    "N_ESW",
     "N_SPW",
     "N_WSW",
     "Z_ACC",
@@ -90,6 +96,7 @@ __all__ = [
     "Z_AS",
     "Z_AUX",
     "Z_AUX_A",
+    "Z_AUX_E",
     "Z_AUX_S",
     "Z_AUX_W",
     "Z_BOUND",
@@ -98,6 +105,8 @@ __all__ = [
     "Z_D",
     "Z_DSHARED",
     "Z_DTOT",
+    "Z_EP",
+    "Z_ES",
     "Z_FLAG",
     "Z_G",
     "Z_K1",
@@ -130,6 +139,7 @@ __all__ = [
     "bad_accel_lanes",
     "derivative_lanes",
     "diverged_lanes",
+    "estimator_lanes",
     "motor_lanes",
     "omega_r_lanes",
     "plant_lanes",
@@ -177,9 +187,12 @@ Z_SP = Z_G + N_CFG  # the sensors' parameters
 Z_AP = Z_SP + N_SPW  # the actuators' parameters
 Z_AS = Z_AP + N_APW  # and state
 Z_WS = Z_AS + N_ASW  # the wind's state
-Z_AUX = Z_WS + N_WSW  # the stages' recorded columns
+Z_EP = Z_WS + N_WSW  # the estimator's parameters
+Z_ES = Z_EP + N_EPW  # and state
+Z_AUX = Z_ES + N_ESW  # the stages' recorded columns
 Z_AUX_A = Z_AUX + AUX_ACTUATORS  # each stage's own block of the recorded columns
 Z_AUX_S = Z_AUX + AUX_SENSORS
+Z_AUX_E = Z_AUX + AUX_ESTIMATOR
 Z_AUX_W = Z_AUX + AUX_WIND
 Z_CTL = Z_AUX + N_AUXW  # the first row the lane kernel lays out (the controller's)
 

@@ -144,6 +144,7 @@ def _write_back(Z, l, b, a, off):
     _rows_out(Z, Z_SS, a.SS, b, l)
     _rows_out(Z, Z_AS, a.AS, b, l)
     _rows_out(Z, Z_WS, a.WS, b, l)
+    _rows_out(Z, Z_ES, a.ES, b, l)
     _rows_out(Z, Z_AUX, a.AUX, b, l)
     if LANE_CTL:
         for i in range(NX):
@@ -219,6 +220,8 @@ def _gather(Z, lanes, nl, a, off):
         _rows_in(Z, Z_AS, a.AS, b, l)
         _rows_in(Z, off[O_WP], a.WP, b, l)
         _rows_in(Z, Z_WS, a.WS, b, l)
+        _rows_in(Z, Z_EP, a.EP, b, l)
+        _rows_in(Z, Z_ES, a.ES, b, l)
         _rows_in(Z, Z_AUX, a.AUX, b, l)
         Z[Z_ND * W + l] = a.nd[b]
         for r in range(ndmax):
@@ -288,6 +291,8 @@ def _run_chunk(lanes, nl, a, k0, k1, save_every, do_metrics, Z, MEAS, REF, UC, o
         if k % a.n_sub == 0:
             sensor_lanes(Z, Z_SP, Z_SS, Z_AS, k // a.n_sub, t, ts, Z_S, Z_U,
                          Z_WR, Z_VP, Z_DTOT, Z_MEAS, Z_SBUF, Z_AUX_S)  # fmt: skip
+            estimator_lanes(Z, Z_EP, Z_ES, Z_SP, Z_AUX_S, k // a.n_sub, t, ts, Z_S, Z_MEAS,
+                            Z_AUX_E)  # fmt: skip
             _reference_lanes(Z, lanes, nl, a.segs, a.nseg, t, REF, True, shared)
             _control_lanes(Z, lanes, nl, a, ts, MEAS, REF, UC, off)
         elif do_metrics or rec:
@@ -325,7 +330,8 @@ def run_batch(lo, hi, a, k0, k1, save_every, do_metrics):
     """The scalar loop's ``run_batch`` (same arguments and results) in chunks of ``W``
     lanes; releases the GIL."""
     if (a.SP.shape[1] != N_SPW or a.AP.shape[1] != N_APW or a.AS.shape[1] != N_ASW
-            or a.WS.shape[1] != N_WSW or a.AUX.shape[1] != N_AUXW):  # fmt: skip
+            or a.WS.shape[1] != N_WSW or a.EP.shape[1] != N_EPW or a.ES.shape[1] != N_ESW
+            or a.AUX.shape[1] != N_AUXW):  # fmt: skip
         raise ValueError("stage arrays of other widths than this lane kernel's stages")
     off = np.zeros(O_END + 1, dtype=np.int64)
     off[O_WP] = Z_SS + a.SS.shape[1]

@@ -26,7 +26,9 @@ or of a controller, :class:`Lanifier` rewrites a scalar kernel's source:
 
 Anything else (a slice used as a value, an array used whole, ``return`` at the top level,
 a call of something without Python source) raises :class:`NotLaneable` naming the
-construct; the lane kernel then calls that kernel per lane instead.
+construct; the lane kernel then calls that kernel per lane instead. A kernel declared
+``kernel(lane_view=True)`` is not rewritten: the rewrite calls it as it is for each lane,
+on strided views of the lane's rows.
 tests/test_lane_kernel.py checks rewritten kernels against the scalar ones.
 """
 
@@ -43,6 +45,7 @@ from typing import Any
 from quadafc._jit import (
     KERNEL,
     LANE_CALL,
+    LANE_VIEW,
     PER_LANE,
     lanes_assume,
     options_source,
@@ -210,6 +213,20 @@ class _Rewrite(ast.NodeTransformer):
         if target is None:
             raise NotLaneable(f"{self._where()}: hands an array to {node.func.id!r}, which is "
                               "not a module-level function with Python source")  # fmt: skip
+        if getattr(getattr(target, "py_func", target), LANE_VIEW, False):
+            # called as it is, per lane: each array argument the lane's rows, strided by W
+            views: list[ast.expr] = []
+            for a, o in zip(node.args, offsets, strict=True):
+                if o is None:
+                    views.append(self.visit(a))
+                    continue
+                start = ast.BinOp(ast.BinOp(o, ast.Mult(), ast.Name("W", ast.Load())),
+                                  ast.Add(), ast.Name("l", ast.Load()))  # fmt: skip
+                views.append(ast.Subscript(ast.Name("Z", ast.Load()),
+                                           ast.Slice(start, None, ast.Name("W", ast.Load())),
+                                           ast.Load()))  # fmt: skip
+            alias = self.owner.global_name(self.fn, node.func.id)
+            return ast.Call(ast.Name(alias, ast.Load()), views, [])
         consts = []  # integer arguments known here (a set count): the callee's loops unroll
         bounds = _bounding_params(target)
         for i, (a, o) in enumerate(zip(node.args, offsets, strict=True)):

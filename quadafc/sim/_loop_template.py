@@ -21,6 +21,11 @@ Stage signatures: :data:`quadafc.sim.pipeline.ROLES` (all arrays float64, one la
   true state ``s`` (12,), the input ``u`` (4,) applied over the last plant step, the
   rotor-speed sum ``wr``, the vehicle ``vp``, the total disturbance ``d`` at ``t`` and the
   actuator state ``as_``; ``sp``/``ss`` are its parameters and state, ``scratch`` (48,).
+- ``estimator_step(ep, es, sp, saux, c, t, ts, s, meas, aux)``, every control sample after
+  the sensors: replaces the measured state in ``meas`` by the estimate, from the readings
+  (``saux``: the sensors' recorded columns) and the pose in ``meas``; ``sp`` the sensors'
+  parameters, ``ep``/``es`` its own (:mod:`quadafc.model.estimator`); the true state ``s``
+  only to record the estimate's consistency.
 - ``ctl_step(p, x, meas, ref, u)``: the controller (:mod:`quadafc.control.protocol`).
 - ``actuator_step(ap, as_, u_cmd, ts, u, w2, vp, aux)``, every control sample: turns the
   command into the input applied to the plant ``u`` (4,) and the squared rotor speeds
@@ -32,8 +37,8 @@ Stage signatures: :data:`quadafc.sim.pipeline.ROLES` (all arrays float64, one la
 - ``bad_accel(f)``, ``diverged(s, bounds)``: the divergence tests.
 
 Each stage writes the columns it records into ``aux``: its own block of the lane's recorded
-columns, which starts at the constant ``AUX_ACTUATORS``, ``AUX_SENSORS`` or ``AUX_WIND``
-(:func:`quadafc.sim.stages.aux_blocks`).
+columns, which starts at the constant ``AUX_ACTUATORS``, ``AUX_SENSORS``, ``AUX_ESTIMATOR``
+or ``AUX_WIND`` (:func:`quadafc.sim.stages.aux_blocks`).
 """
 
 # ruff: noqa: I001
@@ -57,6 +62,7 @@ from quadafc.sim.kernels import _bad_accel as bad_accel
 from quadafc.sim.kernels import _diverged as diverged
 from quadafc.sim.stages import ideal_actuators as actuator_step
 from quadafc.sim.stages import ideal_sensors as sensor_step
+from quadafc.sim.stages import no_estimator as estimator_step
 from quadafc.sim.stages import no_motors as motor_step
 from quadafc.sim.stages import no_wind as wind_step
 from quadafc.sim.stages import no_wind_force as wind_force
@@ -66,7 +72,7 @@ _KERNEL = KERNEL  # the package kernels' options (the generated copy holds them 
 _JIT = JIT
 NEEDS_ACCEL = False
 ctl_evaluate = None
-AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = 0, 0, 0
+AUX_ACTUATORS, AUX_SENSORS, AUX_ESTIMATOR, AUX_WIND = 0, 0, 0, 0
 # </stages>
 
 # Carry: what a lane keeps between steps and between segments.
@@ -159,9 +165,12 @@ def run_lane(b, a, k0, k1, save_every, do_metrics, buf):
     as_ = a.AS[b]
     wp = a.WP[b]
     ws = a.WS[b]
+    ep = a.EP[b]
+    es = a.ES[b]
     auxb = a.AUX[b]
     aux_a = auxb[AUX_ACTUATORS:]  # each stage's own block of the recorded columns
     aux_s = auxb[AUX_SENSORS:]
+    aux_e = auxb[AUX_ESTIMATOR:]
     aux_w = auxb[AUX_WIND:]
     n_aux = a.o_aux.shape[2]
     vpb = a.vp[b]
@@ -184,6 +193,7 @@ def run_lane(b, a, k0, k1, save_every, do_metrics, buf):
         wind_step(wp, ws, k, t, vpb, d, dtot, aux_w)
         if k % n_sub == 0:
             sensor_step(sp, ss, as_, k // n_sub, t, ts, s, u, wr, vpb, dtot, meas, sbuf, aux_s)
+            estimator_step(ep, es, sp, aux_s, k // n_sub, t, ts, s, meas, aux_e)
             _reference_full(segb, nsb, t, ref)
             for i in range(4):  # an output the step leaves unwritten is zero, as in NumPy
                 ucmd[i] = 0.0

@@ -91,7 +91,7 @@ def loop_source(
         *lines,
         *_OPTIONS,
         f"NEEDS_ACCEL = {needs_accel}",
-        "AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = "
+        "AUX_ACTUATORS, AUX_SENSORS, AUX_ESTIMATOR, AUX_WIND = "
         + ", ".join(str(v) for v in aux_blocks(pipeline.stages)),
     ]
     if isinstance(controller, CascadeScheme):
@@ -154,6 +154,7 @@ def _role_args(fn: Any, role: str) -> dict[str, Any]:
 _LANE_STAGES = (
     ("wind_step", "wind_lanes", "wind"),
     ("sensor_step", "sensor_lanes", "sensors"),
+    ("estimator_step", "estimator_lanes", "estimator"),
     ("actuator_step", "actuator_lanes", "actuators"),
     ("motor_step", "motor_lanes", "motors"),
     ("omega_r", "omega_r_lanes", "omega_r"),
@@ -192,9 +193,9 @@ def lane_stage_source(
     header = [
         *_OPTIONS,
         f"W = {int(width)}",
-        "N_SPW, N_APW, N_ASW, N_WSW, N_AUXW = "
+        "N_SPW, N_APW, N_ASW, N_WSW, N_EPW, N_ESW, N_AUXW = "
         + ", ".join(str(int(v)) for v in fixed_widths(stages or Stages())),
-        "AUX_ACTUATORS, AUX_SENSORS, AUX_WIND = "
+        "AUX_ACTUATORS, AUX_SENSORS, AUX_ESTIMATOR, AUX_WIND = "
         + ", ".join(str(v) for v in aux_blocks(stages or Stages())),
         lz.source(inline=True),
     ]
@@ -592,7 +593,7 @@ class Simulation:
                     "scenarios[0] within one Simulation (simulate() groups them itself)",
                 )  # fmt: skip
         arrays = pack_stages(self.scenarios, self.stages)
-        self.SP, self.SS, self.AP, self.AS, self.WP, self.WS = arrays[:6]
+        self.SP, self.SS, self.AP, self.AS, self.WP, self.WS, self.EP, self.ES = arrays[:8]
         self.aux_names = arrays.aux_names
         self.AUX = np.zeros((b, len(self.aux_names)))
         probes = dict(getattr(controller, "probes", {}) or {})
@@ -691,13 +692,14 @@ class Simulation:
         :func:`~quadafc.sim.result.empty_series`) and ``n_valid`` for the outputs."""
         p = self.plant
         return LoopRecord(
-            P=self.P, SP=self.SP, AP=self.AP, WP=self.WP, vp=p.vp, dist=p.dist, nd=p.nd,
+            P=self.P, SP=self.SP, AP=self.AP, WP=self.WP, EP=self.EP, vp=p.vp, dist=p.dist,
+            nd=p.nd,
             segs=p.segs, nseg=p.nseg, bounds=p.bounds, probe_idx=self.probe_idx,
             ycfg=self.ycfg, gcfg=self.gcfg, dt=float(p.dt), n_steps=int(p.n_steps),
             n_sub=int(p.n_sub), carry=self.carry, X=self.X, SS=self.SS, AS=self.AS,
-            WS=self.WS, AUX=self.AUX, acc=self.acc, o_x=out["state"], o_ref=out["reference"],
-            o_u=out["u"], o_w=out["rotor_speed"], o_acc=out["accel"], o_d=out["disturbance"],
-            o_probe=out["probes"], o_aux=out["aux"], n_valid=n_valid,
+            WS=self.WS, ES=self.ES, AUX=self.AUX, acc=self.acc, o_x=out["state"],
+            o_ref=out["reference"], o_u=out["u"], o_w=out["rotor_speed"], o_acc=out["accel"],
+            o_d=out["disturbance"], o_probe=out["probes"], o_aux=out["aux"], n_valid=n_valid,
         )  # fmt: skip
 
     def result(self, segments: list[dict[str, Any]], save_every: int = 1) -> SimulationResult:
@@ -728,12 +730,12 @@ class Simulation:
         """A copy of everything the loop needs to continue from here."""
         return {"k": self.k, "carry": self.carry.copy(), "X": self.X.copy(),
                 "SS": self.SS.copy(), "AS": self.AS.copy(), "WS": self.WS.copy(),
-                "AUX": self.AUX.copy(), "acc": self.acc.copy()}  # fmt: skip
+                "ES": self.ES.copy(), "AUX": self.AUX.copy(), "acc": self.acc.copy()}  # fmt: skip
 
     def restore(self, snap: dict[str, Any]) -> None:
         """Continue from a :meth:`snapshot` (of this simulation)."""
         self.k = int(snap["k"])
-        for key in ("carry", "X", "SS", "AS", "WS", "AUX", "acc"):
+        for key in ("carry", "X", "SS", "AS", "WS", "ES", "AUX", "acc"):
             getattr(self, key)[...] = snap[key]
 
     @property

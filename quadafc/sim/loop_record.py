@@ -29,6 +29,7 @@ class LoopRecord(NamedTuple):
     SP: np.ndarray  #: (B, .) the sensors' parameters
     AP: np.ndarray  #: (B, .) the actuators' parameters
     WP: np.ndarray  #: (B, .) the wind's parameters
+    EP: np.ndarray  #: (B, .) the estimator's parameters
     vp: np.ndarray  #: (B, 24) the vehicle
     dist: np.ndarray  #: (B, m, N_DIST_FIELDS) the disturbance components
     nd: np.ndarray  #: (B,) int64, how many of them each lane has
@@ -47,6 +48,7 @@ class LoopRecord(NamedTuple):
     SS: np.ndarray  #: (B, .) the sensors' state
     AS: np.ndarray  #: (B, .) the actuators' state
     WS: np.ndarray  #: (B, .) the wind's state
+    ES: np.ndarray  #: (B, .) the estimator's state
     AUX: np.ndarray  #: (B, n_aux) the stages' recorded columns now
     acc: np.ndarray  #: (B, 4, N_ACC) the online metrics' accumulators
     # outputs of this call

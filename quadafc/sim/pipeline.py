@@ -76,6 +76,13 @@ ROLES: dict[str, Role] = {
         ("sp", "ss", "as_", "s", "u", "vp", "d", "meas", "scratch", "aux"), ("c", "t", "ts"),
         doc="every control sample c: the measurement record meas from the true state s",
     ),
+    "estimator": Role(
+        "estimator_step", ("ep", "es", "sp", "saux", "c", "t", "ts", "s", "meas", "aux"),
+        ("ep", "es", "sp", "saux", "s", "meas", "aux"), ("c", "t", "ts"),
+        doc="every control sample, after the sensors: the state estimate into meas, from "
+        "the readings (saux, the sensors' recorded columns) and the pose in meas; the true "
+        "state s only for recording the estimate's consistency (NEES)",
+    ),
     "actuators": Role(
         "actuator_step", ("ap", "as_", "u_cmd", "ts", "u", "w2", "vp", "aux"),
         ("ap", "as_", "u_cmd", "u", "w2", "vp", "aux"), ("ts",), returns=True,

@@ -17,9 +17,11 @@ import numpy as np
 from quadafc._jit import kernel
 from quadafc._layout import V_K1, V_K2, V_K3
 from quadafc._random import key_halves
-from quadafc.model import actuators, sensors
+from quadafc.model import actuators, estimator, sensors
 from quadafc.model.actuators import rotor_advance, rotor_command
+from quadafc.model.complementary import complementary_step
 from quadafc.model.dynamics import _derivative, _rotor_speed_squares
+from quadafc.model.ekf import ekf_step
 from quadafc.model.sensors import imu_afc_inputs, imu_delays, imu_noise, imu_readings
 from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
 from quadafc.signals.wind import N_WS, WS_WIND, wind_gusts, wind_turbulence
@@ -46,6 +48,7 @@ class Stages(NamedTuple):
     sensors: str = "ideal"  # "ideal", "ideal_no_accel" or "imu"
     actuators: str = "ideal"  # "ideal" or "rotors"
     wind: bool = False
+    estimator: str = "none"  # "none", "complementary", "ekf" (with "imu")
 
     @property
     def ideal(self) -> bool:
@@ -60,13 +63,14 @@ class Stages(NamedTuple):
             "ideal_actuators", "no_motors")  # fmt: skip
         wind, force = ("wind", "wind_force") if self.wind else ("no_wind", "no_wind_force")
         return {"sensors": sensor, "actuators": act, "motors": motor, "wind": wind,
-                "wind_force": force}  # fmt: skip
+                "wind_force": force, "estimator": estimator.KERNELS[self.estimator]}  # fmt: skip
 
     @property
     def label(self) -> str:
         """' (imu, rotors, wind)' for messages; '' for the paper's stages."""
         parts = [p for p, on in (("imu", self.sensors == "imu"),
-                                 ("rotors", self.actuators == "rotors"), ("wind", self.wind))
+                                 ("rotors", self.actuators == "rotors"), ("wind", self.wind),
+                                 (self.estimator, self.estimator != "none"))
                  if on]  # fmt: skip
         return f" ({', '.join(parts)})" if parts else ""
 
@@ -77,7 +81,8 @@ class Stages(NamedTuple):
             return ""
         return "_" + "".join((self.sensors[:3] if self.sensors == "imu" else "",
                               "rot" if self.actuators == "rotors" else "",
-                              "wnd" if self.wind else ""))  # fmt: skip
+                              "wnd" if self.wind else "",
+                              estimator.TAGS[self.estimator]))  # fmt: skip
 
 
 def stages_for(scenario: Any, controller: Any) -> Stages:
@@ -88,7 +93,7 @@ def stages_for(scenario: Any, controller: Any) -> Stages:
     else:
         sensors = "ideal" if bool(getattr(controller, "needs_accel", True)) else "ideal_no_accel"
     act = "rotors" if scenario.actuators.enabled else "ideal"
-    return Stages(sensors, act, scenario.wind.enabled)
+    return Stages(sensors, act, scenario.wind.enabled, scenario.estimator.model)
 
 
 # -- sensors: sensor_step(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux) -----
@@ -130,6 +135,25 @@ def imu_sensors(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux):
                  scratch[21:43])  # fmt: skip
     imu_delays(sp, ss, c, meas, aux)
     imu_afc_inputs(sp, ss, c, ts, meas, aux, scratch[12:21])
+
+
+# -- the estimator, after the sensors: estimator_step(ep, es, sp, saux, c, t, ts, s, meas, aux)
+@kernel
+def no_estimator(ep, es, sp, saux, c, t, ts, s, meas, aux):
+    """Without an estimator the controller reads the sensors' measurement as it is."""
+    pass
+
+
+@kernel
+def complementary_estimator(ep, es, sp, saux, c, t, ts, s, meas, aux):
+    """The complementary filter (:mod:`quadafc.model.complementary`)."""
+    complementary_step(ep, es, sp, saux, c, ts, meas, aux)
+
+
+@kernel
+def ekf_estimator(ep, es, sp, saux, c, t, ts, s, meas, aux):
+    """The error-state EKF (:mod:`quadafc.model.ekf`)."""
+    ekf_step(ep, es, sp, saux, c, ts, s, meas, aux)
 
 
 # -- actuators, at each control sample: actuator_step(ap, as_, u_cmd, ts, u, w2, vp, aux) --
@@ -198,20 +222,22 @@ def wind_force(ws, vp, d, dtot):
         dtot[i] = d[i]
 
 
-def _aux_parts(stages: Stages) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
-    """The recorded columns of the actuators, the sensors and the wind, in this order."""
+def _aux_parts(stages: Stages) -> tuple[tuple[str, ...], ...]:
+    """The recorded columns of the actuators, the sensors, the estimator and the wind, in
+    this order."""
     return (actuators.AUX_NAMES if stages.actuators == "rotors" else (),
             sensors.AUX_NAMES if stages.sensors == "imu" else (),
+            estimator.aux_names(stages.estimator),
             WIND_AUX if stages.wind else ())  # fmt: skip
 
 
-def aux_blocks(stages: Stages) -> tuple[int, int, int]:
-    """Where the actuators', the sensors' and the wind's recorded columns start in
-    :func:`aux_names`. Each stage receives its own block as its ``aux`` argument; the loops
-    hold these offsets as constants, so a stage's lane loop writes rows LLVM can tell
-    apart."""
-    act, sens, _ = (len(p) for p in _aux_parts(stages))
-    return 0, act, act + sens
+def aux_blocks(stages: Stages) -> tuple[int, int, int, int]:
+    """Where the actuators', the sensors', the estimator's and the wind's recorded columns
+    start in :func:`aux_names`. Each stage receives its own block as its ``aux`` argument;
+    the loops hold these offsets as constants, so a stage's lane loop writes rows LLVM can
+    tell apart."""
+    act, sens, est, _ = (len(p) for p in _aux_parts(stages))
+    return 0, act, act + sens, act + sens + est
 
 
 def aux_names(stages: Stages) -> tuple[str, ...]:
@@ -219,15 +245,16 @@ def aux_names(stages: Stages) -> tuple[str, ...]:
     return tuple(n for part in _aux_parts(stages) for n in part)
 
 
-def fixed_widths(stages: Stages) -> tuple[int, int, int, int, int]:
+def fixed_widths(stages: Stages) -> tuple[int, int, int, int, int, int, int]:
     """The widths of the stage arrays that ``stages`` alone decide: the sensors' and the
-    actuators' parameters, the actuators' and the wind's states and the recorded columns
-    (SP, AP, AS, WS, AUX of :class:`StageArrays`; the sensors' state and the wind's
-    parameters are as long as a batch needs). The lane kernel lays them out at constant
-    rows."""
+    actuators' parameters, the actuators' and the wind's states, the estimator's
+    parameters and state and the recorded columns (SP, AP, AS, WS, EP, ES, AUX of
+    :class:`StageArrays`; the sensors' state and the wind's parameters are as long as a
+    batch needs). The lane kernel lays them out at constant rows."""
     imu, rotors = stages.sensors == "imu", stages.actuators == "rotors"
+    n_ep, n_es = estimator.widths(stages.estimator)
     return (sensors.N_SP if imu else 0, actuators.N_AP if rotors else 0,
-            actuators.N_AS if rotors else 0, N_WS if stages.wind else 0,
+            actuators.N_AS if rotors else 0, N_WS if stages.wind else 0, n_ep, n_es,
             len(aux_names(stages)))  # fmt: skip
 
 
@@ -241,6 +268,8 @@ class StageArrays(NamedTuple):
     AS: np.ndarray
     WP: np.ndarray
     WS: np.ndarray
+    EP: np.ndarray
+    ES: np.ndarray
     aux_names: tuple[str, ...]
 
 
@@ -263,7 +292,13 @@ def pack_stages(scenarios: list[Any], stages: Stages) -> StageArrays:
     if stages.wind:
         wp = _stack([wind_pack(s.wind, s.dt, key_halves(s.seed, (1,))) for s in scenarios])
         ws = _stack([wind_init(s.wind, s.dt, key_halves(s.seed, (1,))) for s in scenarios])
-    return StageArrays(sp, ss, ap, as_, wp, ws, aux_names(stages))
+    ep, es = empty, empty
+    if stages.estimator != "none":
+        ts = scenarios[0].control_sample_time
+        ep = np.array([estimator.pack(s.estimator, s.sensors, s.vehicle.gravity, ts)
+                       for s in scenarios])  # fmt: skip
+        es = np.zeros((b, estimator.widths(stages.estimator)[1]))
+    return StageArrays(sp, ss, ap, as_, wp, ws, ep, es, aux_names(stages))
 
 
 def _stack(rows: list[np.ndarray]) -> np.ndarray:

@@ -1,0 +1,127 @@
+"""Attitude arithmetic for the estimators: unit quaternions, the paper's Euler angles and the
+rates between them, as scalar kernels (each returns a tuple, so a lane rewrite calls them
+as they are).
+
+Conventions: a quaternion ``(q0, q1, q2, q3)`` (scalar first) rotates the body frame into
+the world frame, R(q) v_body = v_world; the Euler angles are the paper's Z-Y-X ones, R =
+Rz(psi) Ry(theta) Rx(phi) (:func:`quadafc.model.sensors._rotation` builds the same R);
+attitude errors are rotation vectors in the body frame, R_true = R_est exp([delta]x).
+
+The paper's gyroscope reads the Euler-angle rates (its eqs. 18-20 stand them for the body
+rates); :func:`body_rates` turns them into the body rates omega = W(phi, theta) (phi', theta',
+psi') that a quaternion integrates, :func:`euler_rates` back.
+tests/test_estimators.py checks every function against ``scipy.spatial.transform.Rotation``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from quadafc._jit import kernel
+
+__all__ = [
+    "body_rates",
+    "euler_from_quat",
+    "euler_rates",
+    "quat_error",
+    "quat_from_euler",
+    "quat_integrate",
+    "quat_mul",
+    "rotate",
+    "rotate_back",
+]
+
+
+@kernel
+def quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
+    """The Hamilton product a b."""
+    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + a1 * b0 + a2 * b3 - a3 * b2,
+            a0 * b2 - a1 * b3 + a2 * b0 + a3 * b1,
+            a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)  # fmt: skip
+
+
+@kernel
+def quat_integrate(q0, q1, q2, q3, rx, ry, rz):
+    """q exp(r / 2): ``q`` turned by the body-frame rotation vector ``r`` (rad), normalised."""
+    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if angle < 1e-6:  # the series of cos(a/2) and sin(a/2)/a to the rounding of doubles
+        c = 1.0 - angle * angle / 8.0
+        s = 0.5 - angle * angle / 48.0
+    else:
+        c = math.cos(0.5 * angle)
+        s = math.sin(0.5 * angle) / angle
+    p0, p1, p2, p3 = quat_mul(q0, q1, q2, q3, c, s * rx, s * ry, s * rz)
+    n = 1.0 / math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
+    return p0 * n, p1 * n, p2 * n, p3 * n
+
+
+@kernel
+def quat_from_euler(phi, theta, psi):
+    """The quaternion of the Z-Y-X Euler angles, with q0 >= 0."""
+    cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
+    ct, st = math.cos(0.5 * theta), math.sin(0.5 * theta)
+    cp, sp = math.cos(0.5 * psi), math.sin(0.5 * psi)
+    q0 = cf * ct * cp + sf * st * sp
+    q1 = sf * ct * cp - cf * st * sp
+    q2 = cf * st * cp + sf * ct * sp
+    q3 = cf * ct * sp - sf * st * cp
+    if q0 < 0.0:
+        return -q0, -q1, -q2, -q3
+    return q0, q1, q2, q3
+
+
+@kernel
+def euler_from_quat(q0, q1, q2, q3, psi_near):
+    """The Z-Y-X Euler angles of ``q``; psi the one of its 2 pi copies nearest ``psi_near``
+    (the plant's psi is not wrapped)."""
+    phi = math.atan2(2.0 * (q0 * q1 + q2 * q3), 1.0 - 2.0 * (q1 * q1 + q2 * q2))
+    s = 2.0 * (q0 * q2 - q3 * q1)
+    theta = math.asin(min(1.0, max(-1.0, s)))
+    psi = math.atan2(2.0 * (q0 * q3 + q1 * q2), 1.0 - 2.0 * (q2 * q2 + q3 * q3))
+    psi += 2.0 * math.pi * round((psi_near - psi) / (2.0 * math.pi))
+    return phi, theta, psi
+
+
+@kernel
+def rotate(q0, q1, q2, q3, x, y, z):
+    """R(q) v: a body-frame vector in the world frame."""
+    return ((1.0 - 2.0 * (q2 * q2 + q3 * q3)) * x + 2.0 * (q1 * q2 - q0 * q3) * y
+            + 2.0 * (q1 * q3 + q0 * q2) * z,
+            2.0 * (q1 * q2 + q0 * q3) * x + (1.0 - 2.0 * (q1 * q1 + q3 * q3)) * y
+            + 2.0 * (q2 * q3 - q0 * q1) * z,
+            2.0 * (q1 * q3 - q0 * q2) * x + 2.0 * (q2 * q3 + q0 * q1) * y
+            + (1.0 - 2.0 * (q1 * q1 + q2 * q2)) * z)  # fmt: skip
+
+
+@kernel
+def rotate_back(q0, q1, q2, q3, x, y, z):
+    """R(q)^T v: a world-frame vector in the body frame."""
+    return rotate(q0, -q1, -q2, -q3, x, y, z)
+
+
+@kernel
+def quat_error(q0, q1, q2, q3, m0, m1, m2, m3):
+    """The body-frame error of estimate ``q`` against measurement ``m``: vex of the
+    antisymmetric part of R(q)^T R(m), 2 e0 (e1, e2, e3) for e = q* m (Mahony's error; the
+    rotation vector to first order)."""
+    e0, e1, e2, e3 = quat_mul(q0, -q1, -q2, -q3, m0, m1, m2, m3)
+    return 2.0 * e0 * e1, 2.0 * e0 * e2, 2.0 * e0 * e3
+
+
+@kernel
+def body_rates(phi, theta, dphi, dtheta, dpsi):
+    """The body rates omega = W(phi, theta) (phi', theta', psi') of Z-Y-X Euler-angle rates."""
+    sf, cf = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
+    return dphi - st * dpsi, cf * dtheta + sf * ct * dpsi, -sf * dtheta + cf * ct * dpsi
+
+
+@kernel
+def euler_rates(phi, theta, p, q, r):
+    """The Z-Y-X Euler-angle rates of body rates (p, q, r): W(phi, theta)^-1 omega."""
+    sf, cf = math.sin(phi), math.cos(phi)
+    ct = math.cos(theta)
+    tt = math.tan(theta)
+    a = q * sf + r * cf
+    return p + a * tt, q * cf - r * sf, a / ct
