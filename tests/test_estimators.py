@@ -250,6 +250,21 @@ def _lanes_equal(scns: list[Scenario]) -> None:
         np.testing.assert_array_less(np.abs(y - x) / scale, 1e-12, err_msg=key)
 
 
+def test_metrics_report_the_estimation_error_and_the_consistency() -> None:
+    scns = _noisy(n=2, duration=1.0)
+    r = simulate(scns, save_every=10, kernel="scalar")
+    for b in range(2):
+        m = r.metrics(b)["estimation"]
+        err = _estimate(r, b) - r.state[b]
+        np.testing.assert_allclose(m["rms_error"]["z"], np.sqrt(np.mean(err[:, 2] ** 2)))
+        assert m["samples"] == r.n_valid[b]
+        nis = _column(r, "est_nis")[b]
+        assert m["nis_mean"] == pytest.approx(np.nanmean(nis))
+        assert m["nees_mean"] == pytest.approx(_column(r, "est_nees")[b].mean())
+    plain = simulate([scns[0].replace(estimator=EstimatorConfig())], save_every=10)
+    assert "estimation" not in plain.metrics(0)
+
+
 def test_the_estimator_round_trips_and_needs_the_imu(tmp_path) -> None:
     est = EstimatorConfig(model="complementary", kp=2.0, accel_noise=0.01, use_velocity=False)
     scn = Scenario(sensors=CLEAN, estimator=est)

@@ -348,6 +348,10 @@ class SimulationResult:
         error and jerk metrics per axis. All are computed at the full simulation rate, not
         from the recorded samples. Undefined values (a settling time never reached) are
         None. A diverged run carries no axis metrics, only where it stopped.
+
+        With an estimator (``[estimator]``), ``estimation`` holds the RMS of the estimate's
+        error against the true state per state and, for the EKF, the mean NEES (9 degrees
+        of freedom) and NIS, over the recorded samples (every ``save_every``-th step).
         """
         b = self._run(b, "metrics")
         return self._report(b, lambda: self.run_metrics[b] or self._series_metrics(b))
@@ -379,6 +383,31 @@ class SimulationResult:
             out["axes"] = None
             return out
         out.update(metrics_entries(scn, values()))
+        est = self._estimation(b)
+        if est is not None:
+            out["estimation"] = est
+        return out
+
+    def _estimation(self, b: int) -> dict[str, Any] | None:
+        """The estimator's accuracy over run ``b``'s recorded samples: the RMS of the
+        estimate's error against the true state per state, and the EKF's mean NEES and NIS
+        (None without an estimator or recorded samples)."""
+        names = list(self.aux_names[b])
+        n = int(self.n_valid[b])
+        if "est_x" not in names or n == 0:
+            return None
+        cols = [names.index(f"est_{s}") for s in STATE_NAMES]
+        err = self.aux[b, :n][:, cols] - self.state[b, :n]
+        out: dict[str, Any] = {
+            "samples": n,
+            "rms_error": {s: float(v) for s, v in
+                          zip(STATE_NAMES, np.sqrt(np.mean(err * err, axis=0)), strict=True)},
+        }  # fmt: skip
+        for key, col in (("nees_mean", "est_nees"), ("nis_mean", "est_nis")):
+            if col in names:
+                v = self.aux[b, :n, names.index(col)]
+                v = v[np.isfinite(v)]
+                out[key] = float(v.mean()) if v.size else None
         return out
 
     def _series_metrics(self, b: int) -> dict[str, Any]:
