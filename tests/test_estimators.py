@@ -196,7 +196,7 @@ def test_the_ekf_is_consistent_over_50_seeds() -> None:
         k1 = 100  # 1 s
         nees = _column(r, "est_nees")[:, k1:].mean(axis=0)  # the N-run average per time
         nis = _column(r, "est_nis")[:, k1:]
-        nis = nis[:, np.isfinite(nis[0])].mean(axis=0)  # the samples with an update
+        nis = nis[:, _column(r, "est_update")[0, k1:] == 1].mean(axis=0)  # the updates
         assert lo < nees.mean() < hi, (sine, nees.mean(), lo, hi)
         assert lo < nis.mean() < hi, (sine, nis.mean(), lo, hi)
         # and at most times, not only on average
@@ -243,8 +243,6 @@ def _lanes_equal(scns: list[Scenario]) -> None:
     assert all(o.value == "completed" for o in a.outcomes)
     for key in ("state", "u", "aux"):
         x, y = getattr(a, key), getattr(b, key)
-        np.testing.assert_array_equal(np.isnan(y), np.isnan(x))  # est_nis between updates
-        x, y = np.nan_to_num(x), np.nan_to_num(y)
         scale = np.abs(x).max(axis=(0, 1))
         scale = np.maximum(scale, 1e-3 * scale.max())
         np.testing.assert_array_less(np.abs(y - x) / scale, 1e-12, err_msg=key)
@@ -258,8 +256,8 @@ def test_metrics_report_the_estimation_error_and_the_consistency() -> None:
         err = _estimate(r, b) - r.state[b]
         np.testing.assert_allclose(m["rms_error"]["z"], np.sqrt(np.mean(err[:, 2] ** 2)))
         assert m["samples"] == r.n_valid[b]
-        nis = _column(r, "est_nis")[b]
-        assert m["nis_mean"] == pytest.approx(np.nanmean(nis))
+        nis = _column(r, "est_nis")[b][_column(r, "est_update")[b] == 1]
+        assert nis.size > 0 and m["nis_mean"] == pytest.approx(nis.mean())
         assert m["nees_mean"] == pytest.approx(_column(r, "est_nees")[b].mean())
     plain = simulate([scns[0].replace(estimator=EstimatorConfig())], save_every=10)
     assert "estimation" not in plain.metrics(0)

@@ -41,7 +41,8 @@ source than Numba compiles in ten minutes.
 
 NEES: the normalised estimation error squared of position, velocity and attitude (9
 degrees of freedom) at the filter's horizon, against the true state (which the simulator
-passes for this record only; the filter never reads it).
+passes for this record only; the filter never reads it); NIS: that of the last pose
+update (``est_update`` is 1 at the samples with one).
 """
 
 from __future__ import annotations
@@ -72,6 +73,7 @@ from quadafc.model.estimator import (
     EKS_P,
     EKS_RING,
     EKS_T,
+    EKS_UPD,
     EKS_XD,
     EKS_XO,
     N_RING,
@@ -328,7 +330,7 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
     xd = EKS_XD
     p_ = EKS_P
     updated = False
-    es[EKS_NIS] = math.nan
+    es[EKS_UPD] = 0.0
     if c == 0:  # start at the first pose reading
         for i in range(3):
             es[xd + i] = meas[M_STATE + i]
@@ -338,6 +340,7 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
             es[xd + 12 + i] = 0.0
         for i in range(N * N):
             es[p_ + i] = 0.0
+        es[EKS_NIS] = 0.0
         for i in range(3):
             es[p_ + i * (N + 1)] = ep[EK_RP]
             es[p_ + (3 + i) * (N + 1)] = ep[EK_RV]
@@ -373,6 +376,7 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
                     nis += _update(es, 6, h0, h1, h2, meas[M_STATE + 3 + i] - es[xd + 6 + i],
                                    ep[EK_RA])  # fmt: skip
             es[EKS_NIS] = nis
+            es[EKS_UPD] = 1.0
             updated = True
     # NEES at the horizon, against the truth of that sample
     t = EKS_RING + (hz % stride) * RW
@@ -405,3 +409,4 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
         aux[24 + i] = es[p_ + (6 + i) * (N + 1)]
     aux[27] = es[EKS_NEES]
     aux[28] = es[EKS_NIS]
+    aux[29] = es[EKS_UPD]

@@ -217,8 +217,9 @@ N_EK = 13
 # State (ES) of the EKF
 EKS_XD = 0  # the horizon's nominal state: p, v, e, b_g, b_a (15)
 EKS_XO = 15  # the output's p, v, e (9)
-EKS_NEES, EKS_NIS = 24, 25
-EKS_P = 26  # the error state's covariance, 15 x 15 row-major
+EKS_NEES, EKS_NIS = 24, 25  # the last NEES, the last pose update's NIS
+EKS_UPD = 26  # 1 at a sample with a pose update
+EKS_P = 27  # the error state's covariance, 15 x 15 row-major
 EKS_T = EKS_P + 225  # scratch: F P
 EKS_COL = EKS_T + 225  # scratch: P H^T (15), K (15)
 EKS_CH = EKS_COL + 30  # scratch: the NEES's Cholesky factor (81) and vector (9)
@@ -234,7 +235,7 @@ _AUX = {
     "complementary": (*_EST, "est_bias_p", "est_bias_q", "est_bias_r", *_VAR),
     "ekf": (*_EST, "est_bias_p", "est_bias_q", "est_bias_r", "est_bias_ax", "est_bias_ay",
             "est_bias_az", *_VAR, "est_var_phi", "est_var_theta", "est_var_psi", "est_nees",
-            "est_nis"),
+            "est_nis", "est_update"),
 }  # fmt: skip
 
 

@@ -403,11 +403,11 @@ class SimulationResult:
             "rms_error": {s: float(v) for s, v in
                           zip(STATE_NAMES, np.sqrt(np.mean(err * err, axis=0)), strict=True)},
         }  # fmt: skip
-        for key, col in (("nees_mean", "est_nees"), ("nis_mean", "est_nis")):
-            if col in names:
-                v = self.aux[b, :n, names.index(col)]
-                v = v[np.isfinite(v)]
-                out[key] = float(v.mean()) if v.size else None
+        if "est_nees" in names:
+            out["nees_mean"] = float(self.aux[b, :n, names.index("est_nees")].mean())
+            upd = self.aux[b, :n, names.index("est_update")] == 1.0
+            nis = self.aux[b, :n, names.index("est_nis")][upd]
+            out["nis_mean"] = float(nis.mean()) if nis.size else None
         return out
 
     def _series_metrics(self, b: int) -> dict[str, Any]:
