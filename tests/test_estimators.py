@@ -263,6 +263,23 @@ def test_metrics_report_the_estimation_error_and_the_consistency() -> None:
     assert "estimation" not in plain.metrics(0)
 
 
+def test_afc_can_read_the_ekfs_acceleration_without_the_accelerometer_bias() -> None:
+    """With an accelerometer bias of 0.2 m/s^2 on z, AFC's alpha' from the accelerometer
+    is off by the bias; from the EKF (sensors.afc_accel = "estimator") by what is left of
+    it once the filter has learnt it. The truth: the model's acceleration at the sample."""
+    sens = {**MEMS, "accelerometer": {"bias": [0.0, 0.0, 0.2]}, "pose": MOCAP}
+    scns = [Scenario(duration=6.0, reference=HOVER, sensors=SensorConfig.from_dict(
+                {**sens, "afc_accel": src}), estimator=EstimatorConfig(model="ekf"))
+            for src in ("accelerometer", "estimator")]  # fmt: skip
+    r = simulate(scns, save_every=10, kernel="scalar")
+    late = r.t >= 4.0
+    err = [np.abs(_column(r, "afc_alpha_z")[b, late] - r.accel[b, late, 2]).mean() for b in (0, 1)]
+    assert err[0] == pytest.approx(0.2, rel=0.05)
+    assert err[1] < 0.1 * err[0], err
+    with pytest.raises(ConfigError, match=r"sensors\.afc_accel"):
+        Scenario(sensors=SensorConfig.from_dict({"model": "imu", "afc_accel": "estimator"}))
+
+
 def test_the_estimator_round_trips_and_needs_the_imu(tmp_path) -> None:
     est = EstimatorConfig(model="complementary", kp=2.0, accel_noise=0.01, use_velocity=False)
     scn = Scenario(sensors=CLEAN, estimator=est)

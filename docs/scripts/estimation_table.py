@@ -8,7 +8,8 @@ turbulence; the paper's sine, 20 s, metrics from 5 s), the controller reading
 - a 10 Hz GNSS-like fix (2 cm, 5 cm/s, 50 ms latency, no attitude) through the EKF.
 
 Five seeds each; mean over the seeds (min-max in brackets for the z error and jerk).
-AFC's alpha' comes from the accelerometer in every row.
+AFC's alpha' comes from the accelerometer in every row but the one that says otherwise
+(``sensors.afc_accel = "estimator"``: the EKF's acceleration, R (f - b_a) - g e_z).
 Run: .venv/bin/python docs/scripts/estimation_table.py"""
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 
 from quadafc import simulate
 from quadafc.model.estimator import EstimatorConfig
+from quadafc.model.sensors import SensorConfig
 from quadafc.study.realism import TYPICAL, RealismConfig, build
 
 SEEDS = range(1, 6)
@@ -30,6 +32,11 @@ ROWS = (
     ("motion capture 100 Hz, none", MOCAP, None),
     ("motion capture 100 Hz, complementary", MOCAP, {"model": "complementary"}),
     ("motion capture 100 Hz, EKF", MOCAP, {"model": "ekf"}),
+    (
+        "motion capture 100 Hz, EKF, AFC's alpha' from the EKF",
+        {**MOCAP, "afc_accel": "estimator"},
+        {"model": "ekf"},
+    ),
     ("GNSS 10 Hz, no attitude, EKF", GNSS, {"model": "ekf", "use_attitude": False}),
 )
 COLUMNS = ("x_dot", "y_dot", "z_dot")
@@ -37,6 +44,7 @@ COLUMNS = ("x_dot", "y_dot", "z_dot")
 
 def spec_for(pose: dict) -> dict:
     spec = {k: (dict(v) if isinstance(v, dict) else v) for k, v in TYPICAL.items()}
+    pose = {k: v for k, v in pose.items() if k != "afc_accel"}
     if pose:
         spec["sensors"] = {**spec["sensors"], "pose": pose}
     return spec
@@ -55,8 +63,13 @@ def main() -> None:
             scns = []
             for seed in SEEDS:
                 s = build(base, spec_for(pose), seed)
-                if est is not None:
-                    s = s.replace(estimator=EstimatorConfig(**est))
+                if est is not None:  # the sensors' afc_accel and the estimator at once
+                    sensors = {
+                        **s.sensors.to_dict(),
+                        "afc_accel": pose.get("afc_accel", "accelerometer"),
+                    }
+                    s = s.replace(sensors=SensorConfig.from_dict(sensors),
+                                  estimator=EstimatorConfig(**est))  # fmt: skip
                 scns.append(s)
             r = simulate(scns, save_every=cfg.save_every, metrics=True)
             z, x, jerk, pos, att = [], [], [], [], []

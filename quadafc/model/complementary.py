@@ -33,6 +33,7 @@ from __future__ import annotations
 from quadafc._jit import kernel
 from quadafc.model.attitude import euler_rates, quat_error, quat_from_euler, rotate, rotate_back
 from quadafc.model.estimator import (
+    EP_AFC,
     EP_G,
     EP_KI,
     EP_KP,
@@ -52,7 +53,7 @@ from quadafc.model.estimator import (
     ES_V,
 )
 from quadafc.model.sensors import _B_LAT, _B_N, SP_ACC, SP_POSE, SP_POSE_N, delivered
-from quadafc.records import M_STATE
+from quadafc.records import M_ACC, M_STATE
 
 __all__ = ["complementary_step", "pv_predict", "pv_update"]
 
@@ -204,6 +205,14 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
         meas[M_STATE + 6 + i] = es[ES_V + i]
         # the rates the controller reads: the gyroscope's, unbiased
         meas[M_STATE + 9 + i] = saux[3 + i] - es[ES_B + i]
+    if ep[EP_AFC] != 0.0:  # AFC's force-channel alpha': the acceleration in the world frame
+        q0, q1, q2, q3 = quat_from_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2])
+        ax, ay, az = rotate(q0, q1, q2, q3, fx, fy, fz)
+        meas[M_ACC] = ax
+        meas[M_ACC + 1] = ay
+        meas[M_ACC + 2] = az - ep[EP_G]
+        for i in range(3):
+            saux[6 + i] = meas[M_ACC + i]  # the alpha' AFC used, recorded
     for i in range(12):
         aux[i] = meas[M_STATE + i]
     for i in range(3):

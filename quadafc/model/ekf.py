@@ -53,6 +53,7 @@ from quadafc._jit import kernel
 from quadafc._math import sincos
 from quadafc.model.attitude import euler_rates, quat_error, quat_from_euler
 from quadafc.model.estimator import (
+    EK_AFC,
     EK_G,
     EK_LAG,
     EK_P0BA,
@@ -79,7 +80,7 @@ from quadafc.model.estimator import (
     N_RING,
 )
 from quadafc.model.sensors import SP_POSE, SP_POSE_N, delivered
-from quadafc.records import M_STATE
+from quadafc.records import M_ACC, M_STATE
 
 __all__ = ["ekf_step"]
 
@@ -399,6 +400,16 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
         meas[M_STATE + 6 + i] = es[EKS_XO + 3 + i]
         meas[M_STATE + 3 + i] = es[EKS_XO + 6 + i]
         meas[M_STATE + 9 + i] = saux[3 + i] - es[xd + 9 + i]
+    if ep[EK_AFC] != 0.0:  # AFC's force-channel alpha': R (f - b_a) - g e_z, now
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = _rot(es[EKS_XO + 6], es[EKS_XO + 7], es[EKS_XO + 8])
+        bx = saux[0] - es[xd + 12]
+        by = saux[1] - es[xd + 13]
+        bz = saux[2] - es[xd + 14]
+        meas[M_ACC] = r0 * bx + r1 * by + r2 * bz
+        meas[M_ACC + 1] = r3 * bx + r4 * by + r5 * bz
+        meas[M_ACC + 2] = r6 * bx + r7 * by + r8 * bz - grav
+        for i in range(3):
+            saux[6 + i] = meas[M_ACC + i]  # the alpha' AFC used, recorded
     for i in range(12):
         aux[i] = meas[M_STATE + i]
     for i in range(3):

@@ -166,6 +166,9 @@ class EstimatorConfig:
             raise ConfigError("estimator.model", self.model,
                               "sensors.model = 'imu' (an estimator reads the IMU and the pose "
                               "sensor)")  # fmt: skip
+        if sensors.afc_accel == "estimator" and not self.enabled:
+            raise ConfigError("sensors.afc_accel", "estimator",
+                              "an [estimator] model, or 'accelerometer'")  # fmt: skip
         if self.model == "ekf" and self.latency == "compensate":
             lag = sensors.latencies(ts)[2]
             if lag > LMAX:
@@ -197,7 +200,8 @@ EP_G, EP_KP, EP_KI, EP_WPOSE, EP_WACC = 0, 1, 2, 3, 4
 EP_QA = 5  # the accelerometer's per-reading variance, (m/s^2)^2
 EP_RP, EP_RV = 6, 7  # the pose sensor's position and velocity variances
 EP_USEV = 8  # 1: the velocity is measured
-N_EP = 9
+EP_AFC = 9  # 1: AFC's force-channel alpha' is the estimator's acceleration
+N_EP = 10
 # State (ES) of the complementary filter
 ES_E = 0  # the attitude, Euler angles (3)
 ES_B = 3  # the gyroscope bias, in the Euler-angle rates it reads (3)
@@ -213,7 +217,8 @@ EK_RP, EK_RV, EK_RA = 5, 6, 7  # the pose's position, velocity, attitude varianc
 EK_USEV, EK_USEA = 8, 9
 EK_LAG = 10  # the pose latency compensated, control samples
 EK_P0BG, EK_P0BA = 11, 12  # the initial bias variances
-N_EK = 13
+EK_AFC = 13  # 1: AFC's force-channel alpha' is the estimator's acceleration
+N_EK = 14
 # State (ES) of the EKF
 EKS_XD = 0  # the horizon's nominal state: p, v, e, b_g, b_a (15)
 EKS_XO = 15  # the output's p, v, e (9)
@@ -266,6 +271,7 @@ def pack(cfg: EstimatorConfig, sensors: Any, gravity: float, ts: float) -> np.nd
     out[EP_RP] = pos * pos
     out[EP_RV] = vel * vel
     out[EP_USEV] = 1.0 if cfg.use_velocity else 0.0
+    out[EP_AFC] = 1.0 if sensors.afc_accel == "estimator" else 0.0
     return out
 
 
@@ -282,4 +288,5 @@ def _pack_ekf(cfg: EstimatorConfig, sensors: Any, gravity: float, ts: float) -> 
     out[EK_LAG] = sensors.latencies(ts)[2] if cfg.latency == "compensate" else 0
     out[EK_P0BG] = cfg.initial_gyro_bias**2
     out[EK_P0BA] = cfg.initial_accel_bias**2
+    out[EK_AFC] = 1.0 if sensors.afc_accel == "estimator" else 0.0
     return out

@@ -70,6 +70,7 @@ __all__ = ["ImuAxis", "PoseSensor", "SensorConfig"]
 
 MODELS = ("ideal", "imu")
 AFC_THRUST = ("mixer", "command", "rotors")
+AFC_ACCEL = ("accelerometer", "estimator")
 
 #: Recorded columns of the imu model, in this order.
 AUX_NAMES = (
@@ -200,6 +201,10 @@ class SensorConfig:
         Where AFC's T' comes from (module docstring).
     afc_sync : bool
         Delay and filter T' like the IMU readings behind alpha'.
+    afc_accel : {"accelerometer", "estimator"}
+        Where alpha' on the force channels comes from: the accelerometer in the world
+        frame (this module), or the estimator's acceleration, R_hat (f - b_a) - g e_z
+        with its attitude and accelerometer-bias estimates (needs ``[estimator]``).
     afc_filter_order : {0, 1, 2}
     afc_cutoff_hz : float or None
         The low-pass filter AFC applies to both alpha' and T'.
@@ -213,12 +218,14 @@ class SensorConfig:
     pose: PoseSensor = field(default_factory=PoseSensor)
     afc_thrust: str = "mixer"
     afc_sync: bool = True
+    afc_accel: str = "accelerometer"
     afc_filter_order: int = 0
     afc_cutoff_hz: float | None = None
 
     def __post_init__(self) -> None:
         require_choice("sensors.model", self.model, MODELS)
         require_choice("sensors.afc_thrust", self.afc_thrust, AFC_THRUST)
+        require_choice("sensors.afc_accel", self.afc_accel, AFC_ACCEL)
         if not isinstance(self.afc_sync, bool):
             raise ConfigError("sensors.afc_sync", self.afc_sync, "true or false")
         for name, cls in (("accelerometer", ImuAxis), ("gyroscope", ImuAxis),
@@ -262,6 +269,7 @@ class SensorConfig:
         out["pose"] = self.pose.to_dict()
         out["afc_thrust"] = self.afc_thrust
         out["afc_sync"] = self.afc_sync
+        out["afc_accel"] = self.afc_accel
         out["afc_filter_order"] = self.afc_filter_order
         if self.afc_cutoff_hz is not None:
             out["afc_cutoff_hz"] = self.afc_cutoff_hz
