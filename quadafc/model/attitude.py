@@ -18,17 +18,21 @@ from __future__ import annotations
 import math
 
 from quadafc._jit import kernel
+from quadafc._math import sincos
 
 __all__ = [
     "body_rates",
     "euler_from_quat",
+    "euler_matrix",
     "euler_rates",
     "quat_error",
     "quat_from_euler",
     "quat_integrate",
     "quat_mul",
+    "rate_matrix",
     "rotate",
     "rotate_back",
+    "rotate_euler",
 ]
 
 
@@ -107,6 +111,34 @@ def quat_error(q0, q1, q2, q3, m0, m1, m2, m3):
     rotation vector to first order)."""
     e0, e1, e2, e3 = quat_mul(q0, -q1, -q2, -q3, m0, m1, m2, m3)
     return 2.0 * e0 * e1, 2.0 * e0 * e2, 2.0 * e0 * e3
+
+
+@kernel
+def euler_matrix(phi, theta, psi):
+    """R = Rz(psi) Ry(theta) Rx(phi), row-major (9): the tuple form of
+    :func:`quadafc.model.sensors._rotation`."""
+    sf, cf = sincos(phi)
+    st, ct = sincos(theta)
+    sp, cp = sincos(psi)
+    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
+            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
+            -st, sf * ct, cf * ct)  # fmt: skip
+
+
+@kernel
+def rotate_euler(phi, theta, psi, x, y, z):
+    """R v for the Z-Y-X Euler angles: a body-frame vector in the world frame."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = euler_matrix(phi, theta, psi)
+    return (r0 * x + r1 * y + r2 * z, r3 * x + r4 * y + r5 * z,
+            r6 * x + r7 * y + r8 * z)  # fmt: skip
+
+
+@kernel
+def rate_matrix(phi, theta):
+    """W(phi, theta), row-major (9): Euler-angle rates to body rates (:func:`body_rates`)."""
+    sf, cf = sincos(phi)
+    st, ct = sincos(theta)
+    return 1.0, 0.0, -st, 0.0, cf, sf * ct, 0.0, -sf, cf * ct
 
 
 @kernel

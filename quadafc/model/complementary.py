@@ -31,7 +31,13 @@ velocity; covariance R). The pose reading's latency is not compensated here.
 from __future__ import annotations
 
 from quadafc._jit import kernel
-from quadafc.model.attitude import euler_rates, quat_error, quat_from_euler, rotate, rotate_back
+from quadafc.model.attitude import (
+    euler_rates,
+    quat_error,
+    quat_from_euler,
+    rotate_back,
+    rotate_euler,
+)
 from quadafc.model.estimator import (
     EP_AFC,
     EP_G,
@@ -187,8 +193,7 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
             es[ES_B + 2] -= ki * de2
         # position and velocity, driven by the latest acceleration (the one the last
         # command produced: the reading before it belongs to the command before)
-        q0, q1, q2, q3 = quat_from_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2])
-        ax, ay, az = rotate(q0, q1, q2, q3, fx, fy, fz)
+        ax, ay, az = rotate_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2], fx, fy, fz)
         qa = ep[EP_QA]
         pv_predict(es, 0, ts, ax, qa)
         pv_predict(es, 1, ts, ay, qa)
@@ -206,8 +211,7 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
         # the rates the controller reads: the gyroscope's, unbiased
         meas[M_STATE + 9 + i] = saux[3 + i] - es[ES_B + i]
     if ep[EP_AFC] != 0.0:  # AFC's force-channel alpha': the acceleration in the world frame
-        q0, q1, q2, q3 = quat_from_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2])
-        ax, ay, az = rotate(q0, q1, q2, q3, fx, fy, fz)
+        ax, ay, az = rotate_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2], fx, fy, fz)
         meas[M_ACC] = ax
         meas[M_ACC + 1] = ay
         meas[M_ACC + 2] = az - ep[EP_G]

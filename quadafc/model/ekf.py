@@ -50,8 +50,14 @@ from __future__ import annotations
 import math
 
 from quadafc._jit import kernel
-from quadafc._math import sincos
-from quadafc.model.attitude import euler_rates, quat_error, quat_from_euler
+from quadafc.model.attitude import (
+    euler_matrix,
+    euler_rates,
+    quat_error,
+    quat_from_euler,
+    rate_matrix,
+    rotate_euler,
+)
 from quadafc.model.estimator import (
     EK_AFC,
     EK_G,
@@ -89,25 +95,6 @@ RW = 15  # a ring entry: f (3), g (3), the true p, v, e (9)
 
 
 @kernel
-def _rot(phi, theta, psi):
-    """R = Rz(psi) Ry(theta) Rx(phi), row-major (9)."""
-    sf, cf = sincos(phi)
-    st, ct = sincos(theta)
-    sp, cp = sincos(psi)
-    return (ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp,
-            ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp,
-            -st, sf * ct, cf * ct)  # fmt: skip
-
-
-@kernel
-def _w(phi, theta):
-    """W(phi, theta): Euler-angle rates to body rates, row-major (9)."""
-    sf, cf = sincos(phi)
-    st, ct = sincos(theta)
-    return 1.0, 0.0, -st, 0.0, cf, sf * ct, 0.0, -sf, cf * ct
-
-
-@kernel
 def _nominal(es, o, f0, f1, f2, g0, g1, g2, h0, h1, h2, ts, grav):
     """One prediction of the nominal p, v, e at ``es[o:]`` (biases from the horizon state)
     with readings f, g and the previous gyroscope reading h."""
@@ -116,13 +103,9 @@ def _nominal(es, o, f0, f1, f2, g0, g1, g2, h0, h1, h2, ts, grav):
         gi = g0 if i == 0 else g1 if i == 1 else g2
         hi = h0 if i == 0 else h1 if i == 1 else h2
         es[o + 6 + i] += 0.5 * ts * (gi + hi) - ts * es[xd + 9 + i]
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = _rot(es[o + 6], es[o + 7], es[o + 8])
-    bx = f0 - es[xd + 12]
-    by = f1 - es[xd + 13]
-    bz = f2 - es[xd + 14]
-    ax = r0 * bx + r1 * by + r2 * bz
-    ay = r3 * bx + r4 * by + r5 * bz
-    az = r6 * bx + r7 * by + r8 * bz - grav
+    ax, ay, az = rotate_euler(es[o + 6], es[o + 7], es[o + 8], f0 - es[xd + 12],
+                              f1 - es[xd + 13], f2 - es[xd + 14])  # fmt: skip
+    az -= grav
     h = 0.5 * ts * ts
     es[o] += ts * es[o + 3] + h * ax
     es[o + 1] += ts * es[o + 4] + h * ay
@@ -164,8 +147,8 @@ def _cov_predict(ep, es, ts, f0, f1, f2, g0, g1, g2, h0, h1, h2):
     t_ = EKS_T
     phi = es[xd + 6]
     theta = es[xd + 7]
-    r0, r1, r2, r3, r4, r5, r6, r7, r8 = _rot(phi, theta, es[xd + 8])
-    w0, w1, w2, w3, w4, w5, w6, w7, w8 = _w(phi, theta)
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = euler_matrix(phi, theta, es[xd + 8])
+    w0, w1, w2, w3, w4, w5, w6, w7, w8 = rate_matrix(phi, theta)
     fx = f0 - es[xd + 12]
     fy = f1 - es[xd + 13]
     fz = f2 - es[xd + 14]
@@ -401,13 +384,12 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
         meas[M_STATE + 3 + i] = es[EKS_XO + 6 + i]
         meas[M_STATE + 9 + i] = saux[3 + i] - es[xd + 9 + i]
     if ep[EK_AFC] != 0.0:  # AFC's force-channel alpha': R (f - b_a) - g e_z, now
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = _rot(es[EKS_XO + 6], es[EKS_XO + 7], es[EKS_XO + 8])
-        bx = saux[0] - es[xd + 12]
-        by = saux[1] - es[xd + 13]
-        bz = saux[2] - es[xd + 14]
-        meas[M_ACC] = r0 * bx + r1 * by + r2 * bz
-        meas[M_ACC + 1] = r3 * bx + r4 * by + r5 * bz
-        meas[M_ACC + 2] = r6 * bx + r7 * by + r8 * bz - grav
+        ax, ay, az = rotate_euler(es[EKS_XO + 6], es[EKS_XO + 7], es[EKS_XO + 8],
+                                  saux[0] - es[xd + 12], saux[1] - es[xd + 13],
+                                  saux[2] - es[xd + 14])  # fmt: skip
+        meas[M_ACC] = ax
+        meas[M_ACC + 1] = ay
+        meas[M_ACC + 2] = az - grav
         for i in range(3):
             saux[6 + i] = meas[M_ACC + i]  # the alpha' AFC used, recorded
     for i in range(12):

@@ -279,7 +279,7 @@ class SensorConfig:
         """Refuse latencies that are not whole control samples, rates that are not the
         control rate ``1 / ts`` divided by a whole number, and cut-offs at or above the
         Nyquist frequency of their sensor's rate."""
-        self.every(ts)
+        na, ng, _ = self.every(ts)
         for key, lat in (("accelerometer.latency", self.accelerometer.latency),
                          ("gyroscope.latency", self.gyroscope.latency),
                          ("pose.latency", self.pose.latency)):  # fmt: skip
@@ -289,7 +289,6 @@ class SensorConfig:
                                   f"a whole number of control samples ({ts:g} s each)")  # fmt: skip
             if round(n) > MAX_LATENCY:
                 raise ConfigError(f"sensors.{key}", lat, f"at most {MAX_LATENCY} control samples")
-        na, ng, _ = self.every(ts)
         for key, fc, nyq in (("accelerometer.cutoff_hz", self.accelerometer.cutoff_hz,
                               0.5 / (na * ts)),
                              ("gyroscope.cutoff_hz", self.gyroscope.cutoff_hz, 0.5 / (ng * ts)),
