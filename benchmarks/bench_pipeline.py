@@ -13,8 +13,9 @@ rows that matter are the ratios, each against a baseline measured in the same ru
 - a sweep-like batch (every lane its own mass and disturbance phase, so no chunk shares
   its disturbance) against the same batch with one scenario repeated (chunks share it);
 - the estimators (``[estimator]``) with the realistic scenario's IMU and a 100 Hz motion
-  capture, against the ideal stages' PID-AFC, and each estimator stage's own cost per
-  vehicle-step: the difference of the time per step with it and without it.
+  capture, against the ideal stages' PID-AFC (the EKF with its default 10 ms covariance
+  period and with the covariance predicted at every sample), and each estimator stage's own
+  cost per vehicle-step: the difference of the time per step with it and without it.
 """
 
 from __future__ import annotations
@@ -68,11 +69,15 @@ def main() -> None:
     rows.append(("PID-AFC, IMU and 100 Hz motion capture", r_none, r_none / base, ""))
     steps = 1.0 / ideal.control_sample_time  # control samples per vehicle-second
     costs = []
-    for model, target in (("complementary", ""), ("ekf", ">= 0.35")):
-        scn = aided.replace(estimator=EstimatorConfig(model=model))
+    for label, est, target in (
+        ("complementary", EstimatorConfig(model="complementary"), ""),
+        ("ekf", EstimatorConfig(model="ekf"), ">= 0.35"),
+        ("ekf, covariance every sample", EstimatorConfig(model="ekf", covariance_period=0.0), ""),
+    ):
+        scn = aided.replace(estimator=est)
         r = rate([scn.replace(seed=i) for i in range(b)], reps)
-        rows.append((f"PID-AFC, IMU, motion capture, {model}", r, r / base, target))
-        costs.append((model, (1.0 / r - 1.0 / r_none) / steps * 1e9))
+        rows.append((f"PID-AFC, IMU, motion capture, {label}", r, r / base, target))
+        costs.append((label, (1.0 / r - 1.0 / r_none) / steps * 1e9))
 
     pid = Scenario(scheme="pid", disturbances=real.disturbances, duration=duration)
     pid_rate = rate([pid] * b, reps)
@@ -93,8 +98,8 @@ def main() -> None:
     print(f"{'case':<52} {'veh-s/s':>10} {'ratio':>7} {'target':>8}")
     for label, r, ratio, target in rows:
         print(f"{label:<52} {r:>10,.0f} {ratio:>7.2f} {target:>8}")
-    for model, ns in costs:
-        print(f"the {model} stage: {ns:,.0f} ns of wall time per vehicle-step")
+    for label, ns in costs:
+        print(f"the {label} stage: {ns:,.0f} ns of wall time per vehicle-step")
 
 
 if __name__ == "__main__":

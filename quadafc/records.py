@@ -20,6 +20,7 @@ M_ACC      6     accelerations x'', y'', z'' [m/s^2], phi'', theta'', psi'' [rad
 M_UPREV    4     U1..U4 applied over the previous sample (T' of AFC); at t = 0 the input
                  before the run (zero with ideal actuators, the rotors' initial
                  speeds' with the rotors model)
+M_BARO     1     the barometer's altitude z [m] (``[sensors.barometer]``; NaN without one)
 ========== ===== ===========================================================================
 
 Reference record ``ref`` (``N_REF`` slots), from the reference stage:
@@ -38,15 +39,16 @@ step, min_snap, circle, lemniscate) theirs, all exact (:mod:`quadafc.signals.ref
 
 from __future__ import annotations
 
-__all__ = ["M_ACC", "M_STATE", "M_T", "M_TS", "M_UPREV", "N_MEAS", "N_REF", "R_ACC", "R_JERK",
-           "R_POS", "R_VEL"]  # fmt: skip
+__all__ = ["M_ACC", "M_BARO", "M_STATE", "M_T", "M_TS", "M_UPREV", "N_MEAS", "N_REF", "R_ACC",
+           "R_JERK", "R_POS", "R_VEL"]  # fmt: skip
 
 M_T = 0
 M_TS = 1
 M_STATE = 2
 M_ACC = M_STATE + 12
 M_UPREV = M_ACC + 6
-N_MEAS = M_UPREV + 4
+M_BARO = M_UPREV + 4
+N_MEAS = M_BARO + 1
 
 R_POS = 0
 R_VEL = 4

@@ -104,6 +104,95 @@ def test_the_position_filter_is_filterpys_kalman_filter(use_velocity: bool) -> N
                                        atol=1e-16)  # fmt: skip
 
 
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def _ekf_arrays(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """An EKF's parameters and state with a random nominal state and a random symmetric
+    positive-definite covariance; returns (ep, es, P)."""
+    from quadafc.model import estimator as est
+
+    ep = np.zeros(est.N_EK)
+    ep[est.EK_G] = 9.81
+    ep[[est.EK_QA, est.EK_QG, est.EK_QBG, est.EK_QBA]] = rng.uniform(1e-4, 1e-2, 4)
+    es = np.zeros(est.N_EKS)
+    es[est.EKS_XD : est.EKS_XD + 15] = rng.normal(size=15) * 0.3
+    a = rng.normal(size=(15, 15))
+    p = a @ a.T / 15 + 0.1 * np.eye(15)
+    es[est.EKS_P : est.EKS_P + 225] = p.ravel()
+    return ep, es, p
+
+
+def test_the_ekf_covariance_prediction_is_f_p_ft_plus_q() -> None:
+    """The blocks of A (the module docstring of quadafc.model.ekf), assembled here as
+    matrices, R from scipy and W from the Z-Y-X kinematics: P <- F P F^T + Q."""
+    from quadafc.model import estimator as est
+    from quadafc.model.ekf import _cov_predict
+
+    rng = np.random.default_rng(7)
+    ts = 0.004
+    for _ in range(5):
+        ep, es, p = _ekf_arrays(rng)
+        f = rng.normal(size=3) + np.array([0.0, 0.0, 9.8])
+        g, h = rng.normal(size=3), rng.normal(size=3)
+        x = es[est.EKS_XD : est.EKS_XD + 15].copy()
+        phi, theta, psi = x[6:9]
+        r = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()
+        sf, cf, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+        w = np.array([[1.0, 0.0, -st], [0.0, cf, sf * ct], [0.0, -sf, cf * ct]])
+        omega = w @ (0.5 * (g + h) - x[9:12])
+        a = np.zeros((15, 15))
+        a[0:3, 3:6] = np.eye(3)
+        a[3:6, 6:9] = -r @ _skew(f - x[12:15])
+        a[3:6, 12:15] = -r
+        a[6:9, 6:9] = -_skew(omega)
+        a[6:9, 9:12] = -w
+        big_f = np.eye(15) + ts * a
+        q = np.zeros((15, 15))
+        q[3:6, 3:6] = ep[est.EK_QA] * np.eye(3)
+        q[6:9, 6:9] = ep[est.EK_QG] * w @ w.T
+        q[9:12, 9:12] = ep[est.EK_QBG] * np.eye(3)
+        q[12:15, 12:15] = ep[est.EK_QBA] * np.eye(3)
+        want = big_f @ p @ big_f.T + ts * q
+        _cov_predict(ep, es, ts, *f, *g, *h)
+        got = es[est.EKS_P : est.EKS_P + 225].reshape(15, 15)
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+        assert np.array_equal(got, got.T)  # exactly symmetric
+
+
+def test_an_ekf_scalar_update_is_filterpys_joseph_update() -> None:
+    """One scalar update (H on three columns, noise variance R) against filterpy's
+    ``KalmanFilter.update`` (the Joseph form) on the error state: the covariance, the NIS
+    and the correction folded into the position, velocity and bias states."""
+    from filterpy.kalman import KalmanFilter
+
+    from quadafc.model import estimator as est
+    from quadafc.model.ekf import _update
+
+    rng = np.random.default_rng(8)
+    for j in (0, 3, 6):
+        _, es, p = _ekf_arrays(rng)
+        hrow = rng.normal(size=3)
+        y, rv = float(rng.normal()), 0.05
+        kf = KalmanFilter(dim_x=15, dim_z=1)
+        kf.x = np.zeros((15, 1))
+        kf.P = p.copy()
+        kf.H = np.zeros((1, 15))
+        kf.H[0, j : j + 3] = hrow
+        kf.R = np.array([[rv]])
+        kf.update(np.array([[y]]))
+        x0 = es[est.EKS_XD : est.EKS_XD + 15].copy()
+        nis = _update(es, j, *hrow, y, rv)
+        got = es[est.EKS_P : est.EKS_P + 225].reshape(15, 15)
+        np.testing.assert_allclose(got, kf.P, rtol=1e-10, atol=1e-13)
+        assert np.array_equal(got, got.T)
+        assert nis == pytest.approx(y * y / kf.S[0, 0], rel=1e-12)
+        dx = es[est.EKS_XD : est.EKS_XD + 15] - x0
+        keep = np.r_[0:6, 9:15]  # the attitude error is folded in as Euler angles
+        np.testing.assert_allclose(dx[keep], kf.x[keep, 0], rtol=1e-10, atol=1e-14)
+
+
 def _estimate(r, b: int = 0) -> np.ndarray:
     names = list(r.aux_names[b])
     return r.aux[b][:, [names.index(c) for c in EST_COLUMNS]]
@@ -223,12 +312,31 @@ def test_a_compensated_pose_latency_costs_nothing_an_ignored_one_costs_much() ->
     assert _column(comp, "est_nees")[:, 100:].mean() < 1.2 * 9
 
 
+def test_a_10_ms_covariance_period_costs_no_accuracy() -> None:
+    """The EKF's default covariance period (10 ms, ten control samples) against the
+    covariance predicted at every sample, 10 seeds under the paper's sine: the position,
+    velocity and attitude errors' RMS agree to within 5 % (measured: within 1 %), and the
+    filter stays consistent."""
+
+    def rms(r) -> np.ndarray:
+        err = np.stack([_estimate(r, b) - r.state[b] for b in range(len(r))])[:, 100:, :9]
+        return np.sqrt((err**2).mean(axis=(0, 1)))
+
+    every = simulate(_noisy(n=10, est={"covariance_period": 0.0}), save_every=10, kernel="scalar")
+    coarse = simulate(_noisy(n=10), save_every=10, kernel="scalar")
+    np.testing.assert_allclose(rms(coarse), rms(every), rtol=0.05)
+    assert 0.8 * 9 < _column(coarse, "est_nees")[:, 100:].mean() < 1.2 * 9
+
+
 def test_lanes_equal_the_scalar_loop_with_every_estimator() -> None:
+    """With a barometer, so that its fusion and its column run in lanes too (without one
+    the estimators' code is the same but for the barometer's branches)."""
     sens = SensorConfig.from_dict({
         "model": "imu", "accelerometer": {"noise_density": 3e-3, "rate_hz": 500.0},
         "gyroscope": {"noise_density": 2e-4},
         "pose": {"position_noise": 1e-3, "attitude_noise": 1e-3, "velocity_noise": 1e-2,
-                 "rate_hz": 100.0, "latency": 0.01}})  # fmt: skip
+                 "rate_hz": 100.0, "latency": 0.01},
+        "barometer": {"noise": 0.05, "bias_walk": 1e-3, "rate_hz": 50.0}})  # fmt: skip
     cf = EstimatorConfig(model="complementary", accel_weight=0.2)
     ekf = EstimatorConfig(model="ekf")
     for est in (cf, ekf):
@@ -308,6 +416,10 @@ def test_the_estimator_round_trips_and_needs_the_imu(tmp_path) -> None:
         ({"estimator": {"model": "complementary", "pose_weight": 0.0}}, "estimator.pose_weight"),
         ({"estimator": {"kp": 3.0}}, "estimator.kp"),  # a key without an estimator
         ({"estimator": {"model": "complementary", "gain": 3.0}}, "estimator.gain"),
+        ({"estimator": {"model": "ekf", "covariance_period": -0.01}},
+         "estimator.covariance_period"),
+        ({"estimator": {"model": "complementary", "covariance_period": 0.0}},
+         "estimator.covariance_period"),
     ],
 )  # fmt: skip
 def test_bad_estimator_settings_are_refused_naming_the_key(table: dict, key: str) -> None:

@@ -21,7 +21,8 @@ acceleration a = R(q) f - g e_z, the mean of the last two samples' (u),
 
 q_a the accelerometer's per-reading variance; at a new pose sample the update with z =
 (position, velocity) (or the position alone), H = I, R = diag(r_p, r_v), the covariance in
-Joseph form. tests/test_estimators.py checks these two steps against ``filterpy``'s
+Joseph form; at a new barometer sample (``[sensors.barometer]``) the z filter's update
+with that altitude alone. tests/test_estimators.py checks these two steps against ``filterpy``'s
 ``KalmanFilter`` on the same inputs.
 
 The first sample starts the filter at the first pose reading (attitude, position,
@@ -44,6 +45,7 @@ from quadafc.model.estimator import (
     EP_KI,
     EP_KP,
     EP_QA,
+    EP_RB,
     EP_RP,
     EP_RV,
     EP_USEV,
@@ -58,8 +60,8 @@ from quadafc.model.estimator import (
     ES_P11,
     ES_V,
 )
-from quadafc.model.sensors import _B_LAT, _B_N, SP_ACC, SP_POSE, SP_POSE_N, delivered
-from quadafc.records import M_ACC, M_STATE
+from quadafc.model.sensors import _B_LAT, _B_N, SP_ACC, SP_BARO, SP_POSE, SP_POSE_N, delivered
+from quadafc.records import M_ACC, M_BARO, M_STATE
 
 __all__ = ["complementary_step", "pv_predict", "pv_update"]
 
@@ -203,6 +205,9 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
             for i in range(3):
                 pv_update(es, i, meas[M_STATE + i], meas[M_STATE + 6 + i], ep[EP_RP],
                           ep[EP_RV], use_v)  # fmt: skip
+        n_b = int(sp[SP_BARO + 3])
+        if n_b > 0 and c % n_b == 0:  # a barometer reading: z (no latency)
+            pv_update(es, 2, meas[M_BARO], 0.0, ep[EP_RB], 0.0, False)
     for i in range(3):
         es[ES_G + i] = saux[3 + i]
         meas[M_STATE + i] = es[ES_P + i]
@@ -223,3 +228,5 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
         aux[12 + i] = es[ES_B + i]
         aux[15 + i] = es[ES_P00 + i]
         aux[18 + i] = es[ES_P11 + i]
+    if int(sp[SP_BARO + 3]) > 0:  # the column is there with a barometer only
+        aux[21] = meas[M_BARO]

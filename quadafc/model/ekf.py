@@ -17,7 +17,11 @@ Prediction (IMU mechanisation, every control sample Ts; readings f, specific for
     Q = Ts diag(0, N_a^2 I, N_g^2 W W^T, K_g^2 I, K_a^2 I)
 
 (N: the noise densities, K: the bias random-walk densities the filter assumes). F P F^T is
-computed as (F P) F^T on the blocks of A, exactly.
+computed as (F P) F^T on the blocks of A, exactly. The nominal state is predicted at every
+sample; the covariance every ``covariance_period`` (PX4 EKF2's 10 ms by default) and just
+before each update, over the samples since its last prediction in one step: Ts above is then
+that interval, A taken at its last sample (the cost of a 15 x 15 prediction is most of the
+filter's; its error is second order in the interval).
 
 Update at each new pose sample: position, velocity and the Euler angles, each component a
 scalar update in turn (the pose noises are independent per component), the attitude ones
@@ -25,7 +29,14 @@ with H = the row of W^-1 that maps dtheta to that angle; the covariance in Josep
 (P <- (I - K H) P (I - K H)^T + K R K^T, symmetric by construction); after each, the error
 is folded into the nominal state. The normalised innovations squared add up to the pose
 update's NIS (for independent components the sum of the sequential ones equals the joint
-y^T S^-1 y).
+y^T S^-1 y). The Joseph form is evaluated on the upper triangle and mirrored, so P stays
+exactly symmetric.
+
+Barometer (``[sensors.barometer]``): at each of its samples a scalar update of z (H = e_3
+on dp), fused on the filter's horizon like the pose: the ring keeps each sample's barometer
+reading, and the reading taken at the horizon's sample is fused when the horizon reaches
+it. The filter assumes an unbiased barometer (no bias state: a barometer's offset goes
+into z, weighed against the pose sensor's z by the two variances).
 
 Latency (``latency = "compensate"``, the default): the filter runs ``L`` samples behind,
 on the time horizon of the late pose reading (as PX4's EKF2 does): each sample it predicts
@@ -40,9 +51,10 @@ In the lane kernel the filter runs per lane on strided views of the lane's rows
 source than Numba compiles in ten minutes.
 
 NEES: the normalised estimation error squared of position, velocity and attitude (9
-degrees of freedom) at the filter's horizon, against the true state (which the simulator
-passes for this record only; the filter never reads it); NIS: that of the last pose
-update (``est_update`` is 1 at the samples with one).
+degrees of freedom) at the filter's horizon after each update (pose or barometer; held in
+between), against the true state (which the simulator passes for this record only; the
+filter never reads it); NIS: that of the last pose update (``est_update`` is 1 at the
+samples with one).
 """
 
 from __future__ import annotations
@@ -60,6 +72,7 @@ from quadafc.model.attitude import (
 )
 from quadafc.model.estimator import (
     EK_AFC,
+    EK_CPN,
     EK_G,
     EK_LAG,
     EK_P0BA,
@@ -69,6 +82,7 @@ from quadafc.model.estimator import (
     EK_QBG,
     EK_QG,
     EK_RA,
+    EK_RB,
     EK_RP,
     EK_RV,
     EK_USEA,
@@ -78,20 +92,22 @@ from quadafc.model.estimator import (
     EKS_NEES,
     EKS_NIS,
     EKS_P,
+    EKS_PEND,
     EKS_RING,
+    EKS_RW,
     EKS_T,
     EKS_UPD,
     EKS_XD,
     EKS_XO,
     N_RING,
 )
-from quadafc.model.sensors import SP_POSE, SP_POSE_N, delivered
-from quadafc.records import M_ACC, M_STATE
+from quadafc.model.sensors import SP_BARO, SP_POSE, SP_POSE_N, delivered
+from quadafc.records import M_ACC, M_BARO, M_STATE
 
 __all__ = ["ekf_step"]
 
 N = 15  # the error state
-RW = 15  # a ring entry: f (3), g (3), the true p, v, e (9)
+RW = EKS_RW  # a ring entry: f (3), g (3), the true p, v, e (9), the barometer (2)
 
 
 @kernel
@@ -228,11 +244,13 @@ def _update(es, j, h0, h1, h2, y, rv):
     s = h0 * es[col + j] + h1 * es[col + j + 1] + h2 * es[col + j + 2] + rv
     for r in range(N):
         es[k_ + r] = es[col + r] / s
-    for r in range(N):
+    for r in range(N):  # the upper triangle, mirrored: P stays exactly symmetric
         kr = es[k_ + r]
         cr = es[col + r]
-        for c in range(N):
-            es[p_ + r * N + c] += s * kr * es[k_ + c] - kr * es[col + c] - cr * es[k_ + c]
+        for c in range(r, N):
+            v = es[p_ + r * N + c] + s * kr * es[k_ + c] - kr * es[col + c] - cr * es[k_ + c]
+            es[p_ + r * N + c] = v
+            es[p_ + c * N + r] = v
     xd = EKS_XD
     for i in range(6):
         es[xd + i] += es[k_ + i] * y
@@ -309,6 +327,9 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
         es[o + 6 + i] = s[i]
         es[o + 9 + i] = s[6 + i]
         es[o + 12 + i] = s[3 + i]
+    n_b = int(sp[SP_BARO + 3])
+    es[o + 15] = meas[M_BARO]
+    es[o + 16] = 1.0 if n_b > 0 and c % n_b == 0 else 0.0
     new_p = delivered(c, int(sp[SP_POSE + 3]), int(sp[SP_POSE_N]))
     hz = c - lag if c > lag else 0  # the filter's horizon
     xd = EKS_XD
@@ -325,6 +346,7 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
         for i in range(N * N):
             es[p_ + i] = 0.0
         es[EKS_NIS] = 0.0
+        es[EKS_PEND] = 0.0
         for i in range(3):
             es[p_ + i * (N + 1)] = ep[EK_RP]
             es[p_ + (3 + i) * (N + 1)] = ep[EK_RV]
@@ -337,8 +359,14 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
         b = EKS_RING + ((hz - 1) % stride) * RW
         _nominal(es, xd, es[a], es[a + 1], es[a + 2], es[a + 3], es[a + 4], es[a + 5],
                  es[b + 3], es[b + 4], es[b + 5], ts, grav)  # fmt: skip
-        _cov_predict(ep, es, ts, es[a], es[a + 1], es[a + 2], es[a + 3], es[a + 4], es[a + 5],
-                     es[b + 3], es[b + 4], es[b + 5])  # fmt: skip
+        # the covariance every EK_CPN samples, and before every update, over the samples
+        # since its last prediction
+        pend = es[EKS_PEND] + 1.0
+        if new_p or es[a + 16] != 0.0 or pend >= ep[EK_CPN]:
+            _cov_predict(ep, es, pend * ts, es[a], es[a + 1], es[a + 2], es[a + 3], es[a + 4],
+                         es[a + 5], es[b + 3], es[b + 4], es[b + 5])  # fmt: skip
+            pend = 0.0
+        es[EKS_PEND] = pend
         if new_p:  # the pose reading arriving now was taken at the horizon
             nis = 0.0
             for i in range(3):
@@ -362,14 +390,18 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
             es[EKS_NIS] = nis
             es[EKS_UPD] = 1.0
             updated = True
-    # NEES at the horizon, against the truth of that sample
-    t = EKS_RING + (hz % stride) * RW
-    q0, q1, q2, q3 = quat_from_euler(es[xd + 6], es[xd + 7], es[xd + 8])
-    m0, m1, m2, m3 = quat_from_euler(es[t + 12], es[t + 13], es[t + 14])
-    d0, d1, d2 = quat_error(q0, q1, q2, q3, m0, m1, m2, m3)
-    es[EKS_NEES] = _nees(es, es[t + 6] - es[xd], es[t + 7] - es[xd + 1], es[t + 8] - es[xd + 2],
-                         es[t + 9] - es[xd + 3], es[t + 10] - es[xd + 4],
-                         es[t + 11] - es[xd + 5], d0, d1, d2)  # fmt: skip
+        if es[a + 16] != 0.0:  # a barometer reading taken at the horizon: z
+            _update(es, 0, 0.0, 0.0, 1.0, es[a + 15] - es[xd + 2], ep[EK_RB])
+            updated = True
+    if updated:  # NEES after each update, against the truth at the horizon (held between)
+        t = EKS_RING + (hz % stride) * RW
+        q0, q1, q2, q3 = quat_from_euler(es[xd + 6], es[xd + 7], es[xd + 8])
+        m0, m1, m2, m3 = quat_from_euler(es[t + 12], es[t + 13], es[t + 14])
+        d0, d1, d2 = quat_error(q0, q1, q2, q3, m0, m1, m2, m3)
+        es[EKS_NEES] = _nees(es, es[t + 6] - es[xd], es[t + 7] - es[xd + 1],
+                             es[t + 8] - es[xd + 2], es[t + 9] - es[xd + 3],
+                             es[t + 10] - es[xd + 4], es[t + 11] - es[xd + 5], d0, d1,
+                             d2)  # fmt: skip
     # the output state, now
     if updated:
         _replay(ep, es, ts, hz, c, stride)
@@ -403,3 +435,5 @@ def ekf_step(ep, es, sp, saux, c, ts, s, meas, aux):
     aux[27] = es[EKS_NEES]
     aux[28] = es[EKS_NIS]
     aux[29] = es[EKS_UPD]
+    if n_b > 0:  # the column is there with a barometer only
+        aux[30] = meas[M_BARO]

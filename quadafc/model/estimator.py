@@ -15,6 +15,9 @@ world frame and corrected by the pose sensor at its samples.
 position, velocity, attitude and both IMU biases, predicting with the IMU and updated by
 the pose sensor at its samples, its latency compensated on a delayed time horizon.
 
+Both fuse a barometer's altitude (``[sensors.barometer]``) at its samples when there is
+one.
+
 The noises the filters assume (``accel_noise``, ``position_noise``, ...) default to the
 configured sensors' figures, floored at :data:`NOISE_FLOOR` (a filter that assumes perfect
 sensors divides by zero).
@@ -44,11 +47,12 @@ TAGS = {"none": "", "complementary": "cf", "ekf": "ekf"}
 #: sample, m, m/s, rad; densities, (m/s^2)/sqrt(Hz), (rad/s)/sqrt(Hz), and the bias walks'.
 NOISE_FLOOR = {"position_noise": 1e-4, "velocity_noise": 1e-4, "accel_noise": 1e-4,
                "attitude_noise": 1e-4, "gyro_noise": 1e-5, "gyro_bias_walk": 1e-6,
-               "accel_bias_walk": 1e-5}  # fmt: skip
+               "accel_bias_walk": 1e-5, "baro_noise": 1e-3}  # fmt: skip
 #: The keys of one model only.
 _OWN = {"complementary": ("kp", "ki", "pose_weight", "accel_weight"),
         "ekf": ("gyro_noise", "gyro_bias_walk", "accel_bias_walk", "attitude_noise",
-                "initial_gyro_bias", "initial_accel_bias", "use_attitude", "latency")}  # fmt: skip
+                "initial_gyro_bias", "initial_accel_bias", "use_attitude", "latency",
+                "covariance_period")}  # fmt: skip
 #: The longest pose latency the EKF compensates, in control samples (its ring's length).
 LMAX = 100
 
@@ -75,6 +79,9 @@ class EstimatorConfig:
     position_noise, velocity_noise : float or None, m and m/s
         The pose sensor's per-sample standard deviations the filter assumes (None: the
         pose sensor's own).
+    baro_noise : float or None, m
+        The barometer's per-sample deviation the filter assumes (None: the barometer's
+        ``noise``); the barometer (``[sensors.barometer]``) updates z at its samples.
     use_velocity : bool
         Whether the filter uses the pose sensor's velocity (GNSS and motion capture give
         it) or its position alone.
@@ -91,6 +98,12 @@ class EstimatorConfig:
     latency : {"compensate", "ignore"}
         The EKF fuses a late pose reading at the time it was taken (a delayed horizon) or
         as if it were current.
+    covariance_period : float, s
+        The EKF's time between covariance predictions (>= 0), rounded to whole control
+        samples, at least one; and always just before an update. The state is predicted at
+        every sample; the covariance over the interval in one step, F = I + dt A with the
+        latest readings, Q = dt Q_c. 0.01 (the default) is PX4 EKF2's filter period
+        (EKF2_PREDICT_US = 10 ms); 0: every control sample.
     """
 
     model: str = "none"
@@ -101,6 +114,7 @@ class EstimatorConfig:
     accel_noise: float | None = None
     position_noise: float | None = None
     velocity_noise: float | None = None
+    baro_noise: float | None = None
     use_velocity: bool = True
     gyro_noise: float | None = None
     gyro_bias_walk: float | None = None
@@ -110,6 +124,7 @@ class EstimatorConfig:
     initial_accel_bias: float = 0.2
     use_attitude: bool = True
     latency: str = "compensate"
+    covariance_period: float = 0.01
 
     def __post_init__(self) -> None:
         require_choice("estimator.model", self.model, MODELS)
@@ -120,8 +135,9 @@ class EstimatorConfig:
         if self.pose_weight == 0.0 and self.accel_weight == 0.0:
             raise ConfigError("estimator.pose_weight", 0.0, "a weight > 0 for the pose or "
                               "the accelerometer (accel_weight)")  # fmt: skip
-        for name in ("accel_noise", "position_noise", "velocity_noise", "gyro_noise",
-                     "gyro_bias_walk", "accel_bias_walk", "attitude_noise"):  # fmt: skip
+        for name in ("accel_noise", "position_noise", "velocity_noise", "baro_noise",
+                     "gyro_noise", "gyro_bias_walk", "accel_bias_walk",
+                     "attitude_noise"):  # fmt: skip
             v = getattr(self, name)
             if v is not None:
                 v = require_number(f"estimator.{name}", v, positive=True)
@@ -129,6 +145,8 @@ class EstimatorConfig:
         for name in ("initial_gyro_bias", "initial_accel_bias"):
             v = require_number(f"estimator.{name}", getattr(self, name), positive=True)
             object.__setattr__(self, name, v)
+        v = require_number("estimator.covariance_period", self.covariance_period, nonneg=True)
+        object.__setattr__(self, "covariance_period", v)
         for name in ("use_velocity", "use_attitude"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"estimator.{name}", getattr(self, name), "true or false")
@@ -166,6 +184,10 @@ class EstimatorConfig:
             raise ConfigError("estimator.model", self.model,
                               "sensors.model = 'imu' (an estimator reads the IMU and the pose "
                               "sensor)")  # fmt: skip
+        if sensors.barometer is not None and not self.enabled:
+            raise ConfigError("sensors.barometer", sensors.barometer.to_dict(),
+                              "an [estimator] model to read it (the controller reads no "
+                              "altitude of its own), or no barometer")  # fmt: skip
         if sensors.afc_accel == "estimator" and not self.enabled:
             raise ConfigError("sensors.afc_accel", "estimator",
                               "an [estimator] model, or 'accelerometer'")  # fmt: skip
@@ -190,6 +212,7 @@ class EstimatorConfig:
                "gyro_bias_walk": sensors.gyroscope.bias_walk,
                "position_noise": sensors.pose.position_noise,
                "velocity_noise": sensors.pose.velocity_noise,
+               "baro_noise": sensors.barometer.noise if sensors.barometer else 0.0,
                "attitude_noise": sensors.pose.attitude_noise}[name]  # fmt: skip
         return max(float(own), NOISE_FLOOR[name])
 
@@ -201,7 +224,8 @@ EP_QA = 5  # the accelerometer's per-reading variance, (m/s^2)^2
 EP_RP, EP_RV = 6, 7  # the pose sensor's position and velocity variances
 EP_USEV = 8  # 1: the velocity is measured
 EP_AFC = 9  # 1: AFC's force-channel alpha' is the estimator's acceleration
-N_EP = 10
+EP_RB = 10  # the barometer's variance
+N_EP = 11
 # State (ES) of the complementary filter
 ES_E = 0  # the attitude, Euler angles (3)
 ES_B = 3  # the gyroscope bias, in the Euler-angle rates it reads (3)
@@ -218,19 +242,23 @@ EK_USEV, EK_USEA = 8, 9
 EK_LAG = 10  # the pose latency compensated, control samples
 EK_P0BG, EK_P0BA = 11, 12  # the initial bias variances
 EK_AFC = 13  # 1: AFC's force-channel alpha' is the estimator's acceleration
-N_EK = 14
+EK_RB = 14  # the barometer's variance
+EK_CPN = 15  # control samples between covariance predictions
+N_EK = 16
 # State (ES) of the EKF
 EKS_XD = 0  # the horizon's nominal state: p, v, e, b_g, b_a (15)
 EKS_XO = 15  # the output's p, v, e (9)
 EKS_NEES, EKS_NIS = 24, 25  # the last NEES, the last pose update's NIS
 EKS_UPD = 26  # 1 at a sample with a pose update
-EKS_P = 27  # the error state's covariance, 15 x 15 row-major
+EKS_PEND = 27  # samples the covariance has not been predicted over yet
+EKS_P = 28  # the error state's covariance, 15 x 15 row-major
 EKS_T = EKS_P + 225  # scratch: F P
 EKS_COL = EKS_T + 225  # scratch: P H^T (15), K (15)
 EKS_CH = EKS_COL + 30  # scratch: the NEES's Cholesky factor (81) and vector (9)
-EKS_RING = EKS_CH + 90  # per sample: f (3), g (3), the true p, v, e (9)
+EKS_RING = EKS_CH + 90  # per sample, EKS_RW: f (3), g (3), the true p, v, e (9), baro (2)
+EKS_RW = 17  # a ring entry; the barometer's reading and 1 if it is a new one
 N_RING = LMAX + 2
-N_EKS = EKS_RING + 15 * N_RING
+N_EKS = EKS_RING + EKS_RW * N_RING
 
 _EST = tuple(f"est_{n}" for n in STATE_NAMES)
 _VAR = ("est_var_x", "est_var_y", "est_var_z", "est_var_x_dot", "est_var_y_dot",
@@ -244,9 +272,10 @@ _AUX = {
 }  # fmt: skip
 
 
-def aux_names(model: str) -> tuple[str, ...]:
-    """The columns the estimator records."""
-    return _AUX[model]
+def aux_names(model: str, barometer: bool = False) -> tuple[str, ...]:
+    """The columns the estimator records; with a ``barometer``, last, ``baro_meas_z``, the
+    barometer's reading (only an estimator reads one)."""
+    return _AUX[model] + (("baro_meas_z",) if barometer and model != "none" else ())
 
 
 def widths(model: str) -> tuple[int, int]:
@@ -272,6 +301,7 @@ def pack(cfg: EstimatorConfig, sensors: Any, gravity: float, ts: float) -> np.nd
     out[EP_RV] = vel * vel
     out[EP_USEV] = 1.0 if cfg.use_velocity else 0.0
     out[EP_AFC] = 1.0 if sensors.afc_accel == "estimator" else 0.0
+    out[EP_RB] = cfg.noise("baro_noise", sensors) ** 2
     return out
 
 
@@ -289,4 +319,6 @@ def _pack_ekf(cfg: EstimatorConfig, sensors: Any, gravity: float, ts: float) -> 
     out[EK_P0BG] = cfg.initial_gyro_bias**2
     out[EK_P0BA] = cfg.initial_accel_bias**2
     out[EK_AFC] = 1.0 if sensors.afc_accel == "estimator" else 0.0
+    out[EK_RB] = cfg.noise("baro_noise", sensors) ** 2
+    out[EK_CPN] = max(1, round(cfg.covariance_period / ts))
     return out

@@ -25,6 +25,10 @@ reading over the n - 1 samples in between:
 - Pose sensor (motion capture or GNSS-like): position, velocity and attitude with white
   noise given as per-sample standard deviations, and a latency. The controller's measured
   state is the pose sensor's position, velocity and attitude and the gyroscope's rates.
+- Barometer (``[sensors.barometer]``, optional; for an estimator): the altitude z with a
+  constant bias, a bias random walk and white noise, at its own rate, no latency (a
+  barometer's few milliseconds are small next to its decimetres of noise), into
+  ``meas[M_BARO]`` (NaN without a barometer). Nothing but an estimator reads it.
 - AFC's alpha': on the force channels the accelerometer turned back into the world-frame
   kinematic acceleration with the measured attitude, R(att) f - g; on the moment channels
   the backward difference of the last two gyro samples over its sample time. T' (with
@@ -46,7 +50,7 @@ reading over the n - 1 samples in between:
   the newest command.
 
 Noise is drawn inside the compiled loop from the scenario's seed (:mod:`quadafc._random`),
-in Box-Muller pairs: streams 0-10 (:func:`imu_measure`), counter the control sample index.
+in Box-Muller pairs: streams 0-11 (:func:`imu_measure`), counter the control sample index.
 """
 
 from __future__ import annotations
@@ -64,9 +68,9 @@ from quadafc._random import normal_pair
 from quadafc.errors import ConfigError, require_choice, require_int, require_number
 from quadafc.io import from_table
 from quadafc.model.actuators import AS_UCMD, AS_UMIX
-from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
+from quadafc.records import M_ACC, M_BARO, M_STATE, M_T, M_TS, M_UPREV
 
-__all__ = ["ImuAxis", "PoseSensor", "SensorConfig"]
+__all__ = ["Barometer", "ImuAxis", "PoseSensor", "SensorConfig"]
 
 MODELS = ("ideal", "imu")
 AFC_THRUST = ("mixer", "command", "rotors")
@@ -187,6 +191,33 @@ class PoseSensor:
 
 
 @dataclass(frozen=True)
+class Barometer:
+    """A barometric altimeter (``[sensors.barometer]``): the altitude z (m) with white noise
+    ``noise`` (m, the per-sample standard deviation, >= 0), a constant ``bias`` (m), a bias
+    random walk of density ``bias_walk`` ((m/s)/sqrt(Hz), the per-sample increment's
+    deviation K sqrt(1 / f_s), >= 0; the drift of the air pressure and the sensor's
+    temperature) and an output rate ``rate_hz`` (Hz, the control rate divided by a whole
+    number; None: the control rate), the last reading held in between. No latency."""
+
+    noise: float = 0.0
+    bias: float = 0.0
+    bias_walk: float = 0.0
+    rate_hz: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("noise", "bias_walk"):
+            v = require_number(f"sensors.barometer.{name}", getattr(self, name), nonneg=True)
+            object.__setattr__(self, name, v)
+        object.__setattr__(self, "bias", require_number("sensors.barometer.bias", self.bias))
+        if self.rate_hz is not None:
+            v = require_number("sensors.barometer.rate_hz", self.rate_hz, positive=True)
+            object.__setattr__(self, "rate_hz", v)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+
+@dataclass(frozen=True)
 class SensorConfig:
     """What the controller measures (the TOML ``[sensors]`` table); see the module
     docstring for the model.
@@ -197,6 +228,8 @@ class SensorConfig:
         ``"ideal"``: the paper (the other keys must keep their defaults).
     accelerometer, gyroscope : ImuAxis
     pose : PoseSensor
+    barometer : Barometer or None
+        An altimeter for the estimator (None, the default: none).
     afc_thrust : {"mixer", "command", "rotors"}
         Where AFC's T' comes from (module docstring).
     afc_sync : bool
@@ -216,6 +249,7 @@ class SensorConfig:
     )
     gyroscope: ImuAxis = field(default_factory=lambda: ImuAxis(_prefix="sensors.gyroscope."))
     pose: PoseSensor = field(default_factory=PoseSensor)
+    barometer: Barometer | None = None
     afc_thrust: str = "mixer"
     afc_sync: bool = True
     afc_accel: str = "accelerometer"
@@ -232,6 +266,8 @@ class SensorConfig:
                           ("pose", PoseSensor)):  # fmt: skip
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(f"sensors.{name}", getattr(self, name), f"a {cls.__name__}")
+        if self.barometer is not None and not isinstance(self.barometer, Barometer):
+            raise ConfigError("sensors.barometer", self.barometer, "a Barometer")
         order, fc = _filter_fields("sensors.afc_", self.afc_filter_order, self.afc_cutoff_hz)
         object.__setattr__(self, "afc_filter_order", order)
         object.__setattr__(self, "afc_cutoff_hz", fc)
@@ -260,6 +296,8 @@ class SensorConfig:
                 kw[name] = from_table(ImuAxis, data.pop(name), key, _prefix=key + ".")
         if "pose" in data:
             kw["pose"] = from_table(PoseSensor, data.pop("pose"), "sensors.pose")
+        if "barometer" in data:
+            kw["barometer"] = from_table(Barometer, data.pop("barometer"), "sensors.barometer")
         return from_table(cls, data, "sensors", **kw)
 
     def to_dict(self) -> dict[str, Any]:
@@ -267,6 +305,8 @@ class SensorConfig:
         out["accelerometer"] = self.accelerometer.to_dict()
         out["gyroscope"] = self.gyroscope.to_dict()
         out["pose"] = self.pose.to_dict()
+        if self.barometer is not None:
+            out["barometer"] = self.barometer.to_dict()
         out["afc_thrust"] = self.afc_thrust
         out["afc_sync"] = self.afc_sync
         out["afc_accel"] = self.afc_accel
@@ -280,6 +320,7 @@ class SensorConfig:
         control rate ``1 / ts`` divided by a whole number, and cut-offs at or above the
         Nyquist frequency of their sensor's rate."""
         na, ng, _ = self.every(ts)
+        self.baro_every(ts)
         for key, lat in (("accelerometer.latency", self.accelerometer.latency),
                          ("gyroscope.latency", self.gyroscope.latency),
                          ("pose.latency", self.pose.latency)):  # fmt: skip
@@ -305,6 +346,12 @@ class SensorConfig:
                  ("pose", self.pose))  # fmt: skip
         return tuple(samples_per_reading(f"sensors.{key}.rate_hz", part.rate_hz, ts)
                      for key, part in parts)  # type: ignore[return-value]  # fmt: skip
+
+    def baro_every(self, ts: float) -> int:
+        """Control samples per barometer reading (0: no barometer)."""
+        if self.barometer is None:
+            return 0
+        return samples_per_reading("sensors.barometer.rate_hz", self.barometer.rate_hz, ts)
 
     def latencies(self, ts: float) -> tuple[int, int, int]:
         """Latency in control samples of the accelerometer, gyroscope and pose sensor."""
@@ -362,14 +409,16 @@ SP_AF = 35  # the AFC filter (5)
 SP_DL = 40  # offsets in SS of the delay-line groups (accelerometer + U1, gyro + U2-U4, pose)
 SP_DW = 43  # their strides: the batch's largest latency + 1 per group
 SP_POSE_N = 46  # the pose sensor's control samples per reading
-N_SP = 47
+SP_BARO = 47  # the barometer: sigma, walk step, bias, control samples per reading (0: none)
+N_SP = 51
 # State slots (SS)
 SS_WALK = 0  # bias walks: accelerometer (3), gyro (3)
 SS_FI = 6  # filter states (2 each): acc 3, gyro 3, U 4, AFC alpha 6, AFC T' 4 = 20 filters
 SS_GPREV = 46  # the gyro sample before the last one delivered (3)
 SS_HOLD = 49  # the last readings, held between samples: acc 3, gyro 3, U 4, pose 9
 SS_AHOLD = 68  # AFC's moment-channel alpha' of the last gyro sample delivered (3)
-SS_DL = 71  # delay lines from here
+SS_BWALK, SS_BHOLD = 71, 72  # the barometer's bias walk and its last reading
+SS_DL = 73  # delay lines from here
 
 
 def layout(latencies: tuple[int, int, int]) -> tuple[list[int], int]:
@@ -409,6 +458,11 @@ def pack(cfg: SensorConfig, vehicle_g: float, ts: float, key: tuple[float, float
     out[SP_POSE : SP_POSE + 4] = (p.position_noise, p.velocity_noise, p.attitude_noise, lat[2])
     out[SP_POSE_N] = every[2]
     out[SP_AF : SP_AF + 5] = butter(cfg.afc_filter_order, cfg.afc_cutoff_hz, ts)
+    baro = cfg.barometer
+    if baro is not None:
+        n_b = cfg.baro_every(ts)
+        out[SP_BARO : SP_BARO + 4] = (baro.noise, baro.bias_walk * math.sqrt(n_b * ts),
+                                      baro.bias, n_b)  # fmt: skip
     offsets, _ = layout(widths)
     out[SP_DL : SP_DL + 3] = offsets
     out[SP_DW : SP_DW + 3] = [w + 1 for w in widths]
@@ -506,7 +560,7 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
     """The imu model's measurement at control sample ``c`` (time ``t``) into ``meas``:
     ``s`` the true state, ``f`` its derivative (12) with the previous input ``u`` applied,
     ``as_`` the rotor state (the last command, when T' comes from it), ``r`` (9) and ``z``
-    (22) scratch. Also writes the recorded columns (:data:`AUX_NAMES`) into ``aux`` (the
+    (24) scratch. Also writes the recorded columns (:data:`AUX_NAMES`) into ``aux`` (the
     model's own block of them).
 
     Four phases, each a kernel of its own so that the lane kernel runs each in a loop of
@@ -521,18 +575,26 @@ def imu_measure(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
 
 @kernel
 def imu_noise(sp, c, z):
-    """The standard normals of control sample ``c`` into ``z`` (22), in pairs
+    """The standard normals of control sample ``c`` into ``z`` (24), in pairs
     (:func:`quadafc._random.normal_pair`) and only for the groups configured: streams 0-2
     the accelerometer's and gyroscope's white noise (x, y, z then p, q, r), 3-5 their bias
-    walks, 6-10 the pose sensor (position, velocity, attitude)."""
+    walks, 6-10 the pose sensor (position, velocity, attitude), 11 the barometer (noise,
+    walk)."""
     k_hi = sp[SP_KEY]
     k_lo = sp[SP_KEY + 1]
-    if sp[SP_ACC + _B_SIG] != 0.0 or sp[SP_GYR + _B_SIG] != 0.0:
+    # a sensor's draws only at its own samples (the draws of a sample do not depend on
+    # which others were drawn: counter-based)
+    new_imu = c % int(sp[SP_ACC + _B_N]) == 0 or c % int(sp[SP_GYR + _B_N]) == 0
+    if new_imu and (sp[SP_ACC + _B_SIG] != 0.0 or sp[SP_GYR + _B_SIG] != 0.0):
         _draw(k_hi, k_lo, 0, c, z, 0, 6)
-    if sp[SP_ACC + _B_WALK] != 0.0 or sp[SP_GYR + _B_WALK] != 0.0:
+    if new_imu and (sp[SP_ACC + _B_WALK] != 0.0 or sp[SP_GYR + _B_WALK] != 0.0):
         _draw(k_hi, k_lo, 3, c, z, 6, 6)
-    if sp[SP_POSE] != 0.0 or sp[SP_POSE + 1] != 0.0 or sp[SP_POSE + 2] != 0.0:
+    if c % int(sp[SP_POSE_N]) == 0 and (sp[SP_POSE] != 0.0 or sp[SP_POSE + 1] != 0.0
+                                        or sp[SP_POSE + 2] != 0.0):  # fmt: skip
         _draw(k_hi, k_lo, 6, c, z, 12, 10)
+    n_b = int(sp[SP_BARO + 3])
+    if n_b > 0 and c % n_b == 0 and (sp[SP_BARO] != 0.0 or sp[SP_BARO + 1] != 0.0):
+        _draw(k_hi, k_lo, 11, c, z, 22, 2)
 
 
 @kernel
@@ -584,6 +646,16 @@ def imu_readings(sp, ss, as_, c, t, ts, s, u, f, meas, aux, r, z):
             ss[SS_HOLD + 13 + i] = a
     for i in range(9):
         meas[M_STATE + i] = ss[SS_HOLD + 10 + i]
+    # barometer: the altitude with bias, walk and noise (where configured), no latency
+    n_b = int(sp[SP_BARO + 3])
+    if n_b == 0:
+        meas[M_BARO] = math.nan
+    else:
+        if c % n_b == 0:
+            walk = ss[SS_BWALK]
+            ss[SS_BHOLD] = s[2] + sp[SP_BARO + 2] + walk + sp[SP_BARO] * z[22]
+            ss[SS_BWALK] = walk + sp[SP_BARO + 1] * z[23]
+        meas[M_BARO] = ss[SS_BHOLD]
     for i in range(4):
         # the input behind T' is sampled with the readings it goes with (sync), else now
         if sp[SP_SYNC] == 0.0 or (new_a if i == 0 else new_g):

@@ -10,6 +10,7 @@ and choice of stages, so the paper's runs keep their code and their numbers.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -23,7 +24,7 @@ from quadafc.model.complementary import complementary_step
 from quadafc.model.dynamics import _derivative, _rotor_speed_squares
 from quadafc.model.ekf import ekf_step
 from quadafc.model.sensors import imu_afc_inputs, imu_delays, imu_noise, imu_readings
-from quadafc.records import M_ACC, M_STATE, M_T, M_TS, M_UPREV
+from quadafc.records import M_ACC, M_BARO, M_STATE, M_T, M_TS, M_UPREV
 from quadafc.signals.wind import N_WS, WS_WIND, wind_gusts, wind_turbulence
 from quadafc.signals.wind import init_state as wind_init
 from quadafc.signals.wind import pack as wind_pack
@@ -49,6 +50,7 @@ class Stages(NamedTuple):
     actuators: str = "ideal"  # "ideal" or "rotors"
     wind: bool = False
     estimator: str = "none"  # "none", "complementary", "ekf" (with "imu")
+    barometer: bool = False  # with an estimator: its column baro_meas_z
 
     @property
     def ideal(self) -> bool:
@@ -70,7 +72,8 @@ class Stages(NamedTuple):
         """' (imu, rotors, wind)' for messages; '' for the paper's stages."""
         parts = [p for p, on in (("imu", self.sensors == "imu"),
                                  ("rotors", self.actuators == "rotors"), ("wind", self.wind),
-                                 (self.estimator, self.estimator != "none"))
+                                 (self.estimator, self.estimator != "none"),
+                                 ("barometer", self.barometer))
                  if on]  # fmt: skip
         return f" ({', '.join(parts)})" if parts else ""
 
@@ -82,7 +85,8 @@ class Stages(NamedTuple):
         return "_" + "".join((self.sensors[:3] if self.sensors == "imu" else "",
                               "rot" if self.actuators == "rotors" else "",
                               "wnd" if self.wind else "",
-                              estimator.TAGS[self.estimator]))  # fmt: skip
+                              estimator.TAGS[self.estimator],
+                              "bar" if self.barometer else ""))  # fmt: skip
 
 
 def stages_for(scenario: Any, controller: Any) -> Stages:
@@ -93,7 +97,8 @@ def stages_for(scenario: Any, controller: Any) -> Stages:
     else:
         sensors = "ideal" if bool(getattr(controller, "needs_accel", True)) else "ideal_no_accel"
     act = "rotors" if scenario.actuators.enabled else "ideal"
-    return Stages(sensors, act, scenario.wind.enabled, scenario.estimator.model)
+    baro = scenario.sensors.enabled and scenario.sensors.barometer is not None
+    return Stages(sensors, act, scenario.wind.enabled, scenario.estimator.model, baro)
 
 
 # -- sensors: sensor_step(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux) -----
@@ -111,6 +116,7 @@ def ideal_sensors(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux):
         meas[M_ACC + i] = scratch[6 + i]
     for i in range(4):
         meas[M_UPREV + i] = u[i]
+    meas[M_BARO] = math.nan
 
 
 @kernel
@@ -123,6 +129,7 @@ def ideal_sensors_no_accel(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch
         meas[M_STATE + i] = s[i]
     for i in range(4):
         meas[M_UPREV + i] = u[i]
+    meas[M_BARO] = math.nan
 
 
 @kernel
@@ -130,9 +137,9 @@ def imu_sensors(sp, ss, as_, c, t, ts, s, u, wr, vp, d, meas, scratch, aux):
     """The IMU and pose sensor (:func:`quadafc.model.sensors.imu_measure`'s phases, each
     called here so that the lane kernel runs each in a loop of its own)."""
     _derivative(s, u[0], u[1], u[2], u[3], wr, vp, d, scratch)
-    imu_noise(sp, c, scratch[21:43])
+    imu_noise(sp, c, scratch[21:45])
     imu_readings(sp, ss, as_, c, t, ts, s, u, scratch, meas, aux, scratch[12:21],
-                 scratch[21:43])  # fmt: skip
+                 scratch[21:45])  # fmt: skip
     imu_delays(sp, ss, c, meas, aux)
     imu_afc_inputs(sp, ss, c, ts, meas, aux, scratch[12:21])
 
@@ -227,7 +234,7 @@ def _aux_parts(stages: Stages) -> tuple[tuple[str, ...], ...]:
     this order."""
     return (actuators.AUX_NAMES if stages.actuators == "rotors" else (),
             sensors.AUX_NAMES if stages.sensors == "imu" else (),
-            estimator.aux_names(stages.estimator),
+            estimator.aux_names(stages.estimator, stages.barometer),
             WIND_AUX if stages.wind else ())  # fmt: skip
 
 
