@@ -129,3 +129,38 @@ def test_the_mechanisms_quote_numbers_of_the_study_not_constants(quick):
         assert f"TW {tw:g} leaves {(tw - 1) * base.vehicle.hover_thrust:.3g} N of headroom" in md
         checked += 1
     assert checked  # the quick study has at least one of them
+
+
+def test_the_estimator_factor_runs_what_its_labels_say():
+    """The estimator factor (left out of --quick: twelve more loops to compile) builds the
+    typical setting with the aiding, the estimator and the alpha' source its labels name."""
+    from quadafc.study.realism import factors as all_factors
+
+    assert "estimator" not in [f.name for f in factors(quick=True)]
+    f = next(f for f in all_factors() if f.name == "estimator")
+    assert f.levels[0].paper and len(f.levels) == 10
+    base = QUICK.base("pid-afc")
+    models = set()
+    for lv in f.levels[1:]:
+        scn = build(base, lv.spec, seed=1)
+        s, e = scn.sensors, scn.estimator
+        assert stochastic(scn), lv.label
+        # the typical setting underneath: MEMS IMU, 30 ms motors, moderate turbulence
+        assert s.accelerometer.noise_density > 0 and scn.actuators.tau == 0.03
+        assert scn.wind.enabled
+        gnss = lv.label.startswith("GNSS")
+        assert s.pose.rate_hz == (10.0 if gnss else 100.0), lv.label
+        assert (s.barometer is not None) == gnss, lv.label
+        want = (
+            "ekf"
+            if "EKF" in lv.label
+            else "complementary"
+            if "complementary" in lv.label
+            else "none"
+        )
+        assert e.model == want, lv.label
+        models.add(e.model)
+        assert (s.afc_accel == "estimator") == ("alpha'" in lv.label), lv.label
+        if gnss:  # no attitude from a GNSS receiver
+            assert (not e.use_attitude) if e.model == "ekf" else e.pose_weight == 0.0
+    assert models == {"none", "complementary", "ekf"}

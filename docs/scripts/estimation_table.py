@@ -1,53 +1,31 @@
-"""Print the estimator table of docs/paper-notes.md: PID and PID-AFC in the realism study's
-typical setting (MEMS IMU with 5 ms latency, 30 ms motors, thrust-to-weight 2, moderate
-turbulence; the paper's sine, 20 s, metrics from 5 s), the controller reading
+"""Print the estimator table of docs/paper-notes.md: PID and PID-AFC under the settings of
+the realism study's estimator factor (quadafc/study/realism.py, ``ESTIMATED``: the typical
+setting, MEMS IMU with 5 ms latency, 30 ms motors, thrust-to-weight 2, moderate turbulence,
+with a 100 Hz motion capture or a 10 Hz GNSS and a 50 Hz barometer, read as it is or
+through an estimator, AFC's alpha' from the accelerometer or from the estimator), and
+first the typical setting itself (a perfect pose at every sample). The paper's sine, 20 s,
+metrics from 5 s.
 
-- the pose sensor as it is, perfect and every sample (the realism study's typical row);
-- a 100 Hz motion capture (1 mm, 2 mrad, 1 cm/s, 5 ms latency) as it is (no estimator),
-  through the complementary filter, through the EKF;
-- a 10 Hz GNSS-like fix (2 cm, 5 cm/s, 50 ms latency, no attitude) through the EKF.
-
-Five seeds each; mean over the seeds (min-max in brackets for the z error and jerk).
-AFC's alpha' comes from the accelerometer in every row but the one that says otherwise
-(``sensors.afc_accel = "estimator"``: the EKF's acceleration, R (f - b_a) - g e_z).
-Run: .venv/bin/python docs/scripts/estimation_table.py"""
+Five seeds each; mean over the seeds (min-max in brackets for the z error and jerk), and
+the estimate's position and attitude error RMS against the truth (the study does not
+record them). Run: .venv/bin/python docs/scripts/estimation_table.py"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from quadafc import simulate
-from quadafc.model.estimator import EstimatorConfig
-from quadafc.model.sensors import SensorConfig
-from quadafc.study.realism import TYPICAL, RealismConfig, build
+from quadafc.study.realism import ESTIMATED, TYPICAL, RealismConfig, build
 
 SEEDS = range(1, 6)
 SCHEMES = ("pid", "pid-afc")
-MOCAP = {"position_noise": 1e-3, "attitude_noise": 2e-3, "velocity_noise": 1e-2,
-         "rate_hz": 100.0, "latency": 0.005}  # fmt: skip
-GNSS = {"position_noise": 0.02, "attitude_noise": 0.0, "velocity_noise": 0.05, "rate_hz": 10.0,
-        "latency": 0.05}  # fmt: skip
-ROWS = (
-    ("perfect pose, every sample, none", {}, None),
-    ("motion capture 100 Hz, none", MOCAP, None),
-    ("motion capture 100 Hz, complementary", MOCAP, {"model": "complementary"}),
-    ("motion capture 100 Hz, EKF", MOCAP, {"model": "ekf"}),
-    (
-        "motion capture 100 Hz, EKF, AFC's alpha' from the EKF",
-        {**MOCAP, "afc_accel": "estimator"},
-        {"model": "ekf"},
-    ),
-    ("GNSS 10 Hz, no attitude, EKF", GNSS, {"model": "ekf", "use_attitude": False}),
-)
-COLUMNS = ("x_dot", "y_dot", "z_dot")
+ROWS = (("perfect pose, every sample, read as it is", TYPICAL), *ESTIMATED)
 
 
-def spec_for(pose: dict) -> dict:
-    spec = {k: (dict(v) if isinstance(v, dict) else v) for k, v in TYPICAL.items()}
-    pose = {k: v for k, v in pose.items() if k != "afc_accel"}
-    if pose:
-        spec["sensors"] = {**spec["sensors"], "pose": pose}
-    return spec
+def _rms_norm(r, b: int, names: list[str], cols: tuple[str, ...], lo: int, sel) -> float:
+    idx = [names.index(f"est_{n}") for n in cols]
+    e = r.aux[b][sel][:, idx] - r.state[b, sel, lo : lo + 3]
+    return float(np.sqrt((e**2).sum(axis=1).mean()))
 
 
 def main() -> None:
@@ -57,40 +35,25 @@ def main() -> None:
         "| estimate's position error RMS, m | attitude error RMS, mrad |"
     )
     print("|---|---|---|---|---|---|---|")
-    for label, pose, est in ROWS:
+    for label, spec in ROWS:
         for scheme in SCHEMES:
             base = cfg.base(scheme)
-            scns = []
-            for seed in SEEDS:
-                s = build(base, spec_for(pose), seed)
-                if est is not None:  # the sensors' afc_accel and the estimator at once
-                    sensors = {
-                        **s.sensors.to_dict(),
-                        "afc_accel": pose.get("afc_accel", "accelerometer"),
-                    }
-                    s = s.replace(sensors=SensorConfig.from_dict(sensors),
-                                  estimator=EstimatorConfig(**est))  # fmt: skip
-                scns.append(s)
+            scns = [build(base, spec, seed) for seed in SEEDS]
             r = simulate(scns, save_every=cfg.save_every, metrics=True)
             z, x, jerk, pos, att = [], [], [], [], []
-            for b in range(len(scns)):
+            for b, scn in enumerate(scns):
                 m = r.metrics(b)
                 if m.get("window") is None:
-                    z.append(np.nan)
                     continue
                 w = m["window"]["axes"]
                 z.append(w["z"]["rms_error"])
                 x.append(w["x"]["rms_error"])
                 jerk.append(w["z"]["rms_jerk"])
-                if est is not None:
+                if scn.estimator.enabled:
                     names = list(r.aux_names[b])
                     sel = r.t >= cfg.transient
-                    cols = [names.index(f"est_{n}") for n in ("x", "y", "z")]
-                    e = r.aux[b][sel][:, cols] - r.state[b, sel, :3]
-                    pos.append(float(np.sqrt((e**2).sum(axis=1).mean())))
-                    cols = [names.index(f"est_{n}") for n in ("phi", "theta", "psi")]
-                    e = r.aux[b][sel][:, cols] - r.state[b, sel, 3:6]
-                    att.append(1e3 * float(np.sqrt((e**2).sum(axis=1).mean())))
+                    pos.append(_rms_norm(r, b, names, ("x", "y", "z"), 0, sel))
+                    att.append(1e3 * _rms_norm(r, b, names, ("phi", "theta", "psi"), 3, sel))
             done = sum(o.value == "completed" for o in r.outcomes)
             if done < len(scns):
                 print(f"| {label} | {scheme} | {len(scns) - done} of {len(scns)} diverged |"

@@ -22,14 +22,13 @@ from quadafc import Scenario, paper_disturbance, simulate
 from quadafc.model.estimator import EstimatorConfig
 from quadafc.model.sensors import SensorConfig
 from quadafc.signals.references import StepReference
-from quadafc.study.realism import GYRO_TYPICAL, IMU_TYPICAL
+from quadafc.study.realism import GYRO_TYPICAL, IMU_TYPICAL, MOCAP
 
 OUT = Path(__file__).resolve().parents[1] / "img" / "estimator.png"
 
 
 def main() -> None:
-    pose = {"position_noise": 1e-3, "attitude_noise": 2e-3, "velocity_noise": 1e-2,
-            "rate_hz": 100.0, "latency": 0.02}  # fmt: skip
+    pose = {**MOCAP, "latency": 0.02}  # the realism study's motion capture, 20 ms late
     sens = SensorConfig.from_dict({
         "model": "imu", "accelerometer": {"noise_density": IMU_TYPICAL},
         "gyroscope": {"noise_density": GYRO_TYPICAL}, "pose": pose})  # fmt: skip

@@ -2,7 +2,8 @@
 
 Every one of the paper's six schemes, under the paper's 1 Hz sine disturbance on z, phi and
 theta and its step reference, with one departure from the paper's ideal loop at a time
-(:func:`factors`), from the ideal to the harsh, then a few combined realistic settings. The
+(:func:`factors`), from the ideal to the harsh, then a few combined realistic settings, then
+the typical one with an imperfect pose sensor read through an estimator or not. The
 first level of every factor is the paper's own setting, so each factor's sweep starts from
 the paper's numbers; stochastic levels (sensor noise, turbulence) run under several seeds.
 
@@ -44,6 +45,7 @@ import pandas as pd
 from quadafc.analysis.metrics import window_samples
 from quadafc.control.registry import SCHEMES, make_controller
 from quadafc.model.actuators import ActuatorConfig
+from quadafc.model.estimator import EstimatorConfig
 from quadafc.model.sensors import SensorConfig, butter
 from quadafc.scenario import Scenario
 from quadafc.signals.wind import KNOT, W20_KNOTS, WindConfig, low_altitude_turbulence
@@ -83,8 +85,9 @@ PAPER = "paper"
 @dataclass(frozen=True)
 class Level:
     """One setting of a factor: ``spec`` holds the changes from the paper's scenario as
-    tables (``sensors``, ``actuators``, ``wind`` as their TOML tables, ``vehicle`` and
-    ``afc`` as fields to replace); ``value`` is the factor's value (NaN: none)."""
+    tables (``sensors``, ``actuators``, ``wind``, ``estimator`` as their TOML tables,
+    ``vehicle`` and ``afc`` as fields to replace); ``value`` is the factor's value (NaN:
+    none)."""
 
     label: str
     value: float
@@ -164,6 +167,46 @@ HARSH = _merge(
 ROTOR_THRUST = {"sensors": {"afc_thrust": "rotors"}}
 #: AFC's T' from the controller's command before the mixer clips it (sensors.afc_thrust).
 RAW_THRUST = {"sensors": {"afc_thrust": "command"}}
+#: Motion capture at 100 Hz, 5 ms late (1 mm, 1 cm/s, 2 mrad of white noise per sample).
+MOCAP = {"position_noise": 1e-3, "velocity_noise": 1e-2, "attitude_noise": 2e-3,
+         "rate_hz": 100.0, "latency": 0.005}  # fmt: skip
+#: A GNSS receiver at 10 Hz, 100 ms late (0.5 m, 0.1 m/s per sample; no attitude, so the
+#: filters fuse none: ``_AIDED``), with a 50 Hz barometer of 0.1 m.
+GNSS = {"position_noise": 0.5, "velocity_noise": 0.1, "rate_hz": 10.0, "latency": 0.1}
+BARO = {"noise": 0.1, "rate_hz": 50.0}
+
+
+def _aided(aiding: str, model: str | None, afc: bool = False) -> dict[str, Any]:
+    """TYPICAL with the pose sensor of ``aiding`` ("mocap" or "gnss", the latter with the
+    barometer) and the estimator ``model`` (None: the controller reads the pose as it is);
+    ``afc``: AFC's force-channel alpha' from the estimator (sensors.afc_accel)."""
+    sensors: dict[str, Any] = {"pose": MOCAP if aiding == "mocap" else GNSS}
+    if aiding == "gnss":
+        sensors["barometer"] = BARO
+    if afc:
+        sensors["afc_accel"] = "estimator"
+    spec = _merge(TYPICAL, {"sensors": sensors})
+    if model is not None:
+        est: dict[str, Any] = {"model": model}
+        if aiding == "gnss":  # no attitude from the pose sensor
+            est.update({"use_attitude": False} if model == "ekf" else
+                       {"pose_weight": 0.0, "accel_weight": 1.0})  # fmt: skip
+        spec["estimator"] = est
+    return spec
+
+
+#: The estimator factor's levels after the paper's: (label, spec).
+ESTIMATED = (
+    ("motion capture 100 Hz, read as it is", _aided("mocap", None)),
+    ("motion capture, complementary", _aided("mocap", "complementary")),
+    ("motion capture, complementary, alpha' from it", _aided("mocap", "complementary", True)),
+    ("motion capture, EKF", _aided("mocap", "ekf")),
+    ("motion capture, EKF, alpha' from it", _aided("mocap", "ekf", True)),
+    ("GNSS 10 Hz + barometer, complementary", _aided("gnss", "complementary")),
+    ("GNSS + barometer, complementary, alpha' from it", _aided("gnss", "complementary", True)),
+    ("GNSS + barometer, EKF", _aided("gnss", "ekf")),
+    ("GNSS + barometer, EKF, alpha' from it", _aided("gnss", "ekf", True)),
+)
 COMBINED = (
     ("typical: MEMS IMU, 5 ms, 30 ms motors, TW 2, moderate", TYPICAL),
     ("typical, T' from rotor speeds", _merge(TYPICAL, ROTOR_THRUST)),
@@ -239,11 +282,20 @@ def factors(quick: bool = False) -> list[Factor]:
         Factor("combined", "Combined realistic settings", "", (
             p, *(Level(label, i + 1.0, spec) for i, (label, spec) in enumerate(COMBINED)),
         ), "several departures at once (the levels say which)"),
+        Factor("estimator", "An estimator in the loop, under the typical setting", "", (
+            p, *(Level(label, i + 1.0, spec) for i, (label, spec) in enumerate(ESTIMATED)),
+        ), "the typical combined setting (MEMS IMU, 5 ms, 30 ms motors, TW 2, moderate "
+           "turbulence) with a pose sensor that is not perfect: motion capture (100 Hz, 5 ms) "
+           "or GNSS (10 Hz, 100 ms, no attitude) with a 50 Hz barometer; the controller "
+           "reads it as it is or through an estimator ([estimator]); AFC's force-channel "
+           "alpha' from the accelerometer or from the estimator (sensors.afc_accel)"),
         # The AFC formulation options (afc.gravity, afc.thrust_for_attitude) have their own
         # table in docs/paper-notes.md (docs/scripts/afc_formulation.py).
     ]  # fmt: skip
-    if quick:
-        out = [dataclasses.replace(f, levels=(f.levels[0], f.levels[-1])) for f in out]
+    if quick:  # without the estimator factor: its two estimators x six schemes are twelve
+        # more loops to compile (a minute each) for a smoke run
+        out = [dataclasses.replace(f, levels=(f.levels[0], f.levels[-1])) for f in out
+               if f.name != "estimator"]  # fmt: skip
     return out
 
 
@@ -258,7 +310,8 @@ class RealismConfig:
     duration : s.
     transient : s; the metrics are taken from here to the end (``metrics.window``).
     save_every : plant steps between recorded samples (the attitude deviation's).
-    quick : the paper's level and the last of each factor only (tests, a smoke run).
+    quick : the paper's level and the last of each factor only, and no estimator factor
+        (tests, a smoke run).
     """
 
     seeds: int = 5
@@ -298,6 +351,8 @@ def build(base: Scenario, spec: dict[str, Any], seed: int = 0, name: str | None 
         kw["actuators"] = ActuatorConfig.from_dict(spec["actuators"])
     if "wind" in spec:
         kw["wind"] = WindConfig.from_dict(spec["wind"])
+    if "estimator" in spec:
+        kw["estimator"] = EstimatorConfig.from_dict(spec["estimator"])
     if "vehicle" in spec:
         kw["vehicle"] = base.vehicle.replace(**spec["vehicle"])
     if "afc" in spec:
@@ -310,9 +365,11 @@ def build(base: Scenario, spec: dict[str, Any], seed: int = 0, name: str | None 
 def stochastic(scn: Scenario) -> bool:
     """Whether the seed changes the run: sensor noise or a bias walk, or turbulence."""
     s = scn.sensors
+    baro = s.barometer
     noisy = s.enabled and (
         any(a.noise_density > 0 or a.bias_walk > 0 for a in (s.accelerometer, s.gyroscope))
         or any(v > 0 for v in (s.pose.position_noise, s.pose.velocity_noise, s.pose.attitude_noise))
+        or (baro is not None and (baro.noise > 0 or baro.bias_walk > 0))
     )
     return noisy or any(v > 0 for v in scn.wind.turbulence_parameters()[0])
 

@@ -99,9 +99,13 @@ def _range(r: pd.Series, col: str, k: float = 1.0) -> str:
     return ""
 
 
+#: The factors whose levels are settings side by side, not a sweep of one value.
+SIDE_BY_SIDE = ("combined", "estimator")
+
+
 def _factor_table(res: RealismResult, name: str) -> pd.DataFrame:
     t = res.table[res.table.factor == name]
-    horizontal = name.startswith("turbulence") or name == "combined"
+    horizontal = name.startswith("turbulence") or name in SIDE_BY_SIDE
     late = res.config.duration - res.config.late
     rows = []
     for _, r in t.iterrows():
@@ -212,7 +216,7 @@ def summary(res: RealismResult) -> list[str]:
         jerk = last.z_jerk_mean.dropna()
         jerk_text = (f"; z jerk {_g(jerk.min(), 2)}-{_g(jerk.max(), 2)} m/s³ against PID's "
                      f"{_g(pid.z_jerk_mean.iloc[-1], 2)}" if len(jerk) else "")  # fmt: skip
-        if f.name == "combined":  # settings side by side, not a sweep: each of them
+        if f.name in SIDE_BY_SIDE:  # settings side by side, not a sweep: each of them
             each = "; ".join(f"{lv.label}: {span(t[t.level_index == i])}"
                              for i, lv in enumerate(f.levels) if i)  # fmt: skip
             out.append(f"- **{f.title}**: AFC schemes' z error ratio to PID {span(first)} in "
@@ -432,7 +436,41 @@ def _mechanism(res: RealismResult, name: str) -> str:
             "of what the lag in T' costs, not a tuning; every gain stays the paper's. "
             f"Seeds: {cfg.seeds} per setting."
         )
+    if name == "estimator":
+        return _estimator_note(res)
     return ""
+
+
+def _estimator_note(res: RealismResult) -> str:
+    """What the estimator changes, in the table's numbers: PID's and PID-AFC's z error and
+    jerk with the pose read as it is, through each estimator, and with alpha' from it."""
+    f = next(f for f in res.factors if f.name == "estimator")
+    raw = f.levels[1].label
+
+    def cell(label: str, scheme: str) -> str:
+        z = _val(res, "estimator", label, "z_rms_mean", scheme)
+        j = _val(res, "estimator", label, "z_jerk_mean", scheme)
+        return f"{_g(1e3 * z, 3)} mm, {_g(j, 3)} m/s³"
+
+    parts = [f"{lv.label}: PID {cell(lv.label, 'pid')}, PID-AFC {cell(lv.label, 'pid-afc')}"
+             for lv in f.levels[1:]]  # fmt: skip
+    return (
+        "Each row is the typical combined setting with a pose sensor that is not perfect "
+        "(the combined factor's pose is the truth at every sample): motion capture at 100 Hz, "
+        "5 ms late, with 1 mm, 1 cm/s and 2 mrad of white noise per sample, or GNSS at 10 "
+        "Hz, 100 ms late, 0.5 m and 0.1 m/s, with a barometer of 0.1 m at 50 Hz (the "
+        "constants MOCAP, GNSS, BARO of quadafc/study/realism.py). 'Read as it is': the "
+        "controller reads the held motion-capture sample and the gyroscope, no estimator. "
+        "The estimators ([estimator], docs/scenarios.md) predict with the IMU and fuse the "
+        "pose at its samples; with GNSS they fuse no attitude (it gives none) and the "
+        "barometer's altitude at 50 Hz. 'alpha' from it': AFC's force-channel acceleration "
+        "is the estimator's R(f - b_a) - g (sensors.afc_accel = 'estimator'), the "
+        "accelerometer's reading turned with the estimated attitude and cleared of the "
+        "estimated bias: as noisy as the accelerometer itself, since neither filter has a "
+        "disturbance-force state. z RMS error and z RMS jerk (means over the seeds): "
+        + "; ".join(parts)
+        + f". The first row ({raw}) is the baseline of the others."
+    )
 
 
 def _settings_text(res: RealismResult) -> list[str]:
@@ -565,7 +603,8 @@ def write_realism(
         order = None
         if all(np.isfinite(values)):
             order = [lv.label for lv in sorted(f.levels, key=lambda lv: lv.value)]
-        fig = plots.realism_figure(res.table, f.name, f.title, order, f.name != "combined")
+        fig = plots.realism_figure(res.table, f.name, f.title, order,
+                                   f.name not in SIDE_BY_SIDE)  # fmt: skip
         plots.save_figure(fig, out / "figures" / stem, ["png", "svg"] if svg else ["png"])
         figures[f.name] = stem
     say("writing the report")
