@@ -459,7 +459,9 @@ def realism_figure(
     levels = list(order) if order is not None else list(dict.fromkeys(sub.level))
     xs = np.arange(len(levels))
     schemes = list(dict.fromkeys(sub.scheme))
-    fig, axes = plt.subplots(2, 2, figsize=(13, 8.5), sharex=True, constrained_layout=True)
+    many = len(levels) > 7  # side-by-side settings: a wider figure, narrower label lines
+    fig, axes = plt.subplots(2, 2, figsize=(17 if many else 13, 9.5 if many else 8.5),
+                             sharex=True, constrained_layout=True)  # fmt: skip
     offsets = (np.arange(len(schemes)) - (len(schemes) - 1) / 2) * 0.06
     shares: dict[int, set[str]] = collections.defaultdict(set)
     for ax, (col, label, scale, which) in zip(axes.ravel(), REALISM_PANELS, strict=True):
@@ -499,7 +501,9 @@ def realism_figure(
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
     for ax in axes[1]:
-        ax.set_xticks(xs, ["\n".join(textwrap.wrap(lv, 18)) for lv in levels], fontsize=8)
+        ax.set_xticks(xs, ["\n".join(textwrap.wrap(lv, 14 if many else 18,
+                                                   break_long_words=False)) for lv in levels],
+                      fontsize=7 if many else 8)  # fmt: skip
     axes[0, 0].legend(fontsize=7, ncol=2, loc="best")
     fig.suptitle(title + "  (x: a diverged run, with the share of seeds)")
     return fig
