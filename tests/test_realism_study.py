@@ -164,3 +164,24 @@ def test_the_estimator_factor_runs_what_its_labels_say():
         if gnss:  # no attitude from a GNSS receiver
             assert (not e.use_attitude) if e.model == "ekf" else e.pose_weight == 0.0
     assert models == {"none", "complementary", "ekf"}
+
+
+def test_the_estimator_factors_note_gives_every_levels_numbers():
+    """The report's note on the estimator factor (not in --quick) from a table of made-up
+    numbers: each level's PID and PID-AFC z error and jerk, 'diverged' where they are NaN."""
+    from quadafc.study.realism import RealismResult
+    from quadafc.study.realism import factors as all_factors
+    from quadafc.study.realism_report import _estimator_note
+
+    f = next(f for f in all_factors() if f.name == "estimator")
+    rows = []
+    for i, lv in enumerate(f.levels):
+        for k, scheme in enumerate(("pid", "pid-afc")):
+            z = float("nan") if i == 6 else 0.001 * (10 * i + k + 1)
+            rows.append({"factor": "estimator", "level_index": i, "level": lv.label,
+                         "scheme": scheme, "z_rms_mean": z, "z_jerk_mean": 100.0 + i})  # fmt: skip
+    res = RealismResult(QUICK, all_factors(), pd.DataFrame(), pd.DataFrame(rows), {}, 0, 0)
+    note = _estimator_note(res)
+    assert f"{f.levels[1].label}: PID 11 mm, 101 m/s³, PID-AFC 12 mm, 101 m/s³" in note
+    assert f"{f.levels[6].label}: PID diverged, PID-AFC diverged" in note
+    assert all(lv.label in note for lv in f.levels[1:])

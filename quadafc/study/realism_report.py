@@ -450,6 +450,8 @@ def _estimator_note(res: RealismResult) -> str:
     def cell(label: str, scheme: str) -> str:
         z = _val(res, "estimator", label, "z_rms_mean", scheme)
         j = _val(res, "estimator", label, "z_jerk_mean", scheme)
+        if math.isnan(z):
+            return "diverged"
         return f"{_g(1e3 * z, 3)} mm, {_g(j, 3)} m/s³"
 
     parts = [f"{lv.label}: PID {cell(lv.label, 'pid')}, PID-AFC {cell(lv.label, 'pid-afc')}"
@@ -467,7 +469,11 @@ def _estimator_note(res: RealismResult) -> str:
         "is the estimator's R(f - b_a) - g (sensors.afc_accel = 'estimator'), the "
         "accelerometer's reading turned with the estimated attitude and cleared of the "
         "estimated bias: as noisy as the accelerometer itself, since neither filter has a "
-        "disturbance-force state. z RMS error and z RMS jerk (means over the seeds): "
+        "disturbance-force state. Without an attitude from the pose sensor the "
+        "complementary filter corrects the tilt with the accelerometer's direction, which on "
+        "a multicopter is the thrust axis at any tilt; the EKF sees a tilt error through "
+        "the GNSS velocity. z RMS error and z RMS jerk (means over the seeds; 'diverged': "
+        "every seed): "
         + "; ".join(parts)
         + f". The first row ({raw}) is the baseline of the others."
     )
