@@ -8,6 +8,7 @@ filter (the same inputs, to 1e-10), the true state of the simulation for the est
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -18,6 +19,7 @@ from quadafc.model import attitude as att
 from quadafc.model.complementary import pv_predict, pv_update
 from quadafc.model.estimator import ES_P, ES_P00, ES_P01, ES_P11, ES_V, N_ES, EstimatorConfig
 from quadafc.model.sensors import SensorConfig
+from quadafc.records import M_STATE
 from quadafc.signals.references import StepReference
 from quadafc.vocabulary import STATE_NAMES
 
@@ -428,3 +430,38 @@ def test_bad_estimator_settings_are_refused_naming_the_key(table: dict, key: str
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")) as e:
         Scenario.from_dict(table)
     assert "\n" not in str(e.value)
+
+
+@numba.njit(nogil=True, error_model="numpy", _nrt=False)
+def _truth_estimator(ep, es, sp, saux, c, t, ts, s, meas, aux):
+    """A user's estimator kernel (the estimator role's signature): the controller reads the
+    true state. It writes its own recorded columns, the complementary filter's, with it."""
+    for i in range(12):
+        meas[M_STATE + i] = s[i]
+        aux[i] = s[i]
+    for i in range(12, 21):
+        aux[i] = 0.0
+    es[0] = c  # its state array is the model's (the complementary filter's) to use
+
+
+def test_a_users_estimator_kernel_plugs_into_the_loop() -> None:
+    """Pipeline.replace(estimator=...) with a kernel that returns the truth: PID under the
+    noisy IMU then flies exactly as with the paper's ideal sensors (PID reads only the
+    measured state), and the kernel's columns are recorded."""
+    from quadafc import Simulation
+    from quadafc.sim.engine import controller_for
+    from quadafc.sim.pipeline import Pipeline
+    from quadafc.sim.stages import stages_for
+
+    noisy = SensorConfig.from_dict({**MEMS, "pose": MOCAP})
+    scn = Scenario(duration=1.0, sensors=noisy, estimator=EstimatorConfig(model="complementary"),
+                   disturbances=paper_disturbance("sine"))  # fmt: skip
+    ctrl = controller_for(scn)
+    pipe = Pipeline.of(stages_for(scn, ctrl)).replace(estimator=_truth_estimator)
+    sim = Simulation([scn], ctrl, kernel="scalar", pipeline=pipe)
+    got = sim.advance(None, save_every=10)
+    ideal = simulate([scn.replace(sensors=SensorConfig(), estimator=EstimatorConfig())],
+                     save_every=10, kernel="scalar")  # fmt: skip
+    np.testing.assert_allclose(got["state"][0], ideal.state[0], rtol=1e-12, atol=1e-12)
+    names = list(sim.aux_names)
+    np.testing.assert_array_equal(got["aux"][0][:, names.index("est_z")], got["state"][0][:, 2])
