@@ -41,8 +41,6 @@ def test_the_attitude_arithmetic_is_scipys() -> None:
         v = rng.normal(size=3)
         np.testing.assert_allclose(att.rotate(*q, *v), rot.apply(v), atol=1e-14)
         np.testing.assert_allclose(att.rotate_back(*q, *v), rot.inv().apply(v), atol=1e-14)
-        back = att.euler_from_quat(*q, psi + 4 * np.pi + 0.3)  # the 2 pi copy nearest
-        np.testing.assert_allclose(back, [phi, theta, psi + 4 * np.pi], atol=1e-12)
         # a small body-frame turn d: R(m) = R(q) exp([d]x); the error recovers d
         d = rng.normal(size=3) * 1e-4
         m = (rot * Rotation.from_rotvec(d)).as_quat()
@@ -51,7 +49,8 @@ def test_the_attitude_arithmetic_is_scipys() -> None:
 
 
 def test_euler_and_body_rates_are_the_kinematics_of_the_rotation() -> None:
-    """omega = vex(R^T dR/dt) of R(t) = R(e + t e'), by central differences of scipy's R."""
+    """omega = W(phi, theta) e' = vex(R^T dR/dt) of R(t) = R(e + t e'), by central
+    differences of scipy's R; euler_rates inverts W."""
     rng = np.random.default_rng(2)
     h = 1e-6
     for _ in range(10):
@@ -60,7 +59,8 @@ def test_euler_and_body_rates_are_the_kinematics_of_the_rotation() -> None:
         r0 = Rotation.from_euler("ZYX", e[::-1]).as_matrix()
         w = r0.T @ (mats[1] - mats[0]) / (2 * h)
         omega = np.array([w[2, 1], w[0, 2], w[1, 0]])
-        np.testing.assert_allclose(att.body_rates(e[0], e[1], *de), omega, atol=1e-8)
+        w = np.reshape(att.rate_matrix(e[0], e[1]), (3, 3))
+        np.testing.assert_allclose(w @ de, omega, atol=1e-8)
         np.testing.assert_allclose(att.euler_rates(e[0], e[1], *omega), de, atol=1e-8)
 
 

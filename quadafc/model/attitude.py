@@ -4,12 +4,12 @@ as they are).
 
 Conventions: a quaternion ``(q0, q1, q2, q3)`` (scalar first) rotates the body frame into
 the world frame, R(q) v_body = v_world; the Euler angles are the paper's Z-Y-X ones, R =
-Rz(psi) Ry(theta) Rx(phi) (:func:`quadafc.model.sensors._rotation` builds the same R);
+Rz(psi) Ry(theta) Rx(phi) (:func:`euler_matrix`);
 attitude errors are rotation vectors in the body frame, R_true = R_est exp([delta]x).
 
 The paper's gyroscope reads the Euler-angle rates (its eqs. 18-20 stand them for the body
-rates); :func:`body_rates` turns them into the body rates omega = W(phi, theta) (phi', theta',
-psi') that a quaternion integrates, :func:`euler_rates` back.
+rates); :func:`rate_matrix` is W(phi, theta), which turns them into the body rates omega = W
+(phi', theta', psi'), and :func:`euler_rates` turns body rates back.
 tests/test_estimators.py checks every function against ``scipy.spatial.transform.Rotation``.
 """
 
@@ -21,13 +21,10 @@ from quadafc._jit import kernel
 from quadafc._math import sincos
 
 __all__ = [
-    "body_rates",
-    "euler_from_quat",
     "euler_matrix",
     "euler_rates",
     "quat_error",
     "quat_from_euler",
-    "quat_integrate",
     "quat_mul",
     "rate_matrix",
     "rotate",
@@ -46,21 +43,6 @@ def quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
 
 
 @kernel
-def quat_integrate(q0, q1, q2, q3, rx, ry, rz):
-    """q exp(r / 2): ``q`` turned by the body-frame rotation vector ``r`` (rad), normalised."""
-    angle = math.sqrt(rx * rx + ry * ry + rz * rz)
-    if angle < 1e-6:  # the series of cos(a/2) and sin(a/2)/a to the rounding of doubles
-        c = 1.0 - angle * angle / 8.0
-        s = 0.5 - angle * angle / 48.0
-    else:
-        c = math.cos(0.5 * angle)
-        s = math.sin(0.5 * angle) / angle
-    p0, p1, p2, p3 = quat_mul(q0, q1, q2, q3, c, s * rx, s * ry, s * rz)
-    n = 1.0 / math.sqrt(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3)
-    return p0 * n, p1 * n, p2 * n, p3 * n
-
-
-@kernel
 def quat_from_euler(phi, theta, psi):
     """The quaternion of the Z-Y-X Euler angles, with q0 >= 0."""
     cf, sf = math.cos(0.5 * phi), math.sin(0.5 * phi)
@@ -73,18 +55,6 @@ def quat_from_euler(phi, theta, psi):
     if q0 < 0.0:
         return -q0, -q1, -q2, -q3
     return q0, q1, q2, q3
-
-
-@kernel
-def euler_from_quat(q0, q1, q2, q3, psi_near):
-    """The Z-Y-X Euler angles of ``q``; psi the one of its 2 pi copies nearest ``psi_near``
-    (the plant's psi is not wrapped)."""
-    phi = math.atan2(2.0 * (q0 * q1 + q2 * q3), 1.0 - 2.0 * (q1 * q1 + q2 * q2))
-    s = 2.0 * (q0 * q2 - q3 * q1)
-    theta = math.asin(min(1.0, max(-1.0, s)))
-    psi = math.atan2(2.0 * (q0 * q3 + q1 * q2), 1.0 - 2.0 * (q2 * q2 + q3 * q3))
-    psi += 2.0 * math.pi * round((psi_near - psi) / (2.0 * math.pi))
-    return phi, theta, psi
 
 
 @kernel
@@ -115,8 +85,8 @@ def quat_error(q0, q1, q2, q3, m0, m1, m2, m3):
 
 @kernel
 def euler_matrix(phi, theta, psi):
-    """R = Rz(psi) Ry(theta) Rx(phi), row-major (9): the tuple form of
-    :func:`quadafc.model.sensors._rotation`."""
+    """R = Rz(psi) Ry(theta) Rx(phi), row-major (9) (:func:`quadafc.model.sensors._rotation`
+    writes it into an array)."""
     sf, cf = sincos(phi)
     st, ct = sincos(theta)
     sp, cp = sincos(psi)
@@ -135,18 +105,10 @@ def rotate_euler(phi, theta, psi, x, y, z):
 
 @kernel
 def rate_matrix(phi, theta):
-    """W(phi, theta), row-major (9): Euler-angle rates to body rates (:func:`body_rates`)."""
+    """W(phi, theta), row-major (9): Euler-angle rates to body rates."""
     sf, cf = sincos(phi)
     st, ct = sincos(theta)
     return 1.0, 0.0, -st, 0.0, cf, sf * ct, 0.0, -sf, cf * ct
-
-
-@kernel
-def body_rates(phi, theta, dphi, dtheta, dpsi):
-    """The body rates omega = W(phi, theta) (phi', theta', psi') of Z-Y-X Euler-angle rates."""
-    sf, cf = math.sin(phi), math.cos(phi)
-    st, ct = math.sin(theta), math.cos(theta)
-    return dphi - st * dpsi, cf * dtheta + sf * ct * dpsi, -sf * dtheta + cf * ct * dpsi
 
 
 @kernel

@@ -193,9 +193,13 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
             es[ES_B] -= ki * de0
             es[ES_B + 1] -= ki * de1
             es[ES_B + 2] -= ki * de2
+    # the specific force in the world frame with the (corrected) attitude: the position
+    # filter's input and, with EP_AFC, AFC's alpha'
+    ax, ay, az = rotate_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2], fx, fy, fz)
+    n_b = int(sp[SP_BARO + 3])
+    if c != 0:
         # position and velocity, driven by the latest acceleration (the one the last
         # command produced: the reading before it belongs to the command before)
-        ax, ay, az = rotate_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2], fx, fy, fz)
         qa = ep[EP_QA]
         pv_predict(es, 0, ts, ax, qa)
         pv_predict(es, 1, ts, ay, qa)
@@ -205,7 +209,6 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
             for i in range(3):
                 pv_update(es, i, meas[M_STATE + i], meas[M_STATE + 6 + i], ep[EP_RP],
                           ep[EP_RV], use_v)  # fmt: skip
-        n_b = int(sp[SP_BARO + 3])
         if n_b > 0 and c % n_b == 0:  # a barometer reading: z (no latency)
             pv_update(es, 2, meas[M_BARO], 0.0, ep[EP_RB], 0.0, False)
     for i in range(3):
@@ -216,7 +219,6 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
         # the rates the controller reads: the gyroscope's, unbiased
         meas[M_STATE + 9 + i] = saux[3 + i] - es[ES_B + i]
     if ep[EP_AFC] != 0.0:  # AFC's force-channel alpha': the acceleration in the world frame
-        ax, ay, az = rotate_euler(es[ES_E], es[ES_E + 1], es[ES_E + 2], fx, fy, fz)
         meas[M_ACC] = ax
         meas[M_ACC + 1] = ay
         meas[M_ACC + 2] = az - ep[EP_G]
@@ -228,5 +230,5 @@ def complementary_step(ep, es, sp, saux, c, ts, meas, aux):
         aux[12 + i] = es[ES_B + i]
         aux[15 + i] = es[ES_P00 + i]
         aux[18 + i] = es[ES_P11 + i]
-    if int(sp[SP_BARO + 3]) > 0:  # the column is there with a barometer only
+    if n_b > 0:  # the column is there with a barometer only
         aux[21] = meas[M_BARO]

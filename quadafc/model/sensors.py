@@ -63,11 +63,11 @@ from typing import Any
 import numpy as np
 
 from quadafc._jit import kernel, same_in_every_lane
-from quadafc._math import sincos
 from quadafc._random import normal_pair
 from quadafc.errors import ConfigError, require_choice, require_int, require_number
 from quadafc.io import from_table
 from quadafc.model.actuators import AS_UCMD, AS_UMIX
+from quadafc.model.attitude import euler_matrix
 from quadafc.records import M_ACC, M_BARO, M_STATE, M_T, M_TS, M_UPREV
 
 __all__ = ["Barometer", "ImuAxis", "PoseSensor", "SensorConfig"]
@@ -514,19 +514,18 @@ def _delay(ss, sp, g, line, w, r, x):
 
 @kernel
 def _rotation(phi, theta, psi, r):
-    """Body-to-world rotation of the paper's Z-Y-X Euler angles, row-major into ``r``."""
-    sphi, cphi = sincos(phi)
-    sth, cth = sincos(theta)
-    spsi, cpsi = sincos(psi)
-    r[0] = cth * cpsi
-    r[1] = sphi * sth * cpsi - cphi * spsi
-    r[2] = cphi * sth * cpsi + sphi * spsi
-    r[3] = cth * spsi
-    r[4] = sphi * sth * spsi + cphi * cpsi
-    r[5] = cphi * sth * spsi - sphi * cpsi
-    r[6] = -sth
-    r[7] = sphi * cth
-    r[8] = cphi * cth
+    """Body-to-world rotation of the paper's Z-Y-X Euler angles
+    (:func:`quadafc.model.attitude.euler_matrix`), row-major into ``r``."""
+    r0, r1, r2, r3, r4, r5, r6, r7, r8 = euler_matrix(phi, theta, psi)
+    r[0] = r0
+    r[1] = r1
+    r[2] = r2
+    r[3] = r3
+    r[4] = r4
+    r[5] = r5
+    r[6] = r6
+    r[7] = r7
+    r[8] = r8
 
 
 @kernel
