@@ -505,10 +505,13 @@ def build_parser() -> argparse.ArgumentParser:
     tn = sub.add_parser(
         "tune",
         parents=[talk, trust],
-        help="tune scenario parameters by differential evolution on the batch engine",
-        description="Tune the parameters of a tuning spec (quadafc/sweeps/tune.py, "
-        "docs/tuning.md): one batch per generation; writes best.toml, history.csv, "
-        "convergence.png, result.json and population.npz (for --resume) into --out.",
+        help="tune scenario parameters on the batch engine (DE, CMA-ES, NSGA-II/III)",
+        description="Tune the parameters of a tuning spec (quadafc/sweeps/tune_spec.py, "
+        "docs/tuning.md) for one objective or a Pareto front over an ensemble of cases: one "
+        "batch per generation; writes best.toml, history.csv, convergence.png, result.json, "
+        "population.npz (for --resume), and pareto.csv, front.png, holdout.csv when the "
+        "spec asks, into --out. Progress (generation, front, runs/s, ETA) on stderr; -q "
+        "silences it.",
     )
     tn.add_argument("spec", type=Path, metavar="SPEC.toml")
     tn.add_argument("--out", type=Path, default=None, metavar="DIR",
@@ -1168,15 +1171,26 @@ def cmd_tune(args: argparse.Namespace) -> int:
     with _writing("--out", out):
         res = tune(spec, out, resume=args.resume, force=args.force, argv=args.argv,
                    source=str(args.spec), progress=lambda m: log.info("%s", m))  # fmt: skip
-    if res.objective >= spec.diverged:
-        print(f"quadafc: {spec.name}: every candidate diverged on some case (objective "
-              f"{res.objective:g} = objective.diverged); nothing tuned, see {out}",
-              file=sys.stderr)  # fmt: skip
+    if not res.feasible:
+        why = (
+            "every candidate diverged on some case"
+            if not spec.constraint_names
+            else f"no candidate met the constraints ({', '.join(spec.constraint_names)})"
+        )
+        print(f"quadafc: {spec.name}: {why}; nothing tuned, see {out}", file=sys.stderr)
         return EXIT_DIVERGED
-    print(f"{spec.name}: objective {res.objective:.6g} after {len(res.history)} generations "
-          f"({res.evaluations} candidates, {res.seconds:.1f} s)")  # fmt: skip
+    what = "knee of the front" if spec.n_obj > 1 else "objective"
+    goals = ", ".join(f"{n} {v:.6g}" for n, v in zip(spec.objective_names, res.objectives,
+                                                      strict=True))  # fmt: skip
+    print(f"{spec.name}: {what}: {goals} ({spec.aggregate} over {spec.n_cases} cases) after "
+          f"{res.generations} generations ({res.evaluations} candidates, {res.seconds:.1f} s)"
+          + (f"; front of {len(res.front_f)}" if spec.n_obj > 1 else ""))  # fmt: skip
     print(json.dumps(dict(zip((p[0] for p in spec.parameters), map(float, res.best),
                               strict=True)), indent=1))  # fmt: skip
+    if res.holdout is not None:
+        log.info(
+            "held-out evaluation of %d points: %s", len(res.holdout.table), out / "holdout.csv"
+        )
     log.info("wrote %s", out / "best.toml")
     return EXIT_OK
 

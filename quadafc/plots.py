@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
 
@@ -563,16 +563,56 @@ def benchmark_response(t: np.ndarray, errors: dict, transient: float, title: str
     return fig
 
 
-def tuning_figure(history: list[dict], name: str) -> Figure:
-    """Best and mean objective per generation of a tuning run (``quadafc tune``)."""
+def tuning_figure(history: list[dict], name: str, multi: bool = False) -> Figure:
+    """Best and mean objective per generation of a tuning run (``quadafc tune``); for a
+    Pareto search (``multi``), the size of the front and the feasible candidates."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     gen = [h["generation"] for h in history]
-    ax.semilogy(gen, [h["best"] for h in history], "-o", ms=3, label="best")
-    ax.semilogy(gen, [h["mean"] for h in history], "-", alpha=0.6, label="population mean")
-    ax.set_xlabel("generation")
-    ax.set_ylabel("objective")
+    if multi:
+        ax.plot(gen, [h["front"] for h in history], "-o", ms=3, label="front size (all so far)")
+        ax.plot(gen, [h["feasible"] for h in history], "-", alpha=0.6,
+                label="feasible candidates in the generation")  # fmt: skip
+        ax.set_ylabel("candidates")
+    else:
+        ax.semilogy(gen, [h["best"] for h in history], "-o", ms=3, label="best")
+        ax.semilogy(gen, [h["mean"] for h in history], "-", alpha=0.6,
+                    label="generation mean (feasible)")  # fmt: skip
+        ax.set_ylabel("objective")
+    ax.set_xlabel("generation (0: the initial population)")
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     ax.set_title(f"quadafc tune: {name}")
+    return fig
+
+
+def front_figure(front: Any, goals: Sequence[str], knee: int, name: str,
+                 others: dict[str, Any] | None = None) -> Figure:  # fmt: skip
+    """The Pareto front ``front`` (n, k) of a tuning run with its knee marked: one panel
+    for two goals, every pair for more. ``others``: more fronts to overlay, by label."""
+    import itertools
+
+    plt = _pyplot()
+    f = np.asarray(front, dtype=float)
+    k = f.shape[1]
+    pairs = list(itertools.combinations(range(k), 2))
+    cols = min(len(pairs), 3)
+    rows = -(-len(pairs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.6 * cols, 4.0 * rows), squeeze=False,
+                             constrained_layout=True)  # fmt: skip
+    for ax, (a, b) in zip(axes.flat, pairs, strict=False):
+        order = np.argsort(f[:, a])
+        ax.plot(f[order, a], f[order, b], "-o", ms=3, label=name)
+        ax.plot(f[knee, a], f[knee, b], "r*", ms=12, label="knee")
+        for label, g in (others or {}).items():
+            g = np.asarray(g, dtype=float)
+            o = np.argsort(g[:, a])
+            ax.plot(g[o, a], g[o, b], "-s", ms=3, alpha=0.7, label=label)
+        ax.set_xlabel(goals[a])
+        ax.set_ylabel(goals[b])
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    for ax in list(axes.flat)[len(pairs) :]:
+        ax.set_visible(False)
+    fig.suptitle(f"quadafc tune: {name}, the Pareto front")
     return fig

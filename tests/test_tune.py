@@ -38,7 +38,7 @@ def test_the_objective_is_the_weighted_mean_of_the_windowed_metrics() -> None:
                  "metrics": {"window": [1.0, 2.0]}}  # fmt: skip
             w = simulate_metrics([Scenario.from_dict(d)])[0]["window"]["axes"]["z"]
             vals.append(w["rms_error"] + 0.01 * w["rms_jerk"])
-        assert got[i] == pytest.approx(np.mean(vals), rel=1e-12)
+        assert got[i, 0] == pytest.approx(np.mean(vals), rel=1e-12)
 
 
 def test_seeded_and_resumable(tmp_path) -> None:
@@ -46,13 +46,15 @@ def test_seeded_and_resumable(tmp_path) -> None:
     a = tune(spec)
     b = tune(spec)
     np.testing.assert_array_equal(a.best, b.best)
-    assert len(a.history) == 3 and a.history[-1]["best"] <= a.history[0]["best"]
+    # generation 0 (the initial population), then maxiter = 3
+    assert len(a.history) == 4 and a.history[-1]["best"] <= a.history[0]["best"]
     out = tmp_path / "run"
     out.mkdir()
     tune(TuneSpec.from_dict({**SPEC, "optimizer": {**SPEC["optimizer"], "maxiter": 2}}), out)
     resumed = tune(spec, out, resume=True)
-    assert len(resumed.history) > 2  # the saved generations, then more
-    assert resumed.objective <= resumed.history[1]["best"]
+    # the saved generations replayed, then one more: the uninterrupted search, bit for bit
+    assert resumed.history == a.history
+    np.testing.assert_array_equal(resumed.best, a.best)
 
 
 def test_the_command_writes_a_scenario_fragment(tmp_path) -> None:
@@ -107,7 +109,7 @@ def test_bad_specs_are_refused_naming_the_key(change: dict, key: str) -> None:
         ({"objective": {"window": [1.0, 50.0]}}, "objective.window", "lasts 2 s"),
         ({"objective": {"window": [3.0, 5.0]}}, "objective.window", "lasts 2 s"),
         ({"case": [{}, {"bogus": 1}]}, "case[1].bogus", "a scenario key"),
-        ({"case": [{"duration": 1.5}]}, "objective.window", "case 0 lasts 1.5 s"),
+        ({"case": [{"duration": 1.5}]}, "objective.window", "case[0] lasts 1.5 s"),
         ({"base": {"duration": 2.0, "vehicle": {"mass": -1.0}}}, "base.vehicle.mass", "> 0"),
     ],
 )  # fmt: skip
@@ -236,9 +238,9 @@ def test_resume_refuses_a_damaged_population_in_one_line(tmp_path, capsys, damag
         if damage == "no-history":
             del saved["history"]
         elif damage == "shape":
-            saved["energies"] = saved["energies"][:1]
+            saved["f"] = saved["f"][:1]
         else:
-            saved["population"][0, 0] = np.nan
+            saved["x"][0, 0] = np.nan
         with state.open("wb") as fh:
             np.savez(fh, **saved)
     (out / "result.json").unlink()  # as if killed before the outputs: --resume would finish

@@ -1,310 +1,92 @@
 """Gain tuning on the batch engine: ``quadafc tune SPEC.toml``.
 
-A tuning spec names a base scenario, the parameters to tune (any dotted scenario path, as
-in a sweep, with bounds), the cases to evaluate each candidate on (changes to the base:
-disturbances, seeds) and an objective, a weighted sum of windowed metrics averaged over the
-cases::
+The spec (:mod:`quadafc.sweeps.tune_spec`, docs/tuning.md) names the parameters, the cases
+(an ensemble), the goals and the search. Every generation is one batch of (population x
+cases) runs of :func:`~quadafc.sim.engine.simulate_metrics`; the search methods come from
+:mod:`quadafc.optimize` (scipy's differential evolution, CMA-ES, pymoo's NSGA-II/III).
 
-    name = "ilafc"
-    scheme = "pid-ilafc"
-    [base]                          # scenario keys (or base_file = "scenario.toml")
-    duration = 20.0
-    [[case]]                        # each candidate runs on every case (default: the base)
-    disturbance = [{ kind = "sine", amplitude = 1.0, frequency = 1.0,
-                     channels = ["z", "phi", "theta"] }]
-    [parameters]                    # path = [low, high]
-    "pid.gains.z.kp" = [2.0, 30.0]
-    "afc.inertia_factor" = [0.5, 1.5]
-    [objective]
-    window = [5.0, 20.0]            # s: the metrics window
-    terms = { "z.rms_error" = 1.0, "z.rms_jerk" = 1e-4 }   # axis.metric = weight
-    diverged = 1e3                  # the objective of a candidate that diverges on any case
-    [optimizer]
-    popsize = 10                    # candidates per parameter (scipy's popsize)
-    maxiter = 30                    # generations
-    seed = 1
+Per run, each goal is a windowed metric (or the saturated fraction); per candidate, each
+goal is the ``objective.aggregate`` of its runs (mean, quantile, CVaR). Divergence is a
+penalty (``objective.diverged = 1e3``: a candidate that diverges on any case scores it) or a
+constraint (``"infeasible"``, the default of a Pareto search): the constraint value is the
+fraction of cases diverged. ``constraints.saturation`` bounds the saturated fraction of rotor
+samples on every case.
 
-The optimiser is ``scipy.optimize.differential_evolution`` with ``vectorized=True`` and
-``updating="deferred"``: each generation is one call evaluating the whole population, which
-quadafc turns into one batch of (population x cases) lanes of ``simulate_metrics``.
-Differential evolution needs no gradient (the objective is not smooth: clipping,
-saturation, divergence) and is in SciPy, already a dependency; CMA-ES would add a package
-for a similar result. ``polish`` is off (a gradient method on this objective would spend
-serial runs for little). The search is seeded: same spec, same result.
-
-The spec is checked whole before anything runs (:meth:`TuneSpec.check`). Resumable: after
-every generation the folder ``OUT`` is replaced as a whole (a manifest, the population, its
-energies and the spec's :meth:`TuneSpec.digest` in ``OUT/population.npz``); ``--resume``
-starts from it (``init=`` the saved population) when the digest matches, or only writes
-the outputs when every generation ran. The result: ``OUT/best.toml`` (the tuned values as
-a scenario fragment), ``OUT/history.csv`` (best and mean objective per generation),
-``OUT/convergence.png``, ``OUT/result.json``.
+Resumable: after every generation the folder ``OUT`` is replaced as a whole; its
+``population.npz`` holds every candidate evaluated, with its objectives and constraints, and
+the spec's :meth:`~quadafc.sweeps.tune_spec.TuneSpec.digest`. ``--resume`` replays the saved
+generations through the method from its seed (no run repeated) and continues: the result is
+the uninterrupted search's, bit for bit. The result: ``best.toml`` (the best, or the knee of
+the front, as a scenario fragment), ``history.csv``, ``convergence.png``, ``result.json``,
+and for a Pareto search ``pareto.csv`` and ``front.png``; with ``[holdout]``,
+``holdout.csv`` and ``holdout_runs.csv`` (:mod:`quadafc.sweeps.holdout`).
 """
 
 from __future__ import annotations
 
-import copy
-import hashlib
-import json
 import math
-import re
 import time
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from quadafc.analysis.metrics import WINDOW_METRICS
-from quadafc.control.registry import check_file_scheme, get_scheme, make_controller
-from quadafc.errors import (
-    SEED_LIMIT,
-    ConfigError,
-    hide_value,
-    require_int,
-    require_number,
-    require_seed,
-)
-from quadafc.io import read_toml, set_path
-from quadafc.scenario import Scenario
-from quadafc.sweeps.spec import _top, load_base, private_error
-from quadafc.vocabulary import TRACKED
+from quadafc.errors import ConfigError
+from quadafc.optimize import Batch, Problem, ReplayMismatch, knee_index, nondominated, run
+from quadafc.sweeps.tune_spec import TuneSpec, load_tune_spec
 
-__all__ = ["TuneResult", "TuneSpec", "load_tune_spec", "tune"]
+__all__ = ["RunValues", "TuneResult", "TuneSpec", "evaluate", "load_tune_spec", "run_values",
+           "tune"]  # fmt: skip
 
-_AXES = TRACKED
-#: One generation is one batch: beyond this the batch's memory and time are a mistake.
-MAX_RUNS_PER_GENERATION = 100_000
-MAX_GENERATIONS = 100_000
-#: A parameter path: dotted names, each with at most one [index].
-_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?(\.[A-Za-z_][A-Za-z0-9_]*(\[\d+\])?)*")
-
-
-def _seed(value: Any) -> int:
-    return require_seed("optimizer.seed", value)
+#: The search's state in a tuning folder, replaced with the folder after every generation.
+STATE = "population.npz"
+#: Written with the final outputs: a folder holding it is a finished tuning.
+RESULT = "result.json"
+HISTORY = ("generation", "evaluations", "feasible", "best", "mean", "front")
 
 
 @dataclass(frozen=True)
-class TuneSpec:
-    """A parsed tuning spec (module docstring)."""
+class RunValues:
+    """Every run of a batch: ``values`` (n, m, k) each goal per candidate and case (NaN for a
+    diverged run), ``diverged`` (n, m), ``saturation`` (n, m) the fraction of rotor samples at
+    a limit (clipped, without rotor dynamics)."""
 
-    name: str
-    scheme: str
-    base: dict
-    cases: tuple[dict, ...]
-    parameters: tuple[tuple[str, float, float], ...]
-    window: tuple[float, float]
-    terms: tuple[tuple[str, str, float], ...]
-    diverged: float
-    popsize: int
-    maxiter: int
-    seed: int
-    #: The base's keys read from base_file: errors show their type, not their value.
-    private: tuple[str, ...] = ()
-
-    @classmethod
-    def from_dict(cls, data: dict, base_dir: Path | None = None) -> TuneSpec:
-        allowed = {"name", "scheme", "base", "base_file", "case", "parameters", "objective",
-                   "optimizer"}  # fmt: skip
-        for k in data:
-            if k not in allowed:
-                raise ConfigError(k, data[k], "a tuning key: " + ", ".join(sorted(allowed)))
-        name = data.get("name", "tune")
-        # The name becomes a folder name (results-tune-NAME): it must not leave that folder.
-        if not isinstance(name, str) or not name or any(c in name for c in "/\\\0") or ".." in name:
-            raise ConfigError("name", name, "a non-empty name without '/', '\\' or '..'")
-        base, private = load_base(data, base_dir)
-        scheme = data.get("scheme", base.get("scheme", "pid"))
-        if base_dir is not None:  # read from a file: its import path must be trusted
-            check_file_scheme(scheme, "scheme", base_dir)
-        get_scheme(scheme, "scheme")
-        cases = data.get("case", [{}])
-        if not isinstance(cases, list) or not cases or not all(isinstance(c, dict) for c in cases):
-            raise ConfigError("case", cases, "an array of tables of scenario keys: [[case]]")
-        for c, case in enumerate(cases):
-            if "scheme" in case:  # the spec's scheme is the one tuned: a case's would be lost
-                why = "no scheme in a case (the spec's top-level scheme is tuned on every case)"
-                raise ConfigError(f"case[{c}].scheme", case["scheme"], why)
-        params = data.get("parameters")
-        if not isinstance(params, dict) or not params:
-            raise ConfigError("parameters", params, 'a table of path = [low, high], e.g. '
-                              '"pid.gains.z.kp" = [2.0, 20.0]')  # fmt: skip
-        bounds = []
-        for path, b in params.items():
-            f = f"parameters.{path}"
-            if not isinstance(b, list) or len(b) != 2:
-                raise ConfigError(f, b, "[low, high]")
-            if not _PATH.fullmatch(path):
-                raise ConfigError(f, b, 'a dotted scenario path such as "pid.gains.z.kp" or '
-                                  '"disturbance[0].amplitude"')  # fmt: skip
-            lo, hi = require_number(f"{f}[0]", b[0]), require_number(f"{f}[1]", b[1])
-            if not lo < hi:
-                raise ConfigError(f, b, "low < high")
-            bounds.append((path, lo, hi))
-        obj = data.get("objective", {})
-        if not isinstance(obj, dict):
-            raise ConfigError("objective", obj, "a table")
-        for k in obj:
-            if k not in ("window", "terms", "diverged"):
-                raise ConfigError(f"objective.{k}", obj[k], "one of window, terms, diverged")
-        dur = float(base.get("duration", 20.0))
-        window = obj.get("window", [min(5.0, dur / 2), dur])
-        if not isinstance(window, list) or len(window) != 2:
-            raise ConfigError("objective.window", window, "[start, end] in s")
-        terms_in = obj.get("terms", {"z.rms_error": 1.0})
-        if not isinstance(terms_in, dict) or not terms_in:
-            raise ConfigError("objective.terms", terms_in, 'a table of "axis.metric" = weight')
-        terms = []
-        for key, w in terms_in.items():
-            axis, _, metric = key.partition(".")
-            if axis not in _AXES or metric not in WINDOW_METRICS:
-                raise ConfigError(f"objective.terms.{key}", w,
-                                  f"axis.metric with axis in {', '.join(_AXES)} and metric in "
-                                  f"{', '.join(WINDOW_METRICS)}")  # fmt: skip
-            terms.append((axis, metric, require_number(f"objective.terms.{key}", w, nonneg=True)))
-        opt = data.get("optimizer", {})
-        if not isinstance(opt, dict):
-            raise ConfigError("optimizer", opt, "a table")
-        for k in opt:
-            if k not in ("popsize", "maxiter", "seed"):
-                raise ConfigError(f"optimizer.{k}", opt[k], "one of popsize, maxiter, seed")
-        for w in (0, 1):
-            require_number(f"objective.window[{w}]", window[w], nonneg=True)
-        if not 0 <= window[0] < window[1]:
-            raise ConfigError("objective.window", window, "[t0, t1] in s with 0 <= t0 < t1")
-        return cls(
-            name=name, scheme=scheme, base=base, cases=tuple(cases),
-            parameters=tuple(bounds),
-            window=(require_number("objective.window[0]", window[0], nonneg=True),
-                    require_number("objective.window[1]", window[1], positive=True)),
-            terms=tuple(terms),
-            diverged=require_number("objective.diverged", obj.get("diverged", 1e3),
-                                    positive=True),
-            popsize=require_int("optimizer.popsize", opt.get("popsize", 10), minimum=2),
-            maxiter=require_int("optimizer.maxiter", opt.get("maxiter", 30), minimum=1),
-            seed=_seed(opt.get("seed", 0)), private=private,
-        )  # fmt: skip
-
-    @property
-    def runs_per_generation(self) -> int:
-        """Candidates (popsize x parameters) times cases: one batch per generation."""
-        return self.popsize * len(self.parameters) * len(self.cases)
-
-    def check(self) -> None:
-        """Build every scenario the search can make before anything runs or is written: each
-        case as given, then each parameter at its low and at its high bound (the others at
-        their midpoints), and the scheme's controller on the first; the objective window
-        inside every case's run. Raises :class:`ConfigError` naming the spec's own key
-        (``case[1].bogus``, ``parameters.pid.gains.z.kpp``, ``objective.window``)."""
-        if self.runs_per_generation > MAX_RUNS_PER_GENERATION:
-            raise ConfigError("optimizer.popsize", self.popsize, f"at most "
-                              f"{MAX_RUNS_PER_GENERATION:,} runs per generation (popsize x "
-                              f"{len(self.parameters)} parameters x {len(self.cases)} "
-                              "cases)")  # fmt: skip
-        if self.maxiter > MAX_GENERATIONS:
-            raise ConfigError("optimizer.maxiter", self.maxiter, f"at most {MAX_GENERATIONS:,}")
-        mid = np.array([(lo + hi) / 2 for _, lo, hi in self.parameters])
-        for c, case in enumerate(self.cases):
-            d = _merged(self.base, case)
-            d["scheme"] = self.scheme
-            try:
-                scn = Scenario.from_dict(d, name=f"{self.name}-{c}")
-            except ConfigError as e:
-                if _top(e.field) in case:
-                    raise ConfigError(f"case[{c}].{e.field}", e.value, e.allowed) from None
-                raise private_error(e, self.private) from None
-            if self.window[1] > scn.duration:
-                why = f"[t0, t1] inside every case's run (case {c} lasts {scn.duration:g} s)"
-                raise ConfigError("objective.window", list(self.window), why)
-            for i, (path, lo, hi) in enumerate(self.parameters):
-                for v in (lo, hi):
-                    x = mid.copy()
-                    x[i] = v
-                    try:
-                        scn = self.scenario(x, c)
-                    except ConfigError as e:
-                        if e.field != path and _top(e.field) in self.private:
-                            e = hide_value(e, "base_file")
-                        why = (f"bounds every case takes (at {v:g} on case {c}: {e.field}: "
-                               f"got {e.value!r}; allowed: {e.allowed})")  # fmt: skip
-                        raise ConfigError(f"parameters.{path}", [lo, hi], why) from None
-            if c == 0:
-                make_controller(scn.scheme, scn.controller).params(scn)
-
-    def digest(self) -> str:
-        """SHA-256 of what the search depends on, which ``--resume`` must match: not the
-        ``name`` (a label) nor ``optimizer.maxiter`` (raised to run more generations)."""
-        data = {
-            "scheme": self.scheme,
-            "base": self.base,
-            "cases": list(self.cases),
-            "parameters": [list(p) for p in self.parameters],
-            "window": list(self.window),
-            "terms": [list(t) for t in self.terms],
-            "diverged": self.diverged,
-            "popsize": self.popsize,
-            "seed": self.seed,
-        }
-        text = json.dumps(data, sort_keys=True, default=str)
-        return hashlib.sha256(text.encode()).hexdigest()
-
-    def scenario(self, values: np.ndarray, case: int) -> Scenario:
-        """The scenario of candidate ``values`` on case ``case``."""
-        d = _merged(self.base, self.cases[case])
-        d["scheme"] = self.scheme
-        d["metrics"] = {**d.get("metrics", {}), "window": list(self.window)}
-        for (path, _, _), v in zip(self.parameters, values, strict=True):
-            set_path(d, path, float(v))
-        return Scenario.from_dict(d, name=f"{self.name}-{case}")
-
-    def fragment(self, values: np.ndarray) -> dict:
-        """The tuned values as a nested scenario table."""
-        out: dict = {}
-        for (path, _, _), v in zip(self.parameters, values, strict=True):
-            set_path(out, path, float(v))
-        return out
+    values: np.ndarray
+    diverged: np.ndarray
+    saturation: np.ndarray
+    metrics: list[dict] = field(repr=False, default_factory=list)
 
 
-def _merged(base: dict, changes: dict) -> dict:
-    """``base`` with ``changes`` merged in table by table (a case's ``[case.sensors]`` with
-    only ``accelerometer`` keeps the base's other sensor keys); arrays are replaced."""
-    out = copy.deepcopy(base)
-    for k, v in changes.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merged(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
+def _goal_value(spec: TuneSpec, m: dict, sat: float, goal: str | None) -> float:
+    w = m["window"]["axes"]
+    if goal is None:  # the weighted sum of the terms
+        total = 0.0
+        for axis, metric, weight in spec.terms:
+            v = sat if axis == "saturation" else w[axis][metric]
+            total += weight * (v if v is not None and math.isfinite(v) else math.inf)
+        return total
+    if goal == "saturation":
+        return sat
+    axis, _, metric = goal.partition(".")
+    v = w[axis][metric]
+    return math.inf if v is None else float(v)
 
 
-def load_tune_spec(path: str | Path) -> TuneSpec:
-    p = Path(path)
-    return TuneSpec.from_dict(read_toml(p, "spec", "TOML tuning spec"), base_dir=p.parent)
-
-
-@dataclass
-class TuneResult:
-    spec: TuneSpec
-    best: np.ndarray
-    objective: float
-    history: list[dict[str, float]]
-    evaluations: int
-    seconds: float
-
-
-def evaluate(spec: TuneSpec, population: np.ndarray) -> np.ndarray:
-    """The objective of every candidate (rows of ``population``) in one batch."""
+def run_values(spec: TuneSpec, population: np.ndarray, holdout: bool = False) -> RunValues:
+    """Run every candidate (rows of ``population``) on every case (of the held-out ensemble
+    with ``holdout``) in one batch."""
     from quadafc.sim.engine import simulate_metrics
 
     n = population.shape[0]
-    nc = len(spec.cases)
+    mc = len(spec.holdout_members) if holdout else spec.n_cases
     scns = []
     for i in range(n):
-        for c in range(nc):
+        for c in range(mc):
             try:
-                scns.append(spec.scenario(population[i], c))
+                scns.append(spec.scenario(population[i], c, holdout))
             except ConfigError as e:  # a value inside the bounds the scenario refuses
                 values = {p[0]: float(v) for p, v in zip(spec.parameters, population[i],
                                                           strict=True)}  # fmt: skip
@@ -312,34 +94,115 @@ def evaluate(spec: TuneSpec, population: np.ndarray) -> np.ndarray:
                                   f"makes a valid scenario (case {c} at these values: "
                                   f"{e.field}: {e.allowed})") from None  # fmt: skip
     mets = simulate_metrics(scns)
-    out = np.zeros(n)
+    k = spec.n_obj
+    values = np.full((n, mc, k), np.nan)
+    diverged = np.zeros((n, mc), bool)
+    saturation = np.zeros((n, mc))
+    goals: tuple[str | None, ...] = spec.goals or (None,)
+    for j, (m, s) in enumerate(zip(mets, scns, strict=True)):
+        i, c = divmod(j, mc)
+        samples = 4 * max(1, round(s.n_steps * s.dt / s.control_sample_time))
+        at_limit = (sum(m["saturated_rotor_samples"]) if "saturated_rotor_samples" in m
+                    else m["clipped_rotor_samples"])  # fmt: skip
+        saturation[i, c] = at_limit / samples
+        if m["outcome"] != "completed" or not m.get("window"):
+            diverged[i, c] = True
+            continue
+        vals = [_goal_value(spec, m, saturation[i, c], g) for g in goals]
+        if not all(math.isfinite(v) for v in vals):
+            diverged[i, c] = True
+            continue
+        values[i, c] = vals
+    return RunValues(values, diverged, saturation, mets)
+
+
+def objectives(spec: TuneSpec, rv: RunValues) -> tuple[np.ndarray, np.ndarray]:
+    """Objectives ``F`` (n, k) and constraints ``G`` (n, c), feasible where ``G <= 0``, from
+    the runs of a batch (module docstring)."""
+    n, _, k = rv.values.shape
+    f = np.full((n, k), spec.diverged)
+    g = np.zeros((n, len(spec.constraint_names)))
     for i in range(n):
-        total = 0.0
-        for c in range(nc):
-            m = mets[i * nc + c]
-            w = m.get("window")
-            if m["outcome"] != "completed" or not w:
-                total = math.inf
-                break
-            for axis, metric, weight in spec.terms:
-                v = w["axes"][axis][metric]
-                total += weight * (v if v is not None and math.isfinite(v) else math.inf)
-        out[i] = total / nc if math.isfinite(total) else spec.diverged
-    return out
+        done = ~rv.diverged[i]
+        if done.all() or (spec.infeasible_divergence and done.any()):
+            f[i] = spec.aggregate(rv.values[i, done].T, axis=-1)
+    col = 0
+    if spec.infeasible_divergence:
+        g[:, col] = rv.diverged.mean(axis=1)
+        col += 1
+    if spec.saturation is not None:
+        g[:, col] = rv.saturation.max(axis=1) - spec.saturation
+    return f, g
 
 
-#: The search's state in a tuning folder, replaced with the folder after every generation.
-STATE = "population.npz"
-#: Written with the final outputs: a folder holding it is a finished tuning.
-RESULT = "result.json"
+def evaluate(spec: TuneSpec, population: np.ndarray) -> np.ndarray:
+    """The objectives (n, k) of every candidate (rows of ``population``) in one batch."""
+    return objectives(spec, run_values(spec, population))[0]
 
 
-def _history(rows: Any) -> list[dict[str, float]]:
-    return [{"generation": int(g), "best": float(b), "mean": float(m)} for g, b, m in rows]
+@dataclass
+class TuneResult:
+    """The search's outcome: ``best`` the tuned values (the best feasible candidate, or the
+    knee of the front), ``objective`` its first objective and ``objectives`` all of them;
+    ``front`` the feasible non-dominated candidates (x, f); ``feasible`` False when no
+    candidate was (nothing tuned)."""
+
+    spec: TuneSpec
+    best: np.ndarray
+    objective: float
+    history: list[dict[str, float]]
+    evaluations: int
+    seconds: float
+    objectives: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    feasible: bool = True
+    front_x: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    front_f: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    knee: int = 0
+    holdout: Any = None
+
+    @property
+    def generations(self) -> int:
+        """Generations after the initial population."""
+        return max(len(self.history) - 1, 0)
 
 
-def _read_state(out: Path) -> dict[str, Any]:
-    """The saved search of the tuning folder ``out`` (:data:`STATE`)."""
+def _archive_arrays(batches: list[Batch]) -> dict[str, np.ndarray]:
+    return {
+        "x": np.concatenate([b.x for b in batches]),
+        "f": np.concatenate([b.f for b in batches]),
+        "g": np.concatenate([b.g for b in batches]),
+        "generation": np.concatenate(
+            [np.full(len(b.x), k, np.int64) for k, b in enumerate(batches)]
+        ),
+    }
+
+
+def _batches(state: dict[str, Any]) -> list[Batch]:
+    gen = state["generation"]
+    return [Batch(state["x"][gen == k], state["f"][gen == k], state["g"][gen == k])
+            for k in range(int(gen.max()) + 1 if gen.size else 0)]  # fmt: skip
+
+
+def _history_row(spec: TuneSpec, k: int, batches: list[Batch], evaluations: int) -> dict:
+    b = batches[-1]
+    ok = b.feasible
+    arc = _archive_arrays(batches)
+    all_ok = (arc["g"] <= 0).all(axis=1)
+    row = {"generation": k, "evaluations": evaluations, "feasible": int(ok.sum()),
+           "best": math.nan, "mean": math.nan, "front": 0}  # fmt: skip
+    if spec.n_obj == 1:
+        if all_ok.any():
+            row["best"] = float(arc["f"][all_ok, 0].min())
+        if ok.any():
+            row["mean"] = float(b.f[ok, 0].mean())
+        row["front"] = int(all_ok.any())
+    else:
+        row["front"] = int(nondominated(arc["f"], all_ok).sum())
+    return row
+
+
+def _read_state(out: Path, spec: TuneSpec) -> dict[str, Any]:
+    """The saved search of the tuning folder ``out`` (:data:`STATE`), checked."""
     path = out / STATE
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -347,18 +210,32 @@ def _read_state(out: Path) -> dict[str, Any]:
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile) as e:
         raise ConfigError("--resume", str(path),
                           f"a readable {STATE} ({type(e).__name__})") from None  # fmt: skip
-    keys = ("population", "energies", "history", "evaluations", "seconds", "spec_sha256")
+    keys = ("x", "f", "g", "generation", "history", "evaluations", "seconds", "spec_sha256")
     missing = [k for k in keys if k not in state]
     if missing:
         raise ConfigError("--resume", str(path), f"a {STATE} this quadafc wrote (it lacks "
-                          f"{', '.join(missing)})")  # fmt: skip
-    pop, energies, hist = state["population"], state["energies"], state["history"]
+                          f"{', '.join(missing)}; one from quadafc 0.1 cannot be replayed: "
+                          "--force starts afresh)")  # fmt: skip
+    if str(state["spec_sha256"]) != spec.digest():
+        raise ConfigError("--resume", str(out), "the spec that started this tuning (the SHA-256 "
+                          "of its scheme, base, cases, parameters, objective, constraints, "
+                          "method, popsize and seed differs; only name, optimizer.maxiter and "
+                          "[holdout] may change)")  # fmt: skip
+    x, f, g, gen, hist = (state[k] for k in ("x", "f", "g", "generation", "history"))
+    lo, hi = spec.bounds()
     try:
-        ok = (pop.ndim == 2 and energies.shape == (pop.shape[0],) and hist.ndim == 2
-              and hist.shape[1] == 3 and np.isfinite(pop).all() and np.isfinite(hist).all()
-              and not np.isnan(energies).any() and state["spec_sha256"].shape == ()
+        n = x.shape[0]
+        ok = (x.ndim == 2 and x.shape[1] == lo.size and f.shape == (n, spec.n_obj)
+              and g.shape == (n, len(spec.constraint_names)) and gen.shape == (n,)
+              and hist.ndim == 2 and hist.shape[1] == len(HISTORY)
+              and np.isfinite(x).all() and (x >= lo).all() and (x <= hi).all()
+              and not np.isnan(f).any() and not np.isnan(g).any()
+              and np.isfinite(hist[:, [0, 1, 2, 5]]).all()
+              and (np.diff(gen) >= 0).all() and (gen.size == 0 or gen[0] == 0)
+              and hist.shape[0] == (int(gen.max()) + 1 if gen.size else 0)
+              and state["spec_sha256"].shape == ()
               and state["evaluations"].shape == () and state["seconds"].shape == ())  # fmt: skip
-    except (TypeError, AttributeError):
+    except (TypeError, AttributeError, IndexError):
         ok = False
     if not ok:
         raise ConfigError("--resume", str(path), f"a {STATE} this quadafc wrote (its arrays "
@@ -366,35 +243,86 @@ def _read_state(out: Path) -> dict[str, Any]:
     return state
 
 
-def _save(folder: Path, state: dict[str, Any], history: list[dict[str, float]]) -> None:
+def _save(folder: Path, spec: TuneSpec, batches: list[Batch], history: list[dict],
+          evaluations: int, seconds: float) -> None:  # fmt: skip
     """The search's state and history into the (temporary) folder ``folder``."""
     import pandas as pd
 
     from quadafc.io import write_csv
 
-    hist = np.array([[h["generation"], h["best"], h["mean"]] for h in history]).reshape(-1, 3)
-    with (folder / STATE).open("wb") as f:
-        np.savez(f, **state, history=hist)
-    write_csv(folder / "history.csv", pd.DataFrame(history, columns=["generation", "best", "mean"]))
+    hist = np.array([[h[c] for c in HISTORY] for h in history], dtype=float)
+    with (folder / STATE).open("wb") as fh:
+        np.savez(fh, **_archive_arrays(batches), history=hist.reshape(-1, len(HISTORY)),
+                 evaluations=np.int64(evaluations), seconds=np.float64(seconds),
+                 spec_sha256=np.array(spec.digest()))  # fmt: skip
+    write_csv(folder / "history.csv", pd.DataFrame(history, columns=list(HISTORY)))
+
+
+def _result(spec: TuneSpec, batches: list[Batch], history: list[dict], evaluations: int,
+            seconds: float) -> TuneResult:  # fmt: skip
+    arc = _archive_arrays(batches)
+    ok = (arc["g"] <= 0).all(axis=1)
+    if spec.n_obj == 1 and not spec.infeasible_divergence and spec.saturation is None:
+        ok = ok & (arc["f"][:, 0] < spec.diverged)
+    front = nondominated(arc["f"], ok)
+    fx, ff = arc["x"][front], arc["f"][front]
+    order = np.lexsort(ff.T[::-1])
+    fx, ff = fx[order], ff[order]
+    if ff.shape[0] == 0:  # nothing feasible: the least violation, then the least f
+        violation = np.clip(arc["g"], 0.0, None).sum(axis=1)
+        i = int(np.lexsort((arc["f"][:, 0], violation))[0])
+        return TuneResult(spec, arc["x"][i], float(arc["f"][i, 0]), history, evaluations,
+                          seconds, arc["f"][i], False, fx, ff)  # fmt: skip
+    knee = knee_index(ff) if spec.n_obj > 1 else 0
+    return TuneResult(spec, fx[knee], float(ff[knee, 0]), history, evaluations, seconds,
+                      ff[knee], True, fx, ff, knee)  # fmt: skip
 
 
 def _write_outputs(folder: Path, res: TuneResult, source: str) -> None:
-    """best.toml (unless every candidate diverged), result.json and convergence.png."""
+    """best.toml (unless nothing was feasible), result.json, convergence.png; a Pareto
+    search's pareto.csv and front.png; the held-out tables."""
+    import pandas as pd
+
     from quadafc import _toml
-    from quadafc.io import write_json
-    from quadafc.plots import save_figure, tuning_figure
+    from quadafc.io import write_csv, write_json
+    from quadafc.plots import front_figure, save_figure, tuning_figure
 
     spec = res.spec
-    best = dict(zip((p[0] for p in spec.parameters), map(float, res.best), strict=True))
-    if res.objective < spec.diverged:
-        head = (f"Tuned by quadafc tune {source} (objective {res.objective:.6g}); merge into "
-                "a scenario file.")  # fmt: skip
+    names = [p[0] for p in spec.parameters]
+    best = dict(zip(names, map(float, res.best), strict=True))
+    what = "the knee of the Pareto front" if spec.n_obj > 1 else "the best candidate"
+    if res.feasible:
+        goals = ", ".join(f"{n} {v:.6g}" for n, v in
+                          zip(spec.objective_names, res.objectives, strict=True))  # fmt: skip
+        head = (f"Tuned by quadafc tune {source}: {what} ({goals}; {spec.aggregate} over "
+                f"{spec.n_cases} cases); merge into a scenario file.")  # fmt: skip
         text = _toml.dumps(spec.fragment(res.best), header=head)
         (folder / "best.toml").write_text(text, encoding="utf-8")
-    write_json(folder / RESULT, {"objective": res.objective, "best": best,
-                                 "evaluations": res.evaluations, "seconds": res.seconds,
-                                 "generations": len(res.history)})  # fmt: skip
-    save_figure(tuning_figure(res.history, spec.name), folder / "convergence", ["png"])
+    summary: dict[str, Any] = {
+        "objective": res.objective, "best": best, "evaluations": res.evaluations,
+        "seconds": res.seconds, "generations": res.generations, "method": spec.method,
+        "aggregate": str(spec.aggregate), "cases": spec.n_cases, "feasible": res.feasible,
+        "objectives": dict(zip(spec.objective_names, map(float, res.objectives),
+                               strict=True)),
+        "constraints": list(spec.constraint_names), "front_size": len(res.front_f),
+    }  # fmt: skip
+    if spec.n_obj > 1:
+        summary["knee"] = res.knee
+        frame = pd.DataFrame(res.front_x, columns=names)
+        for j, g in enumerate(spec.goals):
+            frame[g] = res.front_f[:, j]
+        frame.insert(0, "knee", np.arange(len(frame)) == res.knee)
+        write_csv(folder / "pareto.csv", frame)
+        if len(res.front_f):
+            save_figure(front_figure(res.front_f, spec.goals, res.knee, spec.name),
+                        folder / "front", ["png"])  # fmt: skip
+    if res.holdout is not None:
+        from quadafc.sweeps.holdout import write_holdout
+
+        summary["holdout"] = write_holdout(folder, res.holdout)
+    write_json(folder / RESULT, summary)
+    save_figure(tuning_figure(res.history, spec.name, multi=spec.n_obj > 1),
+                folder / "convergence", ["png"])  # fmt: skip
 
 
 def _start(spec: TuneSpec, out: Path, resume: bool, force: bool) -> dict[str, Any] | None:
@@ -410,19 +338,8 @@ def _start(spec: TuneSpec, out: Path, resume: bool, force: bool) -> dict[str, An
         return None
     if owner(out) != "tune" or not (out / STATE).is_file():
         raise ConfigError("--resume", str(out), f"a folder 'quadafc tune' wrote, with {STATE}")
-    state = _read_state(out)
-    digest = str(state["spec_sha256"]) if "spec_sha256" in state else None
-    if digest != spec.digest():
-        raise ConfigError("--resume", str(out), "the spec that started this tuning (the SHA-256 "
-                          "of its scheme, base, cases, parameters, objective, popsize and seed "
-                          "differs; only name and optimizer.maxiter may change)")  # fmt: skip
-    pop, dim = state.get("population"), len(spec.parameters)
-    lo = np.array([b[1] for b in spec.parameters])
-    hi = np.array([b[2] for b in spec.parameters])
-    if pop is None or pop.ndim != 2 or pop.shape[1] != dim or (pop < lo).any() or (pop > hi).any():
-        raise ConfigError("--resume", str(out / STATE), f"a population of {dim} parameters "
-                          "within the spec's bounds")  # fmt: skip
-    done = len(state["history"])
+    state = _read_state(out, spec)
+    done = len(state["history"]) - 1
     if done >= spec.maxiter and (out / RESULT).is_file():
         raise ConfigError("--resume", str(out), f"a tuning with generations left (it has "
                           f"{done} of optimizer.maxiter = {spec.maxiter}: raise maxiter to go "
@@ -430,63 +347,69 @@ def _start(spec: TuneSpec, out: Path, resume: bool, force: bool) -> dict[str, An
     return state
 
 
-def _search(spec: TuneSpec, init: Any, history: list[dict[str, float]], evals: int,
-            seconds: float, say: Callable[[str], None], out: Path | None = None,
-            argv: list[str] | None = None,
-            force: bool = False) -> tuple[TuneResult, dict[str, Any]]:  # fmt: skip
-    """Differential evolution from ``init`` (None: a Latin hypercube) for the generations
-    ``history`` leaves; with ``out``, the folder replaced after each generation."""
-    from scipy.optimize import differential_evolution
-
+def _search(spec: TuneSpec, saved: dict[str, Any] | None, say: Callable[[str], None],
+            out: Path | None = None, argv: list[str] | None = None,
+            force: bool = False) -> tuple[TuneResult, list[Batch]]:  # fmt: skip
+    """The search from the ``saved`` state (None: afresh), and its archive; with ``out``,
+    the folder replaced after each new generation."""
     from quadafc.results_folder import replacing
 
-    lo = np.array([b[1] for b in spec.parameters])
-    hi = np.array([b[2] for b in spec.parameters])
-    dim = lo.size
-    state: dict[str, Any] = {}
-    counted = {"evals": evals, "first": True}
+    lo, hi = spec.bounds()
+    archive = _batches(saved) if saved is not None else []
+    history: list[dict] = []
+    done: list[Batch] = []
+    evals = 0  # candidates, counted again through the replay
+    secs0 = float(saved["seconds"]) if saved is not None else 0.0
     t0 = time.perf_counter()
+    fresh = {"first": True, "runs": 0}
 
-    def objective(xt: np.ndarray) -> np.ndarray:  # scipy passes (dim, S)
-        pop = np.atleast_2d(xt.T) if xt.ndim == 2 else xt[None, :]
-        counted["evals"] += pop.shape[0]
-        return evaluate(spec, pop)
+    def problem_eval(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        fresh["runs"] += x.shape[0] * spec.n_cases
+        return objectives(spec, run_values(spec, x))
 
-    def callback(intermediate_result: Any) -> None:
-        res = intermediate_result
-        energies = np.asarray(res.population_energies, dtype=float)
-        gen = len(history)
-        history.append({"generation": gen, "best": float(res.fun),
-                        "mean": float(np.mean(energies))})  # fmt: skip
-        say(f"generation {gen}: best {res.fun:.6g}, mean {np.mean(energies):.6g}")
-        state.update(population=np.array(res.population, dtype=float), energies=energies,
-                     evaluations=np.int64(counted["evals"]),
-                     seconds=np.float64(seconds + time.perf_counter() - t0),
-                     spec_sha256=np.array(spec.digest()))  # fmt: skip
+    def on_batch(k: int, b: Batch, replayed: bool) -> None:
+        nonlocal evals
+        done.append(b)
+        evals += len(b.x)
+        history.append(_history_row(spec, k, done, evals))
+        if replayed:
+            if k == len(archive) - 1:
+                say(f"replayed the {k + 1} saved generations (no run repeated)")
+            return
+        spent = time.perf_counter() - t0
+        rate = fresh["runs"] / spent if spent > 0 else math.inf
+        left = (spec.maxiter - k) * spec.runs_per_generation / rate if rate > 0 else math.nan
+        h = history[-1]
+        got = f"best {h['best']:.6g}" if spec.n_obj == 1 else f"front {h['front']}"
+        say(
+            f"generation {k}/{spec.maxiter}: {got}, {h['feasible']}/{len(b.x)} feasible; "
+            f"{rate:.0f} runs/s, ETA {left:.0f} s"
+        )
         if out is not None:
-            first, counted["first"] = counted["first"], False
+            first, fresh["first"] = fresh["first"], False
             with replacing(out, "tune", argv or ["tune"], force=force and first) as tmp:
-                _save(tmp, state, history)
+                _save(tmp, spec, done, history, evals, secs0 + time.perf_counter() - t0)
 
-    # A resumed search runs the generations left, from the saved population, with the random
-    # stream restarted from the seed (scipy keeps no generator state to save): the result is
-    # a continuation, not the bits an uninterrupted run would give.
+    problem = Problem(lo, hi, spec.n_obj, len(spec.constraint_names), problem_eval)
     try:
-        res = differential_evolution(
-            objective, list(zip(lo, hi, strict=True)), popsize=spec.popsize,
-            maxiter=spec.maxiter - len(history), seed=(spec.seed + len(history)) % SEED_LIMIT,
-            init="latinhypercube" if init is None else init,
-            polish=False, vectorized=True, updating="deferred", callback=callback, tol=0.0,
-        )  # fmt: skip
-    except RuntimeError as e:  # scipy wraps what the objective raised: say that instead
-        if isinstance(e.__cause__, ConfigError | OSError | MemoryError):
-            raise e.__cause__ from None
-        raise
+        run(problem, spec.method, spec.popsize, spec.maxiter, spec.seed, archive, on_batch)
+    except ReplayMismatch as e:
+        raise ConfigError(
+            "--resume",
+            str(out),
+            f"a tuning this quadafc can replay ({e}: "
+            "another optimiser version; --force starts afresh)",
+        ) from None
     spent = time.perf_counter() - t0
-    say(f"{counted['evals'] - evals} candidates evaluated in {spent:.1f} s; {dim} parameters")
-    result = TuneResult(spec, np.asarray(res.x), float(res.fun), history, counted["evals"],
-                        seconds + spent)  # fmt: skip
-    return result, state
+    if fresh["runs"]:
+        say(f"{fresh['runs']} runs in {spent:.1f} s; {lo.size} parameters, {spec.n_cases} "
+            "cases")  # fmt: skip
+    res = _result(spec, done, history, evals, secs0 + spent)
+    if spec.holdout is not None and res.feasible:
+        from quadafc.sweeps.holdout import evaluate_holdout
+
+        res.holdout = evaluate_holdout(spec, res, say)
+    return res, done
 
 
 def tune(
@@ -499,13 +422,13 @@ def tune(
     argv: list[str] | None = None,
     source: str | None = None,
 ) -> TuneResult:
-    """Run differential evolution on ``spec``. With ``out``, a tuning folder (docs/tuning.md):
-    held exclusively for the whole search (:func:`quadafc.results_folder.locked`), replaced
-    as a whole after every generation (the population, its energies, the history) and at the
-    end (with ``best.toml``, ``result.json`` and ``convergence.png``), each time with a
-    manifest: a search killed at any moment leaves a complete folder
-    (:func:`quadafc.results_folder.verify` passes), which ``resume`` continues, or finishes
-    when its last generation was saved.
+    """Search ``spec``. With ``out``, a tuning folder (docs/tuning.md): held exclusively for
+    the whole search (:func:`quadafc.results_folder.locked`), replaced as a whole after
+    every generation (every candidate evaluated, the history) and at the end (with
+    ``best.toml``, ``result.json``, ``convergence.png`` and the front's and held-out
+    tables), each time with a manifest: a search killed at any moment leaves a complete
+    folder (:func:`quadafc.results_folder.verify` passes), which ``resume`` continues (the
+    saved generations replayed, not rerun), or finishes when its last generation was saved.
 
     ``out`` must be new or empty; a tuning folder with ``resume`` (started from a spec with
     the same :meth:`TuneSpec.digest`) or ``force`` (started afresh); or, with ``force``, any
@@ -518,28 +441,15 @@ def tune(
     if out is None:
         if resume:
             raise ConfigError("--resume", None, "a tuning folder to resume (out)")
-        return _search(spec, None, [], 0, 0.0, say)[0]
+        return _search(spec, None, say)[0]
     out = Path(out)
     argv = list(argv) if argv is not None else ["tune"]
     check_replaceable(out, "tune", force=force and not resume)
     with locked(out):
         check_replaceable(out, "tune", force=force and not resume)  # again, holding it
         saved = _start(spec, out, resume, force)
-        if saved is None:
-            res, state = _search(spec, None, [], 0, 0.0, say, out, argv, force)
-        else:
-            history = _history(saved["history"])
-            evals, secs = int(saved["evaluations"]), float(saved["seconds"])
-            if len(history) >= spec.maxiter:  # killed after its last generation: finish it
-                say(f"all {len(history)} generations were saved: writing the outputs")
-                i = int(np.argmin(saved["energies"]))
-                res = TuneResult(spec, saved["population"][i], float(saved["energies"][i]),
-                                 history, evals, secs)  # fmt: skip
-                state = {k: v for k, v in saved.items() if k != "history"}
-            else:
-                res, state = _search(spec, saved["population"], history, evals, secs, say,
-                                     out, argv)  # fmt: skip
+        res, batches = _search(spec, saved, say, out, argv, force and saved is None)
         with replacing(out, "tune", argv) as tmp:
-            _save(tmp, state, res.history)
+            _save(tmp, spec, batches, res.history, res.evaluations, res.seconds)
             _write_outputs(tmp, res, source or spec.name)
     return res
