@@ -416,17 +416,26 @@ def build_parser() -> argparse.ArgumentParser:
         "realism_runs.csv, figures/realism_*.png, report.md and report.html",
     )
     st.add_argument(
+        "--design",
+        action="store_true",
+        help="run the design study instead: every scheme's z-loop design tuned for z error "
+        "and z jerk (NSGA-II) under the ideal and typical realistic settings, then "
+        "evaluated on held-out cases (quadafc/study/design.py); writes design*.csv, "
+        "tunings/, figures/design_*.png, report.md and report.html",
+    )
+    st.add_argument(
         "--quick",
         action="store_true",
-        help="with --realism: 2 s runs, one seed, two levels per factor (a smoke test, not "
-        "for conclusions)",
+        help="with --realism: 2 s runs, one seed, two levels per factor; with --design: PID "
+        "and PID-AFC, one setting, a tiny search (smoke tests, not for conclusions)",
     )
     st.add_argument(
         "--seeds",
         type=_count,
         default=None,
         metavar="N",
-        help="with --realism: seeds per stochastic setting (default 5; 1 with --quick)",
+        help="with --realism: seeds per stochastic setting (default 5; 1 with --quick); "
+        "with --design: drawn conditions per training case (default 4)",
     )
 
     sw = sub.add_parser(
@@ -1031,12 +1040,19 @@ def cmd_study(args: argparse.Namespace) -> int:
     if args.realism and args.mat:
         raise ConfigError("--mat", True, "no value with --realism (the realism study has no "
                           ".mat export yet; its CSVs load with readtable)")  # fmt: skip
+    if args.realism and args.design:
+        raise ConfigError("--design", True, "not with --realism (one study per folder)")
+    if args.design and args.mat:
+        raise ConfigError("--mat", True, "no value with --design (its CSVs load with "
+                          "readtable)")  # fmt: skip
     if args.realism:
         return cmd_study_realism(args)
+    if args.design:
+        return cmd_study_design(args)
     for flag, value in (("--quick", args.quick), ("--seeds", args.seeds)):
         if value:
-            raise ConfigError(flag, value, "no value without --realism (the paper's study "
-                              "runs each case once)")  # fmt: skip
+            raise ConfigError(flag, value, "no value without --realism or --design (the "
+                              "paper's study runs each case once)")  # fmt: skip
     args.out = args.out or Path("results")
     t0 = time.perf_counter()
 
@@ -1119,6 +1135,52 @@ def cmd_study_realism(args: argparse.Namespace) -> int:
     print(main_table(res).to_string(index=False))
     if not res.table.empty and (res.table.diverged_runs > 0).any():
         print("div k/N: k of N seeds diverged; *: some did (mean over the others)")
+    log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
+             time.perf_counter() - t0)  # fmt: skip
+    return EXIT_OK
+
+
+#: The command a design study's manifest names.
+DESIGN_COMMAND = "study --design"
+
+
+def cmd_study_design(args: argparse.Namespace) -> int:
+    """``quadafc study --design``: the design study (quadafc/study/design.py) into --out."""
+    import shlex
+    import time
+
+    from quadafc.errors import ConfigError
+    from quadafc.results_folder import check_replaceable, replacing
+    from quadafc.study.design import DesignConfig, run_design
+    from quadafc.study.design_report import answer, write_design
+
+    for flag, value in (("--sensitivity", args.sensitivity),
+                        ("--frequency-unit", args.frequency_unit),
+                        ("--reference", args.reference),
+                        ("--csv-digits", args.csv_digits)):  # fmt: skip
+        if value:
+            raise ConfigError(flag, value, "no value with --design (it runs the paper's 1 Hz "
+                              "sine and pulse and step reference)")  # fmt: skip
+    out: Path = args.out or Path("results-design")
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
+
+    check_output_folder(out)
+    check_replaceable(out, DESIGN_COMMAND, force=args.force)
+    cfg = DesignConfig.quick_config() if args.quick else DesignConfig()
+    if args.seeds is not None:
+        cfg = dataclasses.replace(cfg, samples=args.seeds)
+    res = run_design(cfg, progress=say)
+    command = "quadafc " + shlex.join(args.argv)
+    with _writing("--out", out), replacing(out, DESIGN_COMMAND, args.argv,
+                                           force=args.force) as tmp:  # fmt: skip
+        write_design(res, tmp, command=command, svg=args.svg, progress=say)
+    print()
+    print(f"{res.runs:,} runs in {res.timing['total']:.1f} s ({len(res.tunings)} tunings)")
+    for line in answer(res):
+        print("- " + line.replace("**", ""))
     log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
              time.perf_counter() - t0)  # fmt: skip
     return EXIT_OK

@@ -616,3 +616,40 @@ def front_figure(front: Any, goals: Sequence[str], knee: int, name: str,
         ax.set_visible(False)
     fig.suptitle(f"quadafc tune: {name}, the Pareto front")
     return fig
+
+
+def design_figure(fronts: dict[str, Any], held: dict[str, Any], goals: Sequence[str],
+                  title: str) -> Figure:  # fmt: skip
+    """One setting of the design study: each scheme's training front (left) and its
+    held-out points with their 95 % intervals (right), knees starred.
+
+    ``fronts``: scheme -> (n, 2) training objectives; ``held``: scheme -> dict with arrays
+    ``x``, ``y``, ``xerr``, ``yerr`` (held-out means and interval half-widths) and ``knee``
+    (index)."""
+    plt = _pyplot()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (scheme, f) in enumerate(fronts.items()):
+        c = colors[k % len(colors)]
+        f = np.asarray(f, dtype=float)
+        if f.size:
+            o = np.argsort(f[:, 0])
+            a.plot(f[o, 0], f[o, 1], "-o", ms=3, color=c, label=scheme)
+        h = held.get(scheme)
+        if h is not None and len(h["x"]):
+            b.errorbar(h["x"], h["y"], xerr=h["xerr"], yerr=h["yerr"], fmt="o", ms=4, color=c,
+                       alpha=0.8, capsize=2, label=scheme)  # fmt: skip
+            kn = h["knee"]
+            if kn is not None:
+                b.plot(h["x"][kn], h["y"][kn], "*", ms=14, color=c, mec="k")
+    for ax, what in ((a, "training cases (the search's aggregate)"),
+                     (b, "held-out cases (mean, 95 % interval; star: knee)")):  # fmt: skip
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(goals[0])
+        ax.set_ylabel(goals[1])
+        ax.grid(alpha=0.3, which="both")
+        ax.set_title(what, fontsize=10)
+        ax.legend(fontsize=8)
+    fig.suptitle(title)
+    return fig

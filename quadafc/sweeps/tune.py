@@ -38,8 +38,16 @@ from quadafc.errors import ConfigError
 from quadafc.optimize import Batch, Problem, ReplayMismatch, knee_index, nondominated, run
 from quadafc.sweeps.tune_spec import TuneSpec, load_tune_spec
 
-__all__ = ["RunValues", "TuneResult", "TuneSpec", "evaluate", "load_tune_spec", "run_values",
-           "tune"]  # fmt: skip
+__all__ = [
+    "RunValues",
+    "TuneResult",
+    "TuneSpec",
+    "evaluate",
+    "load_tune_spec",
+    "run_values",
+    "tune",
+    "write_outputs",
+]  # fmt: skip
 
 #: The search's state in a tuning folder, replaced with the folder after every generation.
 STATE = "population.npz"
@@ -278,7 +286,7 @@ def _result(spec: TuneSpec, batches: list[Batch], history: list[dict], evaluatio
                       ff[knee], True, fx, ff, knee)  # fmt: skip
 
 
-def _write_outputs(folder: Path, res: TuneResult, source: str) -> None:
+def write_outputs(folder: Path, res: TuneResult, source: str) -> None:
     """best.toml (unless nothing was feasible), result.json, convergence.png; a Pareto
     search's pareto.csv and front.png; the held-out tables."""
     import pandas as pd
@@ -451,5 +459,5 @@ def tune(
         res, batches = _search(spec, saved, say, out, argv, force and saved is None)
         with replacing(out, "tune", argv) as tmp:
             _save(tmp, spec, batches, res.history, res.evaluations, res.seconds)
-            _write_outputs(tmp, res, source or spec.name)
+            write_outputs(tmp, res, source or spec.name)
     return res

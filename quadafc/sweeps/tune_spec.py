@@ -41,6 +41,7 @@ make before anything runs.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
 import json
 import re
@@ -300,7 +301,7 @@ class TuneSpec:
         )  # fmt: skip
 
     # -- sizes and names -------------------------------------------------------------------
-    @property
+    @functools.cached_property
     def members(self) -> tuple[Member, ...]:
         """Every case under every ensemble draw, case by case."""
         return members(self.base, self.cases, self.ensemble)
@@ -398,7 +399,7 @@ class TuneSpec:
                 if k == 0:
                     make_controller(scn.scheme, scn.controller).params(scn)
 
-    @property
+    @functools.cached_property
     def holdout_members(self) -> tuple[Member, ...]:
         if self.holdout is None:
             return ()

@@ -1,0 +1,298 @@
+"""Writing the design study: design.csv (the knees), design_points.csv (every held-out
+point), design_verdicts.csv, design_untuned.csv, one tuning folder per (setting, scheme), a
+figure per setting and report.md / report.html with the answer in numbers."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from quadafc.io import atomic_write, write_csv
+from quadafc.study.design import (
+    AFC,
+    AFC_CUTOFF,
+    GOALS,
+    SETTINGS,
+    DesignResult,
+    filter_delay,
+    verdicts,
+)
+from quadafc.study.report import _md_to_html
+
+__all__ = ["answer", "report_md", "write_design"]
+
+_LABEL = {k: label for k, label, _ in SETTINGS}
+_E, _J = (f"holdout_{g}_mean" for g in GOALS)
+_CE, _CJ = (f"holdout_{g}_ci95" for g in GOALS)
+
+
+def _g(v: Any, digits: int = 3) -> str:
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    return f"{float(v):.{digits}g}"
+
+
+def _pm(mean: Any, half: Any, scale: float = 1.0, digits: int = 3) -> str:
+    if mean is None or not math.isfinite(float(mean)):
+        return "-"
+    h = "" if half is None or not math.isfinite(float(half)) else f" ± {_g(scale * half, 2)}"
+    return f"{_g(scale * mean, digits)}{h}"
+
+
+def _md(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def _case_means(res: DesignResult, setting: str, scheme: str) -> dict[int, tuple[float, float]]:
+    """Held-out case index -> (z error, z jerk) means of the knee over that case's draws."""
+    t = res.tunings[(setting, scheme)]
+    if t.holdout is None:
+        return {}
+    runs = t.holdout.runs
+    knee = runs[(runs["set"] == "holdout") & (runs["point"] == t.knee)
+                & (runs["outcome"] == "completed")]  # fmt: skip
+    return {int(c): (float(g[GOALS[0]].mean()), float(g[GOALS[1]].mean()))
+            for c, g in knee.groupby("case")}  # fmt: skip
+
+
+def answer(res: DesignResult) -> list[str]:
+    """One sentence per setting: whether an AFC design dominates PID's knee on the
+    held-out cases, by how much and at what cost; and what the baselines do."""
+    v = verdicts(res)
+    out = []
+    if v.empty:
+        return ["No setting had both PID and another scheme tuned: nothing to compare."]
+    for setting in dict.fromkeys(v.setting):
+        sub = v[v.setting == setting]
+        r = sub.iloc[0]
+        pid = f"PID's knee {_g(1e3 * r.pid_error)} mm, {_g(r.pid_jerk)} m/s^3"
+        afc = sub[sub.scheme.isin(AFC)]
+        head = f"**{_LABEL.get(setting, setting)}** ({pid}):"
+        dom = afc[afc.dominating > 0]
+        if len(dom):
+            gain = np.minimum(1 / dom.error_ratio, 1 / dom.jerk_ratio)
+            b = dom.loc[gain.idxmax()]
+            cost = ""
+            if isinstance(b.get("afc_cutoff_hz"), float) and math.isfinite(b.afc_cutoff_hz):
+                cost = (f"; its alpha' filter at {_g(b.afc_cutoff_hz)} Hz adds "
+                        f"{_g(b.filter_delay_ms, 2)} ms of delay")  # fmt: skip
+            sure = ("beyond both 95 % intervals" if b.beyond_interval else
+                    "but the 95 % intervals overlap in at least one goal")  # fmt: skip
+            text = (f"yes: {b.scheme} ({b.parameters}) has {_g(b.error_ratio, 2)}x PID's z "
+                    f"error at {_g(b.jerk_ratio, 2)}x its z jerk on the held-out cases, "
+                    f"{sure}{cost}; {int(dom.dominating.sum())} of "
+                    f"{int(afc.points.sum())} AFC-family held-out points dominate PID's "
+                    "knee.")  # fmt: skip
+        elif len(afc):
+            gain = np.minimum(1 / afc.error_ratio, 1 / afc.jerk_ratio)
+            b = afc.loc[gain.idxmax()] if gain.notna().any() else afc.iloc[0]
+            text = (f"no: none of the AFC family's {int(afc.points.sum())} held-out points "
+                    f"dominates PID's knee; the closest, {b.scheme}, has "
+                    f"{_g(b.error_ratio, 2)}x PID's z error at {_g(b.jerk_ratio, 2)}x its "
+                    "z jerk.")  # fmt: skip
+        else:
+            text = "no AFC scheme was tuned here."
+        base = sub[~sub.scheme.isin(AFC)]
+        others = "; ".join(
+            f"{r2.scheme}: {int(r2.dominating)} of {int(r2.points)} points dominate"
+            + (f" (best {_g(r2.error_ratio, 2)}x error, {_g(r2.jerk_ratio, 2)}x jerk)"
+               if isinstance(r2.get("error_ratio"), float) else "")
+            for _, r2 in base.iterrows())  # fmt: skip
+        out.append(f"{head} {text}" + (f" Baselines: {others}." if others else ""))
+    return out
+
+
+def _knee_table(res: DesignResult) -> pd.DataFrame:
+    rows = []
+    for _, k in res.knees.iterrows():
+        if "point" not in k or not isinstance(k.get("parameters"), str):
+            rows.append({"setting": k.setting, "scheme": k.scheme, "parameters": "nothing "
+                         "feasible"})  # fmt: skip
+            continue
+        cm = _case_means(res, k.setting, k.scheme)
+        rows.append({
+            "setting": k.setting, "scheme": k.scheme, "knee parameters": k.parameters,
+            "train z err (mm)": _g(1e3 * k[f"train_{GOALS[0]}"]),
+            "train z jerk": _g(k[f"train_{GOALS[1]}"]),
+            "held-out z err (mm)": _pm(k[_E], k[_CE], 1e3),
+            "held-out z jerk": _pm(k[_J], k[_CJ]),
+            "pulse: err (mm) / jerk": (f"{_g(1e3 * cm[0][0])} / {_g(cm[0][1])}" if 0 in cm
+                                       else "-"),
+            "sine, new draws: err (mm) / jerk": (f"{_g(1e3 * cm[1][0])} / {_g(cm[1][1])}"
+                                                 if 1 in cm else "-"),
+            "held-out diverged": int(k.holdout_diverged),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def _untuned_table(res: DesignResult) -> pd.DataFrame:
+    rows = []
+    knees = res.knees.set_index(["setting", "scheme"]) if not res.knees.empty else None
+    for _, u in res.untuned.iterrows():
+        k = knees.loc[(u.setting, u.scheme)] if knees is not None else None
+        ke = k[_E] if k is not None and _E in k else math.nan
+        kj = k[_J] if k is not None and _J in k else math.nan
+        rows.append({
+            "setting": u.setting, "scheme": u.scheme, "paper's values": u.parameters,
+            "held-out z err (mm)": _pm(u[_E], u[_CE], 1e3),
+            "held-out z jerk": _pm(u[_J], u[_CJ]),
+            "diverged": int(u.holdout_diverged),
+            "tuned knee / untuned: err, jerk": (f"{_g(ke / u[_E], 2)}, {_g(kj / u[_J], 2)}"
+                                                if u.holdout_diverged == 0 else "-"),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def _verdict_table(res: DesignResult) -> pd.DataFrame:
+    v = verdicts(res)
+    rows = []
+    for _, r in v.iterrows():
+        cut = r.get("afc_cutoff_hz")
+        rows.append({
+            "setting": r.setting, "scheme": r.scheme,
+            "points dominating PID's knee": f"{int(r.dominating)} of {int(r.points)}",
+            "best: err / PID's": _g(r.get("error_ratio"), 2),
+            "jerk / PID's": _g(r.get("jerk_ratio"), 2),
+            "beyond 95 % intervals": "yes" if r.get("beyond_interval") is True else "no",
+            "C(it, PID) / C(PID, it)": f"{_g(r.covers_pid, 2)} / {_g(r.covered_by_pid, 2)}",
+            "alpha' cut-off (Hz), delay (ms)": (f"{_g(cut)}, {_g(1e3 * filter_delay(cut), 2)}"
+                                               if isinstance(cut, float) and math.isfinite(cut)
+                                               else "-"),
+            "its parameters": r.get("parameters", "-"),
+        })  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def report_md(res: DesignResult, figures: dict[str, str], command: str) -> str:
+    cfg = res.config
+    lines = [
+        "# quadafc design study: can AFC be tuned to beat PID on a realistic vehicle?", "",
+        f"Made by `{command}`. Budget: {cfg.budget}; {res.runs:,} runs of {cfg.duration:g} s, "
+        f"{res.timing.get('total', math.nan):.0f} s on this machine (of which "
+        f"{res.timing.get('compile', math.nan):.0f} s compiling loops)." + (
+            " **--quick: a smoke run, too small for conclusions.**" if cfg.quick else ""), "",
+        "Each (setting, scheme) is a Pareto search (NSGA-II, pymoo) over its z-loop design "
+        f"for two goals, the z RMS error and the z RMS body jerk after {cfg.transient:g} s, "
+        f"each aggregated over the training cases by {cfg.aggregate} (the mean of the worse "
+        "half); a run that diverges makes the design infeasible. Training: the paper's 1 Hz "
+        "sine on z, phi and theta, masses drawn in 0.65 kg +-10 % and seeds drawn for sensor "
+        "noise and turbulence. Held out: the paper's pulse disturbance and the sine, under "
+        "masses and seeds the search never saw. PID's knee (the front point nearest the ideal "
+        "after scaling each goal to [0, 1]) is the PID design the others must beat.", "",
+        "## The answer", "",
+    ]  # fmt: skip
+    lines += [f"- {s}" for s in answer(res)]
+    lines += [
+        "",
+        "A point dominates PID's knee when both its held-out mean z error and its "
+        "held-out mean z jerk are lower. The best point is the one with the largest "
+        "smaller improvement, min(PID's error / its error, PID's jerk / its jerk).",
+        "",
+    ]
+    lines += ["## Against PID's knee, on the held-out cases", "", _md(_verdict_table(res)), ""]
+    lines += [
+        "## The knees",
+        "",
+        "z error in mm, z jerk in m/s^3; held-out values are means "
+        "with the half-width of the Student-t 95 % interval over the held-out cases "
+        "(pulse and sine together, so the intervals are wide: the two disturbances "
+        "differ); then each held-out disturbance alone.",
+        "",
+        _md(_knee_table(res)),
+        "",
+    ]
+    if not res.untuned.empty:
+        lines += ["## What tuning buys", "", "The same parameters at the paper's values (and "
+                  "the baselines' defaults) on the same held-out cases.", "",
+                  _md(_untuned_table(res)), ""]  # fmt: skip
+    lines += ["## The fronts", ""]
+    for setting, stem in figures.items():
+        lines += [
+            f"### {_LABEL.get(setting, setting)}",
+            "",
+            f"![{setting}](figures/{stem}.png)",
+            "",
+        ]
+    lines += ["## The settings", ""]
+    for key, label, spec in SETTINGS:
+        if key in cfg.settings:
+            lines.append(f"- `{key}`: {label}; scenario keys `{_flat(spec) or 'none'}`.")
+    lines += [
+        "",
+        f"AFC schemes under a setting with sensors also tune their alpha' filter "
+        f"(`sensors.afc_filter_order = 2`, `{AFC_CUTOFF[0]}` in {AFC_CUTOFF[1]}). The "
+        "per-tuning folders (`tunings/SETTING-SCHEME/`) hold each search's "
+        "`pareto.csv`, `holdout.csv`, `holdout_runs.csv`, `history.csv`, `front.png` "
+        "and the knee's `best.toml`.",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _flat(d: dict, prefix: str = "") -> str:
+    parts = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            parts.append(_flat(v, f"{prefix}{k}."))
+        else:
+            parts.append(f"{prefix}{k} = {v:g}" if isinstance(v, float) else f"{prefix}{k} = {v}")
+    return ", ".join(p for p in parts if p)
+
+
+def _figure(res: DesignResult, setting: str) -> Any:
+    from quadafc import plots
+
+    fronts, held = {}, {}
+    for (s, scheme), t in res.tunings.items():
+        if s != setting:
+            continue
+        fronts[scheme] = t.front_f
+        if t.holdout is not None:
+            tab = t.holdout.table
+            knee = np.flatnonzero(tab["knee"].to_numpy())
+            held[scheme] = {"x": tab[_E].to_numpy(), "y": tab[_J].to_numpy(),
+                            "xerr": np.nan_to_num(tab[_CE].to_numpy()),
+                            "yerr": np.nan_to_num(tab[_CJ].to_numpy()),
+                            "knee": int(knee[0]) if knee.size else None}  # fmt: skip
+    return plots.design_figure(fronts, held, GOALS, f"design study: {_LABEL.get(setting)}")
+
+
+def write_design(res: DesignResult, out: str | Path, *,
+                 command: str = "quadafc study --design", svg: bool = False,
+                 progress: Callable[[str], None] | None = None) -> Path:  # fmt: skip
+    """Write the study's tables, tuning folders, figures and report into ``out``."""
+    from quadafc import plots
+    from quadafc.sweeps.tune import write_outputs
+
+    say = progress or (lambda _msg: None)
+    out = Path(out)
+    write_csv(out / "design.csv", res.knees)
+    write_csv(out / "design_points.csv", res.points)
+    write_csv(out / "design_verdicts.csv", verdicts(res))
+    write_csv(out / "design_untuned.csv", res.untuned)
+    for (setting, scheme), t in res.tunings.items():
+        d = out / "tunings" / f"{setting}-{scheme}"
+        d.mkdir(parents=True, exist_ok=True)
+        write_outputs(d, t, f"{command} ({setting}, {scheme})")
+    say("drawing figures")
+    figures = {}
+    for setting in dict.fromkeys(s for s, _ in res.tunings):
+        stem = f"design_{setting}"
+        plots.save_figure(_figure(res, setting), out / "figures" / stem,
+                          ["png", "svg"] if svg else ["png"])  # fmt: skip
+        figures[setting] = stem
+    md = report_md(res, figures, command)
+    atomic_write(out / "report.md", lambda p: p.write_text(md, encoding="utf-8"))
+    page = _md_to_html(md, out).replace("<title>quadafc study</title>",
+                                        "<title>quadafc design study</title>")  # fmt: skip
+    atomic_write(out / "report.html", lambda p: p.write_text(page, encoding="utf-8"))
+    return out
