@@ -60,18 +60,30 @@ def test_the_knee_figures_are_recomputed_from_the_held_out_runs(quick) -> None:
         assert k["train_z.rms_error"] == pytest.approx(f["z.rms_error"], rel=1e-12)
 
 
-def test_the_verdicts_are_recomputed_from_the_points_table(quick) -> None:
-    pts = pd.read_csv(quick / "design_points.csv")
+def test_the_verdicts_are_recomputed_from_the_held_out_runs(quick) -> None:
+    """Each held-out case alone (pulse: case 0, sine: case 1) and both together ("all"):
+    the means recomputed from holdout_runs.csv, the dominance count from them."""
     v = pd.read_csv(quick / "design_verdicts.csv")
-    e, j = "holdout_z.rms_error_mean", "holdout_z.rms_jerk_mean"
-    pid = pts[(pts.scheme == "pid") & pts.knee].iloc[0]
+    assert list(dict.fromkeys(v.held_out)) == ["pulse", "sine, new draws", "all"]
+
+    def means(scheme: str, case: int | None) -> pd.DataFrame:
+        runs = pd.read_csv(quick / "tunings" / f"typical-filtered-{scheme}" / "holdout_runs.csv")
+        runs = runs[(runs["set"] == "holdout") & (runs["outcome"] == "completed")]
+        if case is not None:
+            runs = runs[runs["case"] == case]
+        return runs.groupby("point")[["z.rms_error", "z.rms_jerk"]].mean()
+
+    knee = int(pd.read_csv(quick / "design.csv").set_index("scheme").loc["pid", "point"])
     for _, r in v.iterrows():
-        mine = pts[(pts.scheme == r.scheme) & (pts.holdout_diverged == 0)]
-        assert r.dominating == int(((mine[e] < pid[e]) & (mine[j] < pid[j])).sum())
-        assert r.pid_error == pytest.approx(pid[e], rel=1e-12)
+        case = {"pulse": 0, "sine, new draws": 1, "all": None}[r.held_out]
+        pid = means("pid", case).loc[knee]
+        mine = means(r.scheme, case)
+        assert r.pid_error == pytest.approx(pid["z.rms_error"], rel=1e-12)
+        dom = (mine["z.rms_error"] < pid["z.rms_error"]) & (mine["z.rms_jerk"] < pid["z.rms_jerk"])
+        assert r.dominating == int(dom.sum())
     md = (quick / "report.md").read_text()
     r = v.iloc[0]
-    assert f"{r.error_ratio:.2g}x PID's z error" in md
+    assert f"{r.error_ratio:.3g}x PID's z error" in md
 
 
 def _result(points: list[dict]) -> DesignResult:
@@ -94,6 +106,7 @@ def test_the_verdict_logic_on_a_constructed_case() -> None:
         {"scheme": "adrc", "knee": True, e: 2.0, j: 1.0},
     ])  # fmt: skip
     v = verdicts(res).set_index("scheme")
+    assert (v.held_out == "all").all()
     afc = v.loc["pid-afc"]
     assert afc.dominating == 2 and afc.points == 3
     assert afc.error_ratio == 0.5 and afc.jerk_ratio == 0.8  # min(2, 1.25) > min(5, 1.05)

@@ -80,6 +80,8 @@ SPACES: dict[str, dict[str, list[float]]] = {
 #: tuned wherever the loop has sensors.
 AFC_CUTOFF = ("sensors.afc_cutoff_hz", [4.0, 100.0])
 GOALS = ("z.rms_error", "z.rms_jerk")
+#: The held-out cases, in the order of spec_for's [holdout] cases: each judged alone too.
+HOLDOUT = ("pulse", "sine, new draws")
 
 
 @dataclass(frozen=True)
@@ -279,14 +281,33 @@ def _tables(tunings: dict[tuple[str, str], TuneResult]) -> tuple[pd.DataFrame, p
             krows.append(base)
             continue
         tab = res.holdout.table
+        per_case = _per_case(res)
         for _, row in tab.iterrows():
-            p = {**base, **{k: row[k] for k in tab.columns}}
+            p = {**base, **{k: row[k] for k in tab.columns}, **per_case.get(int(row["point"]), {})}
             p["parameters"] = _describe(res.spec, np.array([row[q] for q, _, _ in
                                                             res.spec.parameters]))  # fmt: skip
             prows.append(p)
             if row["knee"]:
                 krows.append(p)
     return pd.DataFrame(krows), pd.DataFrame(prows)
+
+
+def _per_case(res: TuneResult) -> dict[int, dict[str, Any]]:
+    """Point -> the held-out means, interval half-widths and divergences of each held-out
+    case alone (columns ``c{k}_{goal}_mean``, ``c{k}_{goal}_ci95``, ``c{k}_diverged``)."""
+    from quadafc.optimize import t_interval
+
+    runs = res.holdout.runs
+    runs = runs[runs["set"] == "holdout"]
+    out: dict[int, dict[str, Any]] = {}
+    for (point, case), g in runs.groupby(["point", "case"]):
+        row = out.setdefault(int(point), {})
+        done = g[g["outcome"] == "completed"]
+        row[f"c{case}_diverged"] = int(len(g) - len(done))
+        for goal in GOALS:
+            mean, half, _ = t_interval(done[goal].to_numpy())
+            row[f"c{case}_{goal}_mean"], row[f"c{case}_{goal}_ci95"] = mean, half
+    return out
 
 
 def filter_delay(cutoff_hz: float, order: int = 2) -> float:
@@ -296,32 +317,37 @@ def filter_delay(cutoff_hz: float, order: int = 2) -> float:
     return (math.sqrt(2) if order == 2 else 1.0) / wc
 
 
-def verdicts(res: DesignResult) -> pd.DataFrame:
+def verdicts(res: DesignResult, case: int | None = None) -> pd.DataFrame:
     """Per setting and scheme (PID excepted), against PID's knee on the held-out cases: how
     many of the scheme's held-out points dominate it, the best of them (the largest
     smaller of the two improvements), its ratios to PID's knee, whether both goals are
     better beyond the 95 % intervals, and the cost of its alpha' filter; and the set
-    coverage both ways between the scheme's held-out points and PID's (:func:`_coverage`)."""
+    coverage both ways between the scheme's held-out points and PID's (:func:`_coverage`).
+    ``case``: judged on that held-out case alone (its index in :data:`HOLDOUT`), or on all
+    of them together (None)."""
     pts = res.points
     rows = []
-    if pts.empty:
+    pre = "holdout_" if case is None else f"c{case}_"
+    if pts.empty or f"{pre}{GOALS[0]}_mean" not in pts:
         return pd.DataFrame(rows)
-    e, j = (f"holdout_{g}_mean" for g in GOALS)
-    ce, cj = (f"holdout_{g}_ci95" for g in GOALS)
+    e, j = (f"{pre}{g}_mean" for g in GOALS)
+    ce, cj = (f"{pre}{g}_ci95" for g in GOALS)
+    div = f"{pre}diverged"
     for setting in dict.fromkeys(pts.setting):
         sub = pts[pts.setting == setting]
         ref = sub[(sub.scheme == "pid") & sub.knee]
         if ref.empty:
             continue
         r = ref.iloc[0]
-        pid_pts = sub[(sub.scheme == "pid") & (sub.holdout_diverged == 0)]
+        pid_pts = sub[(sub.scheme == "pid") & (sub[div] == 0)]
         for scheme in dict.fromkeys(sub.scheme):
             if scheme == "pid":
                 continue
-            mine = sub[(sub.scheme == scheme) & (sub.holdout_diverged == 0)]
+            mine = sub[(sub.scheme == scheme) & (sub[div] == 0)]
             dom = mine[(mine[e] < r[e]) & (mine[j] < r[j])]
             row: dict[str, Any] = {
-                "setting": setting, "scheme": scheme, "points": len(sub[sub.scheme == scheme]),
+                "setting": setting, "held_out": "all" if case is None else HOLDOUT[case],
+                "scheme": scheme, "points": len(sub[sub.scheme == scheme]),
                 "dominating": len(dom), "pid_error": r[e], "pid_jerk": r[j],
                 "covers_pid": _coverage(mine, pid_pts, e, j),
                 "covered_by_pid": _coverage(pid_pts, mine, e, j),

@@ -17,6 +17,7 @@ from quadafc.study.design import (
     AFC,
     AFC_CUTOFF,
     GOALS,
+    HOLDOUT,
     SETTINGS,
     DesignResult,
     filter_delay,
@@ -24,7 +25,7 @@ from quadafc.study.design import (
 )
 from quadafc.study.report import _md_to_html
 
-__all__ = ["answer", "report_md", "write_design"]
+__all__ = ["all_verdicts", "answer", "report_md", "write_design"]
 
 _LABEL = {k: label for k, label, _ in SETTINGS}
 _E, _J = (f"holdout_{g}_mean" for g in GOALS)
@@ -64,50 +65,60 @@ def _case_means(res: DesignResult, setting: str, scheme: str) -> dict[int, tuple
             for c, g in knee.groupby("case")}  # fmt: skip
 
 
+def all_verdicts(res: DesignResult) -> pd.DataFrame:
+    """:func:`~quadafc.study.design.verdicts` on each held-out case alone, then on all of
+    them together."""
+    frames = [verdicts(res, c) for c in range(len(HOLDOUT))] + [verdicts(res)]
+    frames = [f for f in frames if not f.empty]
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
+
+
+def _clause(sub: pd.DataFrame) -> str:
+    """Whether an AFC-family point dominates PID's knee on one held-out case."""
+    r = sub.iloc[0]
+    afc = sub[sub.scheme.isin(AFC)]
+    pid = f"PID's knee {_g(1e3 * r.pid_error)} mm, {_g(r.pid_jerk)} m/s^3"
+    dom = afc[afc.dominating > 0]
+    if len(dom):
+        gain = np.minimum(1 / dom.error_ratio, 1 / dom.jerk_ratio)
+        b = dom.loc[gain.idxmax()]
+        cost = ""
+        if isinstance(b.get("afc_cutoff_hz"), float) and math.isfinite(b.afc_cutoff_hz):
+            cost = (f"; its alpha' filter at {_g(b.afc_cutoff_hz)} Hz adds "
+                    f"{_g(b.filter_delay_ms, 2)} ms of delay")  # fmt: skip
+        sure = ("beyond both 95 % intervals" if b.beyond_interval else
+                "but the 95 % intervals overlap in at least one goal")  # fmt: skip
+        text = (f"**yes**, {b.scheme} ({b.parameters}) has {_g(b.error_ratio)}x PID's z "
+                f"error at {_g(b.jerk_ratio)}x its z jerk, {sure}{cost}; "
+                f"{int(dom.dominating.sum())} of {int(afc.points.sum())} AFC-family points "
+                "dominate PID's knee")  # fmt: skip
+    elif len(afc):
+        gain = np.minimum(1 / afc.error_ratio, 1 / afc.jerk_ratio)
+        b = afc.loc[gain.idxmax()] if gain.notna().any() else afc.iloc[0]
+        text = (f"**no**, none of the AFC family's {int(afc.points.sum())} points dominates "
+                f"PID's knee; the closest, {b.scheme}, has {_g(b.error_ratio)}x PID's z "
+                f"error at {_g(b.jerk_ratio)}x its z jerk")  # fmt: skip
+    else:
+        text = "no AFC scheme was tuned here"
+    base = sub[~sub.scheme.isin(AFC)]
+    others = ", ".join(f"{o.scheme} {int(o.dominating)} of {int(o.points)}"
+                       for _, o in base.iterrows())  # fmt: skip
+    return f"on the held-out {r.held_out} ({pid}): {text}" + (
+        f" (baselines' points dominating it: {others})" if others else ""
+    )
+
+
 def answer(res: DesignResult) -> list[str]:
-    """One sentence per setting: whether an AFC design dominates PID's knee on the
-    held-out cases, by how much and at what cost; and what the baselines do."""
-    v = verdicts(res)
-    out = []
+    """One line per setting: on each held-out case, whether an AFC design dominates PID's
+    knee, by how much and at what cost; and how many baseline points do."""
+    v = pd.concat([verdicts(res, c) for c in range(len(HOLDOUT))], ignore_index=True)
     if v.empty:
         return ["No setting had both PID and another scheme tuned: nothing to compare."]
+    out = []
     for setting in dict.fromkeys(v.setting):
         sub = v[v.setting == setting]
-        r = sub.iloc[0]
-        pid = f"PID's knee {_g(1e3 * r.pid_error)} mm, {_g(r.pid_jerk)} m/s^3"
-        afc = sub[sub.scheme.isin(AFC)]
-        head = f"**{_LABEL.get(setting, setting)}** ({pid}):"
-        dom = afc[afc.dominating > 0]
-        if len(dom):
-            gain = np.minimum(1 / dom.error_ratio, 1 / dom.jerk_ratio)
-            b = dom.loc[gain.idxmax()]
-            cost = ""
-            if isinstance(b.get("afc_cutoff_hz"), float) and math.isfinite(b.afc_cutoff_hz):
-                cost = (f"; its alpha' filter at {_g(b.afc_cutoff_hz)} Hz adds "
-                        f"{_g(b.filter_delay_ms, 2)} ms of delay")  # fmt: skip
-            sure = ("beyond both 95 % intervals" if b.beyond_interval else
-                    "but the 95 % intervals overlap in at least one goal")  # fmt: skip
-            text = (f"yes: {b.scheme} ({b.parameters}) has {_g(b.error_ratio, 2)}x PID's z "
-                    f"error at {_g(b.jerk_ratio, 2)}x its z jerk on the held-out cases, "
-                    f"{sure}{cost}; {int(dom.dominating.sum())} of "
-                    f"{int(afc.points.sum())} AFC-family held-out points dominate PID's "
-                    "knee.")  # fmt: skip
-        elif len(afc):
-            gain = np.minimum(1 / afc.error_ratio, 1 / afc.jerk_ratio)
-            b = afc.loc[gain.idxmax()] if gain.notna().any() else afc.iloc[0]
-            text = (f"no: none of the AFC family's {int(afc.points.sum())} held-out points "
-                    f"dominates PID's knee; the closest, {b.scheme}, has "
-                    f"{_g(b.error_ratio, 2)}x PID's z error at {_g(b.jerk_ratio, 2)}x its "
-                    "z jerk.")  # fmt: skip
-        else:
-            text = "no AFC scheme was tuned here."
-        base = sub[~sub.scheme.isin(AFC)]
-        others = "; ".join(
-            f"{r2.scheme}: {int(r2.dominating)} of {int(r2.points)} points dominate"
-            + (f" (best {_g(r2.error_ratio, 2)}x error, {_g(r2.jerk_ratio, 2)}x jerk)"
-               if isinstance(r2.get("error_ratio"), float) else "")
-            for _, r2 in base.iterrows())  # fmt: skip
-        out.append(f"{head} {text}" + (f" Baselines: {others}." if others else ""))
+        parts = [_clause(sub[sub.held_out == h]) for h in dict.fromkeys(sub.held_out)]
+        out.append(f"**{_LABEL.get(setting, setting)}**: " + "; ".join(parts) + ".")
     return out
 
 
@@ -153,15 +164,15 @@ def _untuned_table(res: DesignResult) -> pd.DataFrame:
 
 
 def _verdict_table(res: DesignResult) -> pd.DataFrame:
-    v = verdicts(res)
+    v = pd.concat([verdicts(res, c) for c in range(len(HOLDOUT))], ignore_index=True)
     rows = []
     for _, r in v.iterrows():
         cut = r.get("afc_cutoff_hz")
         rows.append({
-            "setting": r.setting, "scheme": r.scheme,
+            "setting": r.setting, "held out": r.held_out, "scheme": r.scheme,
             "points dominating PID's knee": f"{int(r.dominating)} of {int(r.points)}",
-            "best: err / PID's": _g(r.get("error_ratio"), 2),
-            "jerk / PID's": _g(r.get("jerk_ratio"), 2),
+            "best: err / PID's": _g(r.get("error_ratio")),
+            "jerk / PID's": _g(r.get("jerk_ratio")),
             "beyond 95 % intervals": "yes" if r.get("beyond_interval") is True else "no",
             "C(it, PID) / C(PID, it)": f"{_g(r.covers_pid, 2)} / {_g(r.covered_by_pid, 2)}",
             "alpha' cut-off (Hz), delay (ms)": (f"{_g(cut)}, {_g(1e3 * filter_delay(cut), 2)}"
@@ -198,7 +209,7 @@ def report_md(res: DesignResult, figures: dict[str, str], command: str) -> str:
         "smaller improvement, min(PID's error / its error, PID's jerk / its jerk).",
         "",
     ]
-    lines += ["## Against PID's knee, on the held-out cases", "", _md(_verdict_table(res)), ""]
+    lines += ["## Against PID's knee, on each held-out case", "", _md(_verdict_table(res)), ""]
     lines += [
         "## The knees",
         "",
@@ -277,7 +288,7 @@ def write_design(res: DesignResult, out: str | Path, *,
     out = Path(out)
     write_csv(out / "design.csv", res.knees)
     write_csv(out / "design_points.csv", res.points)
-    write_csv(out / "design_verdicts.csv", verdicts(res))
+    write_csv(out / "design_verdicts.csv", all_verdicts(res))
     write_csv(out / "design_untuned.csv", res.untuned)
     for (setting, scheme), t in res.tunings.items():
         d = out / "tunings" / f"{setting}-{scheme}"
