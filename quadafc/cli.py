@@ -1152,7 +1152,7 @@ def cmd_study_design(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
     from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.design import DesignConfig, run_design
-    from quadafc.study.design_report import answer, write_design
+    from quadafc.study.design_report import answer, headline, write_design
 
     for flag, value in (("--sensitivity", args.sensitivity),
                         ("--frequency-unit", args.frequency_unit),
@@ -1179,6 +1179,7 @@ def cmd_study_design(args: argparse.Namespace) -> int:
         write_design(res, tmp, command=command, svg=args.svg, progress=say)
     print()
     print(f"{res.runs:,} runs in {res.timing['total']:.1f} s ({len(res.tunings)} tunings)")
+    print(headline(res))
     for line in answer(res):
         print("- " + line.replace("**", ""))
     log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
@@ -1241,11 +1242,12 @@ def cmd_tune(args: argparse.Namespace) -> int:
         )
         print(f"quadafc: {spec.name}: {why}; nothing tuned, see {out}", file=sys.stderr)
         return EXIT_DIVERGED
-    what = "knee of the front" if spec.n_obj > 1 else "objective"
     goals = ", ".join(f"{n} {v:.6g}" for n, v in zip(spec.objective_names, res.objectives,
                                                       strict=True))  # fmt: skip
-    print(f"{spec.name}: {what}: {goals} ({spec.aggregate} over {spec.n_cases} cases) after "
-          f"{res.generations} generations ({res.evaluations} candidates, {res.seconds:.1f} s)"
+    what = f"knee of the front: {goals}" if spec.n_obj > 1 else goals
+    cases = f"{spec.n_cases} case{'s' if spec.n_cases != 1 else ''}"
+    print(f"{spec.name}: {what} ({spec.aggregate} over {cases}) after {res.generations} "
+          f"generations ({res.evaluations} candidates, {res.seconds:.1f} s)"
           + (f"; front of {len(res.front_f)}" if spec.n_obj > 1 else ""))  # fmt: skip
     print(json.dumps(dict(zip((p[0] for p in spec.parameters), map(float, res.best),
                               strict=True)), indent=1))  # fmt: skip

@@ -618,38 +618,52 @@ def front_figure(front: Any, goals: Sequence[str], knee: int, name: str,
     return fig
 
 
-def design_figure(fronts: dict[str, Any], held: dict[str, Any], goals: Sequence[str],
-                  title: str) -> Figure:  # fmt: skip
-    """One setting of the design study: each scheme's training front (left) and its
-    held-out points with their 95 % intervals (right), knees starred.
+def design_figure(fronts: dict[str, Any], held: dict[str, dict[str, Any]],
+                  goals: Sequence[str], title: str) -> Figure:  # fmt: skip
+    """One setting of the design study: each scheme's training front (left), then for each
+    held-out case its held-out points with their 95 % intervals, knees starred.
 
-    ``fronts``: scheme -> (n, 2) training objectives; ``held``: scheme -> dict with arrays
-    ``x``, ``y``, ``xerr``, ``yerr`` (held-out means and interval half-widths) and ``knee``
-    (index)."""
+    ``fronts``: scheme -> (n, 2) training objectives; ``held``: panel title -> scheme ->
+    dict with arrays ``x``, ``y``, ``xerr``, ``yerr`` (means and interval half-widths) and
+    ``knee`` (an index or None)."""
+    from matplotlib.ticker import LogFormatter
+
+    class Plain(LogFormatter):  # matplotlib's choice of labelled ticks, written as 0.02, 30
+        def _num_to_string(self, x: float, vmin: float, vmax: float) -> str:
+            return f"{x:g}"
+
     plt = _pyplot()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    n = 1 + len(held)
+    fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 4.8), constrained_layout=True)
+    axes = np.atleast_1d(axes)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    order = list(fronts)
     for k, (scheme, f) in enumerate(fronts.items()):
-        c = colors[k % len(colors)]
         f = np.asarray(f, dtype=float)
         if f.size:
             o = np.argsort(f[:, 0])
-            a.plot(f[o, 0], f[o, 1], "-o", ms=3, color=c, label=scheme)
-        h = held.get(scheme)
-        if h is not None and len(h["x"]):
-            b.errorbar(h["x"], h["y"], xerr=h["xerr"], yerr=h["yerr"], fmt="o", ms=4, color=c,
-                       alpha=0.8, capsize=2, label=scheme)  # fmt: skip
-            kn = h["knee"]
-            if kn is not None:
-                b.plot(h["x"][kn], h["y"][kn], "*", ms=14, color=c, mec="k")
-    for ax, what in ((a, "training cases (the search's aggregate)"),
-                     (b, "held-out cases (mean, 95 % interval; star: knee)")):  # fmt: skip
+            axes[0].plot(f[o, 0], f[o, 1], "-o", ms=3, color=colors[k % len(colors)],
+                         label=scheme)  # fmt: skip
+    for ax, (panel, by_scheme) in zip(axes[1:], held.items(), strict=True):
+        for scheme, h in by_scheme.items():
+            c = colors[order.index(scheme) % len(colors)] if scheme in order else None
+            if not len(h["x"]):
+                continue
+            ax.errorbar(h["x"], h["y"], xerr=h["xerr"], yerr=h["yerr"], fmt="o", ms=4,
+                        color=c, alpha=0.8, capsize=2, label=scheme)  # fmt: skip
+            if h["knee"] is not None:
+                ax.plot(h["x"][h["knee"]], h["y"][h["knee"]], "*", ms=14, color=c, mec="k")
+        ax.set_title(f"held out: {panel} (mean, 95 % interval; star: knee)", fontsize=10)
+    axes[0].set_title("training cases (the search's aggregate)", fontsize=10)
+    for ax in axes:
         ax.set_xscale("log")
         ax.set_yscale("log")
+        for axis in (ax.xaxis, ax.yaxis):
+            axis.set_major_formatter(Plain())
+            axis.set_minor_formatter(Plain(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
         ax.set_xlabel(goals[0])
         ax.set_ylabel(goals[1])
         ax.grid(alpha=0.3, which="both")
-        ax.set_title(what, fontsize=10)
         ax.legend(fontsize=8)
     fig.suptitle(title)
     return fig

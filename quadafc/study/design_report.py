@@ -25,7 +25,7 @@ from quadafc.study.design import (
 )
 from quadafc.study.report import _md_to_html
 
-__all__ = ["all_verdicts", "answer", "report_md", "write_design"]
+__all__ = ["all_verdicts", "answer", "headline", "report_md", "write_design"]
 
 _LABEL = {k: label for k, label, _ in SETTINGS}
 _E, _J = (f"holdout_{g}_mean" for g in GOALS)
@@ -106,6 +106,38 @@ def _clause(sub: pd.DataFrame) -> str:
     return f"on the held-out {r.held_out} ({pid}): {text}" + (
         f" (baselines' points dominating it: {others})" if others else ""
     )
+
+
+def headline(res: DesignResult) -> str:
+    """The answer in one sentence: under which settings a tuned AFC-family design
+    dominates PID's knee on each held-out case, and the best such design's ratios and
+    alpha' filter."""
+    v = pd.concat([verdicts(res, c) for c in range(len(HOLDOUT))], ignore_index=True)
+    if v.empty:
+        return "Nothing to compare (PID and another scheme must be tuned under one setting)."
+    afc = v[v.scheme.isin(AFC)]
+    parts = []
+    for label in HOLDOUT:
+        sub = afc[afc.held_out == label]
+        yes = sub[sub.dominating > 0]
+        where = list(dict.fromkeys(yes.setting))
+        if not where:
+            parts.append(f"on the held-out {label} under none of the settings tuned")
+            continue
+        real = yes[yes.setting != "ideal"]
+        pick = real if len(real) else yes
+        gain = np.minimum(1 / pick.error_ratio, 1 / pick.jerk_ratio)
+        b = pick.loc[gain.idxmax()]
+        cut = ""
+        if isinstance(b.get("afc_cutoff_hz"), float) and math.isfinite(b.afc_cutoff_hz):
+            cut = (f", alpha' filtered at {_g(b.afc_cutoff_hz)} Hz "
+                   f"({_g(b.filter_delay_ms, 2)} ms)")  # fmt: skip
+        n = sub.setting.nunique()
+        parts.append(f"on the held-out {label} under {len(where)} of {n} "
+                     f"setting{'s' if n != 1 else ''} ({', '.join(where)}; at best "
+                     f"{b.scheme} under {b.setting}: {_g(b.error_ratio)}x PID's z error and "
+                     f"{_g(b.jerk_ratio)}x its z jerk{cut})")  # fmt: skip
+    return "A tuned AFC-family design dominates PID's knee " + "; and ".join(parts) + "."
 
 
 def answer(res: DesignResult) -> list[str]:
@@ -199,7 +231,7 @@ def report_md(res: DesignResult, figures: dict[str, str], command: str) -> str:
         "noise and turbulence. Held out: the paper's pulse disturbance and the sine, under "
         "masses and seeds the search never saw. PID's knee (the front point nearest the ideal "
         "after scaling each goal to [0, 1]) is the PID design the others must beat.", "",
-        "## The answer", "",
+        "## The answer", "", headline(res), "",
     ]  # fmt: skip
     lines += [f"- {s}" for s in answer(res)]
     lines += [
@@ -262,19 +294,26 @@ def _flat(d: dict, prefix: str = "") -> str:
 def _figure(res: DesignResult, setting: str) -> Any:
     from quadafc import plots
 
-    fronts, held = {}, {}
+    fronts: dict[str, Any] = {}
+    held: dict[str, dict[str, Any]] = {label: {} for label in HOLDOUT}
+    pts = res.points
     for (s, scheme), t in res.tunings.items():
         if s != setting:
             continue
         fronts[scheme] = t.front_f
-        if t.holdout is not None:
-            tab = t.holdout.table
-            knee = np.flatnonzero(tab["knee"].to_numpy())
-            held[scheme] = {"x": tab[_E].to_numpy(), "y": tab[_J].to_numpy(),
-                            "xerr": np.nan_to_num(tab[_CE].to_numpy()),
-                            "yerr": np.nan_to_num(tab[_CJ].to_numpy()),
-                            "knee": int(knee[0]) if knee.size else None}  # fmt: skip
-    return plots.design_figure(fronts, held, GOALS, f"design study: {_LABEL.get(setting)}")
+        mine = pts[(pts.setting == s) & (pts.scheme == scheme)] if not pts.empty else pts
+        for c, label in enumerate(HOLDOUT):
+            col = f"c{c}_{GOALS[0]}_mean"
+            if mine.empty or col not in mine:
+                continue
+            knee = np.flatnonzero(mine["knee"].to_numpy())
+            held[label][scheme] = {
+                "x": mine[col].to_numpy(), "y": mine[f"c{c}_{GOALS[1]}_mean"].to_numpy(),
+                "xerr": np.nan_to_num(mine[f"c{c}_{GOALS[0]}_ci95"].to_numpy()),
+                "yerr": np.nan_to_num(mine[f"c{c}_{GOALS[1]}_ci95"].to_numpy()),
+                "knee": int(knee[0]) if knee.size else None}  # fmt: skip
+    labels = ("z RMS error after the transient [m]", "z RMS body jerk [m/s^3]")
+    return plots.design_figure(fronts, held, labels, f"design study: {_LABEL.get(setting)}")
 
 
 def write_design(res: DesignResult, out: str | Path, *,

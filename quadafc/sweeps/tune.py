@@ -302,8 +302,9 @@ def write_outputs(folder: Path, res: TuneResult, source: str) -> None:
     if res.feasible:
         goals = ", ".join(f"{n} {v:.6g}" for n, v in
                           zip(spec.objective_names, res.objectives, strict=True))  # fmt: skip
+        cases = f"{spec.n_cases} case{'s' if spec.n_cases != 1 else ''}"
         head = (f"Tuned by quadafc tune {source}: {what} ({goals}; {spec.aggregate} over "
-                f"{spec.n_cases} cases); merge into a scenario file.")  # fmt: skip
+                f"{cases}); merge into a scenario file.")  # fmt: skip
         text = _toml.dumps(spec.fragment(res.best), header=head)
         (folder / "best.toml").write_text(text, encoding="utf-8")
     summary: dict[str, Any] = {
