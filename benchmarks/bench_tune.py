@@ -27,6 +27,7 @@ def main() -> None:
     ap.add_argument("--candidates", type=int, default=64)
     ap.add_argument("--cases", type=int, default=20)
     ap.add_argument("--duration", type=float, default=20.0)
+    ap.add_argument("--repeats", type=int, default=2)
     args = ap.parse_args()
     cfg = DesignConfig(
         duration=args.duration, transient=min(5.0, args.duration / 2), samples=args.cases
@@ -41,7 +42,6 @@ def main() -> None:
     lo, hi = spec.bounds()
     warm = [spec.scenario((lo + hi) / 2, c % spec.n_cases) for c in range(32)]
     simulate_metrics(warm)  # compile or load the lane kernel (a batch of >= 16 runs)
-    batches = []
 
     def evaluate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return objectives(spec, run_values(spec, x))
@@ -52,16 +52,23 @@ def main() -> None:
     run(
         Problem(lo, hi, 2, 1, lambda x: objectives(small, run_values(small, x))), "nsga2", 2, 0, 0
     )  # warm-up: the imports and pymoo's first setup, a batch of 16 runs
-    t0 = time.perf_counter()
-    batches = run(problem, "nsga2", popsize, 0, spec.seed)
-    t_search = time.perf_counter() - t0
-    x = batches[0].x
-    scns = [spec.scenario(x[i], c) for i in range(len(x)) for c in range(spec.n_cases)]
-    t0 = time.perf_counter()
-    simulate_metrics(scns)
-    t_direct = time.perf_counter() - t0
-    runs = len(scns)
-    print(f"{'case':<44} {'wall s':>8} {'runs/s':>8}")
+    # Interleaved and repeated (direct, search, direct, search): the best of each, so a
+    # drift of the machine's speed within the run falls on both.
+    times: dict[str, list[float]] = {"direct": [], "search": []}
+    runs = 0
+    for _ in range(args.repeats):
+        batches = run(problem, "nsga2", popsize, 0, spec.seed)  # the candidates (untimed)
+        x = batches[0].x
+        scns = [spec.scenario(x[i], c) for i in range(len(x)) for c in range(spec.n_cases)]
+        runs = len(scns)
+        t0 = time.perf_counter()
+        simulate_metrics(scns)
+        times["direct"].append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        run(problem, "nsga2", popsize, 0, spec.seed)
+        times["search"].append(time.perf_counter() - t0)
+    t_direct, t_search = min(times["direct"]), min(times["search"])
+    print(f"{'case (best of ' + str(args.repeats) + ')':<44} {'wall s':>8} {'runs/s':>8}")
     print(f"{'simulate_metrics, scenarios built before':<44} {t_direct:>8.2f} "
           f"{runs / t_direct:>8.1f}")  # fmt: skip
     print(f"{'one NSGA-II generation through tune':<44} {t_search:>8.2f} {runs / t_search:>8.1f}")
