@@ -325,3 +325,25 @@ def test_one_check_builds_a_case_vehicle() -> None:
         "metrics": {"window": [0.5, 1.0]},
     }
     assert Scenario.from_dict(d).replace(name=scn.name) == scn
+
+
+def test_the_front_merged_a_batch_at_a_time_is_the_archive_front() -> None:
+    """tune keeps the front incrementally (the union of the old front and a batch); it must
+    be the non-dominated feasible set of the whole archive."""
+    from quadafc.optimize import Batch
+    from quadafc.sweeps.tune import _Front
+
+    spec = TuneSpec.from_dict({**MULTI, "constraints": {"saturation": 0.5}})
+    rng = np.random.default_rng(8)
+    front, xs, fs, oks = _Front(spec), [], [], []
+    for _ in range(12):
+        x = rng.uniform(size=(15, 2))
+        f = rng.uniform(size=(15, 2))
+        g = rng.uniform(-1, 0.3, size=(15, 2))
+        b = Batch(x, f, g)
+        front.add(b)
+        xs.append(x), fs.append(f), oks.append(b.feasible)
+    f_all, x_all = np.concatenate(fs), np.concatenate(xs)
+    want = nondominated(f_all, np.concatenate(oks))
+    got = {tuple(r) for r in front.x}
+    assert got == {tuple(r) for r in x_all[want]} and len(got) == want.sum()

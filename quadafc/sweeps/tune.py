@@ -191,21 +191,37 @@ def _batches(state: dict[str, Any]) -> list[Batch]:
             for k in range(int(gen.max()) + 1 if gen.size else 0)]  # fmt: skip
 
 
-def _history_row(spec: TuneSpec, k: int, batches: list[Batch], evaluations: int) -> dict:
-    b = batches[-1]
+class _Front:
+    """The feasible non-dominated candidates so far, merged a batch at a time: the new front
+    lies in the union of the old front and the batch, so a long search never compares every
+    pair of its archive. Feasible: every constraint met, and for a penalised objective
+    below the penalty."""
+
+    def __init__(self, spec: TuneSpec) -> None:
+        d, k = len(spec.parameters), spec.n_obj
+        self.penalty = (spec.diverged if spec.n_obj == 1 and not spec.infeasible_divergence
+                        and spec.saturation is None else None)  # fmt: skip
+        self.x, self.f = np.zeros((0, d)), np.zeros((0, k))
+
+    def add(self, b: Batch) -> None:
+        ok = b.feasible
+        if self.penalty is not None:
+            ok = ok & (b.f[:, 0] < self.penalty)
+        x, f = np.concatenate([self.x, b.x[ok]]), np.concatenate([self.f, b.f[ok]])
+        keep = nondominated(f)
+        self.x, self.f = x[keep], f[keep]
+
+
+def _history_row(spec: TuneSpec, k: int, b: Batch, front: _Front, evaluations: int) -> dict:
     ok = b.feasible
-    arc = _archive_arrays(batches)
-    all_ok = (arc["g"] <= 0).all(axis=1)
     row = {"generation": k, "evaluations": evaluations, "feasible": int(ok.sum()),
-           "best": math.nan, "mean": math.nan, "front": 0}  # fmt: skip
+           "best": math.nan, "mean": math.nan, "front": len(front.f)}  # fmt: skip
     if spec.n_obj == 1:
-        if all_ok.any():
-            row["best"] = float(arc["f"][all_ok, 0].min())
+        if len(front.f):
+            row["best"] = float(front.f[:, 0].min())
         if ok.any():
             row["mean"] = float(b.f[ok, 0].mean())
-        row["front"] = int(all_ok.any())
-    else:
-        row["front"] = int(nondominated(arc["f"], all_ok).sum())
+        row["front"] = int(len(front.f) > 0)
     return row
 
 
@@ -266,17 +282,12 @@ def _save(folder: Path, spec: TuneSpec, batches: list[Batch], history: list[dict
     write_csv(folder / "history.csv", pd.DataFrame(history, columns=list(HISTORY)))
 
 
-def _result(spec: TuneSpec, batches: list[Batch], history: list[dict], evaluations: int,
-            seconds: float) -> TuneResult:  # fmt: skip
-    arc = _archive_arrays(batches)
-    ok = (arc["g"] <= 0).all(axis=1)
-    if spec.n_obj == 1 and not spec.infeasible_divergence and spec.saturation is None:
-        ok = ok & (arc["f"][:, 0] < spec.diverged)
-    front = nondominated(arc["f"], ok)
-    fx, ff = arc["x"][front], arc["f"][front]
-    order = np.lexsort(ff.T[::-1])
-    fx, ff = fx[order], ff[order]
+def _result(spec: TuneSpec, batches: list[Batch], front: _Front, history: list[dict],
+            evaluations: int, seconds: float) -> TuneResult:  # fmt: skip
+    order = np.lexsort(front.f.T[::-1])
+    fx, ff = front.x[order], front.f[order]
     if ff.shape[0] == 0:  # nothing feasible: the least violation, then the least f
+        arc = _archive_arrays(batches)
         violation = np.clip(arc["g"], 0.0, None).sum(axis=1)
         i = int(np.lexsort((arc["f"][:, 0], violation))[0])
         return TuneResult(spec, arc["x"][i], float(arc["f"][i, 0]), history, evaluations,
@@ -367,6 +378,7 @@ def _search(spec: TuneSpec, saved: dict[str, Any] | None, say: Callable[[str], N
     archive = _batches(saved) if saved is not None else []
     history: list[dict] = []
     done: list[Batch] = []
+    front = _Front(spec)
     evals = 0  # candidates, counted again through the replay
     secs0 = float(saved["seconds"]) if saved is not None else 0.0
     t0 = time.perf_counter()
@@ -379,8 +391,9 @@ def _search(spec: TuneSpec, saved: dict[str, Any] | None, say: Callable[[str], N
     def on_batch(k: int, b: Batch, replayed: bool) -> None:
         nonlocal evals
         done.append(b)
+        front.add(b)
         evals += len(b.x)
-        history.append(_history_row(spec, k, done, evals))
+        history.append(_history_row(spec, k, b, front, evals))
         if replayed:
             if k == len(archive) - 1:
                 say(f"replayed the {k + 1} saved generations (no run repeated)")
@@ -413,7 +426,7 @@ def _search(spec: TuneSpec, saved: dict[str, Any] | None, say: Callable[[str], N
     if fresh["runs"]:
         say(f"{fresh['runs']} runs in {spent:.1f} s; {lo.size} parameters, {spec.n_cases} "
             "cases")  # fmt: skip
-    res = _result(spec, done, history, evals, secs0 + spent)
+    res = _result(spec, done, front, history, evals, secs0 + spent)
     if spec.holdout is not None and res.feasible:
         from quadafc.sweeps.holdout import evaluate_holdout
 
