@@ -347,3 +347,29 @@ def test_the_front_merged_a_batch_at_a_time_is_the_archive_front() -> None:
     want = nondominated(f_all, np.concatenate(oks))
     got = {tuple(r) for r in front.x}
     assert got == {tuple(r) for r in x_all[want]} and len(got) == want.sum()
+
+
+def test_a_tilt_constraint_reads_the_recorded_attitude(tmp_path) -> None:
+    """constraints.tilt_deg: the largest |phi|, |theta| after the window's start, from the
+    state recorded every TILT_EVERY steps; recomputed here from a run of the same scenario,
+    and a bound below it makes the candidate infeasible."""
+    from quadafc import simulate
+    from quadafc.sweeps.tune import TILT_EVERY, run_values
+
+    spec = TuneSpec.from_dict({**MULTI, "case": [{}], "ensemble": {"samples": 1},
+                               "constraints": {"tilt_deg": 1.0}})  # fmt: skip
+    assert spec.constraint_names == ("diverged", "tilt")
+    x = np.array([[10.0, 5.0], [15.0, 3.0]])
+    rv = run_values(spec, x)
+    for i in range(2):
+        r = simulate(spec.scenario(x[i], 0), save_every=TILT_EVERY)
+        s = r.series(0)
+        late = s["t"] >= 0.5
+        assert rv.tilt[i, 0] == pytest.approx(np.degrees(np.abs(s["state"][late][:, 3:5]).max()),
+                                              rel=1e-12)  # fmt: skip
+        m = simulate_metrics([spec.scenario(x[i], 0)])[0]["window"]["axes"]["z"]
+        assert rv.values[i, 0, 0] == pytest.approx(m["rms_error"], rel=1e-12)
+    _, g = objectives(spec, rv)
+    np.testing.assert_allclose(g[:, 1], rv.tilt[:, 0] - 1.0)
+    with pytest.raises(ConfigError, match=r"constraints\.tilt_deg"):
+        TuneSpec.from_dict({**MULTI, "constraints": {"tilt_deg": 95}})

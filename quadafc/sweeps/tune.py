@@ -54,6 +54,10 @@ STATE = "population.npz"
 #: Written with the final outputs: a folder holding it is a finished tuning.
 RESULT = "result.json"
 HISTORY = ("generation", "evaluations", "feasible", "best", "mean", "front")
+#: With a tilt constraint the runs are recorded every TILT_EVERY plant steps (10 ms at the
+#: paper's 1 ms), TILT_CHUNK runs at a time, for their attitude.
+TILT_EVERY = 10
+TILT_CHUNK = 256
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,9 @@ class RunValues:
     diverged: np.ndarray
     saturation: np.ndarray
     metrics: list[dict] = field(repr=False, default_factory=list)
+    #: (n, m) the largest tilt after the window's start, degrees (NaN: diverged); only
+    #: with a tilt constraint
+    tilt: np.ndarray | None = None
 
 
 def _goal_value(spec: TuneSpec, m: dict, sat: float, goal: str | None) -> float:
@@ -101,7 +108,11 @@ def run_values(spec: TuneSpec, population: np.ndarray, holdout: bool = False) ->
                 raise ConfigError("parameters", values, f"bounds within which every value "
                                   f"makes a valid scenario (case {c} at these values: "
                                   f"{e.field}: {e.allowed})") from None  # fmt: skip
-    mets = simulate_metrics(scns)
+    tilts = None
+    if spec.tilt_deg is None:
+        mets = simulate_metrics(scns)
+    else:
+        mets, tilts = _recorded(spec, scns)
     k = spec.n_obj
     values = np.full((n, mc, k), np.nan)
     diverged = np.zeros((n, mc), bool)
@@ -121,7 +132,28 @@ def run_values(spec: TuneSpec, population: np.ndarray, holdout: bool = False) ->
             diverged[i, c] = True
             continue
         values[i, c] = vals
-    return RunValues(values, diverged, saturation, mets)
+    tilt = None if tilts is None else np.where(diverged, np.nan, tilts.reshape(n, mc))
+    return RunValues(values, diverged, saturation, mets, tilt)
+
+
+def _recorded(spec: TuneSpec, scns: list) -> tuple[list[dict], np.ndarray]:
+    """The runs' metrics (the online ones, as simulate_metrics gives) and their largest tilt
+    after the window's start, degrees, from the state recorded every TILT_EVERY steps."""
+    from quadafc.sim.engine import simulate
+
+    mets: list[dict] = []
+    tilts = np.full(len(scns), np.nan)
+    for start in range(0, len(scns), TILT_CHUNK):
+        part = scns[start : start + TILT_CHUNK]
+        r = simulate(part, save_every=TILT_EVERY)
+        for b in range(len(part)):
+            mets.append(r.metrics(b))
+            s = r.series(b)
+            late = s["t"] >= spec.window[0]
+            if r.completed[b] and late.any():
+                att = np.abs(s["state"][late][:, 3:5])
+                tilts[start + b] = float(np.degrees(att.max()))
+    return mets, tilts
 
 
 def objectives(spec: TuneSpec, rv: RunValues) -> tuple[np.ndarray, np.ndarray]:
@@ -140,6 +172,10 @@ def objectives(spec: TuneSpec, rv: RunValues) -> tuple[np.ndarray, np.ndarray]:
         col += 1
     if spec.saturation is not None:
         g[:, col] = rv.saturation.max(axis=1) - spec.saturation
+        col += 1
+    if spec.tilt_deg is not None and rv.tilt is not None:
+        worst = np.where(np.isnan(rv.tilt), -np.inf, rv.tilt).max(axis=1)
+        g[:, col] = np.where(np.isfinite(worst), worst, 90.0) - spec.tilt_deg
     return f, g
 
 
@@ -194,19 +230,18 @@ def _batches(state: dict[str, Any]) -> list[Batch]:
 class _Front:
     """The feasible non-dominated candidates so far, merged a batch at a time: the new front
     lies in the union of the old front and the batch, so a long search never compares every
-    pair of its archive. Feasible: every constraint met, and for a penalised objective
-    below the penalty."""
+    pair of its archive. Feasible: every constraint met, and with divergence penalised,
+    every objective below the penalty."""
 
     def __init__(self, spec: TuneSpec) -> None:
         d, k = len(spec.parameters), spec.n_obj
-        self.penalty = (spec.diverged if spec.n_obj == 1 and not spec.infeasible_divergence
-                        and spec.saturation is None else None)  # fmt: skip
+        self.penalty = None if spec.infeasible_divergence else spec.diverged
         self.x, self.f = np.zeros((0, d)), np.zeros((0, k))
 
     def add(self, b: Batch) -> None:
         ok = b.feasible
-        if self.penalty is not None:
-            ok = ok & (b.f[:, 0] < self.penalty)
+        if self.penalty is not None:  # no better than a diverged candidate: not a result
+            ok = ok & (b.f < self.penalty).all(axis=1)
         x, f = np.concatenate([self.x, b.x[ok]]), np.concatenate([self.f, b.f[ok]])
         keep = nondominated(f)
         self.x, self.f = x[keep], f[keep]

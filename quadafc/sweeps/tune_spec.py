@@ -24,6 +24,7 @@ bounds), the cases each candidate runs on, what is minimised and how, and the se
     diverged = 1e3                  # a penalty, or "infeasible" (a constraint)
     [constraints]
     saturation = 0.05               # largest fraction of rotor samples at a limit, any case
+    tilt_deg = 30                   # largest |phi|, |theta| after the window's start, any case
     [optimizer]
     method = "de"                   # de | cmaes (one objective) | nsga2 | nsga3 (goals)
     popsize = 10                    # candidates per parameter
@@ -202,6 +203,9 @@ class TuneSpec:
     infeasible_divergence: bool = False
     #: The largest fraction of rotor samples at a limit on any case (None: no constraint).
     saturation: float | None = None
+    #: The largest |phi| or |theta| after the window's start on any case, degrees, from the
+    #: state recorded every TILT_EVERY plant steps (None: no constraint).
+    tilt_deg: float | None = None
     method: str = "de"
     ensemble: Ensemble = _ONE
     holdout: Holdout | None = None
@@ -274,7 +278,12 @@ class TuneSpec:
                               "quantile or CVaR of one case is that case: add [[case]] "
                               "tables or ensemble.samples)")  # fmt: skip
         con = _table("constraints", data.get("constraints", {}))
-        _keys("constraints", con, ("saturation",))
+        _keys("constraints", con, ("saturation", "tilt_deg"))
+        tilt = con.get("tilt_deg")
+        if tilt is not None:
+            tilt = require_number("constraints.tilt_deg", tilt, positive=True)
+            if tilt >= 90:
+                raise ConfigError("constraints.tilt_deg", tilt, "an angle in (0, 90) degrees")
         sat = con.get("saturation")
         if sat is not None:
             sat = require_number("constraints.saturation", sat, nonneg=True)
@@ -296,7 +305,7 @@ class TuneSpec:
             maxiter=require_int("optimizer.maxiter", opt.get("maxiter", 30), minimum=1),
             seed=require_seed("optimizer.seed", opt.get("seed", 0)), private=private,
             goals=goals, aggregate=aggregate, infeasible_divergence=infeasible,
-            saturation=sat, method=method, ensemble=ensemble,
+            saturation=sat, tilt_deg=tilt, method=method, ensemble=ensemble,
             holdout=holdout,
         )  # fmt: skip
 
@@ -322,7 +331,8 @@ class TuneSpec:
     @property
     def constraint_names(self) -> tuple[str, ...]:
         out = ("diverged",) if self.infeasible_divergence else ()
-        return out + (("saturation",) if self.saturation is not None else ())
+        out += ("saturation",) if self.saturation is not None else ()
+        return out + (("tilt",) if self.tilt_deg is not None else ())
 
     @property
     def population(self) -> int:
@@ -424,9 +434,11 @@ class TuneSpec:
         # keeps its digest.
         extra = {"goals": list(self.goals), "aggregate": str(self.aggregate),
                  "infeasible": self.infeasible_divergence, "saturation": self.saturation,
-                 "method": self.method, "ensemble": self.ensemble.digest_data()}  # fmt: skip
+                 "tilt_deg": self.tilt_deg, "method": self.method,
+                 "ensemble": self.ensemble.digest_data()}  # fmt: skip
         default = {"goals": [], "aggregate": "mean", "infeasible": False, "saturation": None,
-                   "method": "de", "ensemble": Ensemble().digest_data()}  # fmt: skip
+                   "tilt_deg": None, "method": "de",
+                   "ensemble": Ensemble().digest_data()}  # fmt: skip
         data.update({k: v for k, v in extra.items() if v != default[k]})
         text = json.dumps(data, sort_keys=True, default=str)
         return hashlib.sha256(text.encode()).hexdigest()
