@@ -1089,6 +1089,17 @@ def cmd_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _refuse_paper_flags(args: argparse.Namespace, study: str, runs: str) -> None:
+    """The paper study's own flags are refused by the other studies, in one line."""
+    from quadafc.errors import ConfigError
+
+    for flag, value in (("--sensitivity", args.sensitivity),
+                        ("--frequency-unit", args.frequency_unit),
+                        ("--reference", args.reference)):  # fmt: skip
+        if value:
+            raise ConfigError(flag, value, f"no value with {study} (it runs {runs})")
+
+
 #: The command a realism study's manifest names: its folder is not a paper study's.
 REALISM_COMMAND = "study --realism"
 
@@ -1098,17 +1109,11 @@ def cmd_study_realism(args: argparse.Namespace) -> int:
     import shlex
     import time
 
-    from quadafc.errors import ConfigError
     from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.realism import RealismConfig, run_realism
     from quadafc.study.realism_report import main_table, write_realism
 
-    for flag, value in (("--sensitivity", args.sensitivity),
-                        ("--frequency-unit", args.frequency_unit),
-                        ("--reference", args.reference)):  # fmt: skip
-        if value:
-            raise ConfigError(flag, value, "no value with --realism (it runs the paper's 1 Hz "
-                              "sine and step reference)")  # fmt: skip
+    _refuse_paper_flags(args, "--realism", "the paper's 1 Hz sine and step reference")
     out: Path = args.out or Path("results-realism")
     t0 = time.perf_counter()
 
@@ -1154,13 +1159,10 @@ def cmd_study_design(args: argparse.Namespace) -> int:
     from quadafc.study.design import DesignConfig, run_design
     from quadafc.study.design_report import answer, headline, write_design
 
-    for flag, value in (("--sensitivity", args.sensitivity),
-                        ("--frequency-unit", args.frequency_unit),
-                        ("--reference", args.reference),
-                        ("--csv-digits", args.csv_digits)):  # fmt: skip
-        if value:
-            raise ConfigError(flag, value, "no value with --design (it runs the paper's 1 Hz "
-                              "sine and pulse and step reference)")  # fmt: skip
+    _refuse_paper_flags(args, "--design", "the paper's 1 Hz sine, pulse and step reference")
+    if args.csv_digits is not None:
+        raise ConfigError("--csv-digits", args.csv_digits, "no value with --design (it "
+                          "writes no time series)")  # fmt: skip
     out: Path = args.out or Path("results-design")
     t0 = time.perf_counter()
 

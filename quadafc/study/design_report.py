@@ -73,6 +73,20 @@ def all_verdicts(res: DesignResult) -> pd.DataFrame:
     return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame()
 
 
+def _best(rows: pd.DataFrame) -> pd.Series:
+    """The row with the largest smaller improvement over PID's knee."""
+    gain = np.minimum(1 / rows.error_ratio, 1 / rows.jerk_ratio)
+    return rows.loc[gain.idxmax()] if gain.notna().any() else rows.iloc[0]
+
+
+def _filter(b: pd.Series) -> tuple[float, float] | None:
+    """The alpha' filter's cut-off (Hz) and delay (ms) of a verdict row, if it has one."""
+    cut = b.get("afc_cutoff_hz")
+    if isinstance(cut, float) and math.isfinite(cut):
+        return cut, b.filter_delay_ms
+    return None
+
+
 def _clause(sub: pd.DataFrame) -> str:
     """Whether an AFC-family point dominates PID's knee on one held-out case."""
     r = sub.iloc[0]
@@ -80,12 +94,9 @@ def _clause(sub: pd.DataFrame) -> str:
     pid = f"PID's knee {_g(1e3 * r.pid_error)} mm, {_g(r.pid_jerk)} m/s^3"
     dom = afc[afc.dominating > 0]
     if len(dom):
-        gain = np.minimum(1 / dom.error_ratio, 1 / dom.jerk_ratio)
-        b = dom.loc[gain.idxmax()]
-        cost = ""
-        if isinstance(b.get("afc_cutoff_hz"), float) and math.isfinite(b.afc_cutoff_hz):
-            cost = (f"; its alpha' filter at {_g(b.afc_cutoff_hz)} Hz adds "
-                    f"{_g(b.filter_delay_ms, 2)} ms of delay")  # fmt: skip
+        b = _best(dom)
+        f = _filter(b)
+        cost = f"; its alpha' filter at {_g(f[0])} Hz adds {_g(f[1], 2)} ms of delay" if f else ""
         sure = ("beyond both 95 % intervals" if b.beyond_interval else
                 "but the 95 % intervals overlap in at least one goal")  # fmt: skip
         text = (f"**yes**, {b.scheme} ({b.parameters}) has {_g(b.error_ratio)}x PID's z "
@@ -93,8 +104,7 @@ def _clause(sub: pd.DataFrame) -> str:
                 f"{int(dom.dominating.sum())} of {int(afc.points.sum())} AFC-family points "
                 "dominate PID's knee")  # fmt: skip
     elif len(afc):
-        gain = np.minimum(1 / afc.error_ratio, 1 / afc.jerk_ratio)
-        b = afc.loc[gain.idxmax()] if gain.notna().any() else afc.iloc[0]
+        b = _best(afc)
         text = (f"**no**, none of the AFC family's {int(afc.points.sum())} points dominates "
                 f"PID's knee; the closest, {b.scheme}, has {_g(b.error_ratio)}x PID's z "
                 f"error at {_g(b.jerk_ratio)}x its z jerk")  # fmt: skip
@@ -125,13 +135,9 @@ def headline(res: DesignResult) -> str:
             parts.append(f"on the held-out {label} under none of the settings tuned")
             continue
         real = yes[yes.setting != "ideal"]
-        pick = real if len(real) else yes
-        gain = np.minimum(1 / pick.error_ratio, 1 / pick.jerk_ratio)
-        b = pick.loc[gain.idxmax()]
-        cut = ""
-        if isinstance(b.get("afc_cutoff_hz"), float) and math.isfinite(b.afc_cutoff_hz):
-            cut = (f", alpha' filtered at {_g(b.afc_cutoff_hz)} Hz "
-                   f"({_g(b.filter_delay_ms, 2)} ms)")  # fmt: skip
+        b = _best(real if len(real) else yes)
+        f = _filter(b)
+        cut = f", alpha' filtered at {_g(f[0])} Hz ({_g(f[1], 2)} ms)" if f else ""
         n = sub.setting.nunique()
         parts.append(f"on the held-out {label} under {len(where)} of {n} "
                      f"setting{'s' if n != 1 else ''} ({', '.join(where)}; at best "
