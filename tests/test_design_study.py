@@ -24,8 +24,13 @@ from quadafc.study.design import (
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
+    """The quick study, on the scalar kernels (the suite's other realistic-stage tests
+    compile them too; the lane kernels would be two more compiles of 30-40 s, and they
+    give the same numbers: tests/test_lane_kernel.py)."""
     out = tmp_path_factory.mktemp("design") / "out"
-    assert main(["study", "--design", "--quick", "--out", str(out), "-q"]) == 0
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("QUADAFC_KERNEL", "scalar")
+        assert main(["study", "--design", "--quick", "--out", str(out), "-q"]) == 0
     return out
 
 
