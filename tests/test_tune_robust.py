@@ -238,16 +238,26 @@ def test_a_constraint_no_candidate_meets_exits_3_and_tunes_nothing(tmp_path, cap
         **MULTI,
         "case": [{}],
         "ensemble": {"samples": 1},
-        "base": {**MULTI["base"], "actuators": {"model": "rotors", "thrust_to_weight": 1.1}},
-        "constraints": {"saturation": 0.0},
+        "constraints": {"tilt_deg": 1e-6},
         "optimizer": {"popsize": 2, "maxiter": 1},
     }
     del spec["holdout"]
     out = tmp_path / "out"
     assert main(["tune", str(_file(tmp_path, spec)), "--out", str(out), "-q"]) == 3
     err = capsys.readouterr().err.strip()
-    assert "no candidate met the constraints (diverged, saturation)" in err, err
+    assert "no candidate met the constraints (diverged, tilt)" in err, err
     assert not (out / "best.toml").exists() and (out / "result.json").is_file()
+    assert json.loads((out / "result.json").read_text())["feasible"] is False
+
+
+def test_the_saturation_constraint_is_the_worst_case_fraction_over_the_bound() -> None:
+    spec = TuneSpec.from_dict({**MULTI, "constraints": {"saturation": 0.05}})
+    assert spec.constraint_names == ("diverged", "saturation")
+    sat = np.array([[0.0, 0.01, 0.2, 0.0], [0.04, 0.0, 0.0, 0.05]])
+    rv = RunValues(np.ones((2, 4, 2)), np.zeros((2, 4), bool), sat)
+    _, g = objectives(spec, rv)
+    np.testing.assert_allclose(g[:, 1], [0.2 - 0.05, 0.0])
+    assert (g[1] <= 0).all() and g[0, 1] > 0  # the second is feasible, the first is not
 
 
 @pytest.mark.parametrize("change, key", [
@@ -356,7 +366,9 @@ def test_a_tilt_constraint_reads_the_recorded_attitude(tmp_path) -> None:
     from quadafc import simulate
     from quadafc.sweeps.tune import TILT_EVERY, run_values
 
-    spec = TuneSpec.from_dict({**MULTI, "case": [{}], "ensemble": {"samples": 1},
+    paper = [{**DIST[0], "channels": ["z", "phi", "theta"]}]  # the paper's: rotors clip
+    spec = TuneSpec.from_dict({**MULTI, "case": [{"disturbance": paper}],
+                               "ensemble": {"samples": 1},
                                "constraints": {"tilt_deg": 1.0}})  # fmt: skip
     assert spec.constraint_names == ("diverged", "tilt")
     x = np.array([[10.0, 5.0], [15.0, 3.0]])
@@ -367,8 +379,15 @@ def test_a_tilt_constraint_reads_the_recorded_attitude(tmp_path) -> None:
         late = s["t"] >= 0.5
         assert rv.tilt[i, 0] == pytest.approx(np.degrees(np.abs(s["state"][late][:, 3:5]).max()),
                                               rel=1e-12)  # fmt: skip
-        m = simulate_metrics([spec.scenario(x[i], 0)])[0]["window"]["axes"]["z"]
+        full = simulate_metrics([spec.scenario(x[i], 0)])[0]
+        m = full["window"]["axes"]["z"]
         assert rv.values[i, 0, 0] == pytest.approx(m["rms_error"], rel=1e-12)
+        # the saturated fraction: clipped rotor samples over 4 rotors x 1,000 control samples
+        if i == 0:  # the default gains: the default scenario's own run clips as many
+            plain = Scenario.from_dict({"duration": 1.0, "disturbance": paper})
+            clipped = simulate_metrics([plain])[0]["clipped_rotor_samples"]
+            assert clipped > 0 and full["clipped_rotor_samples"] == clipped
+        assert rv.saturation[i, 0] == full["clipped_rotor_samples"] / 4000
     _, g = objectives(spec, rv)
     np.testing.assert_allclose(g[:, 1], rv.tilt[:, 0] - 1.0)
     with pytest.raises(ConfigError, match=r"constraints\.tilt_deg"):
