@@ -660,7 +660,7 @@ def design_figure(fronts: dict[str, Any], held: dict[str, dict[str, Any]],
         ax.set_yscale("log")
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_formatter(Plain())
-            axis.set_minor_formatter(Plain(labelOnlyBase=False, minor_thresholds=(2, 0.5)))
+            axis.set_minor_formatter(Plain(labelOnlyBase=False, minor_thresholds=(1, 0.5)))
         ax.set_xlabel(goals[0])
         ax.set_ylabel(goals[1])
         ax.grid(alpha=0.3, which="both")
