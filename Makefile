@@ -9,9 +9,10 @@ STAMP := $(VENV)/.installed-$(CKSUM)
 RUN_STAMP := $(VENV)/.installed-run-$(CKSUM)
 
 # make test uses both cores: two pytest-xdist workers, each test file in one worker (a file's
-# module fixtures run once; its tests mostly share compiled kernels). PYTEST_WORKERS= runs
-# serially.
-PYTEST_WORKERS ?= -n 2 --dist loadfile
+# module fixtures run once; its tests mostly share compiled kernels), the costliest files
+# first (tests/conftest.py, SLOW_FIRST; --no-loadscope-reorder keeps that order).
+# PYTEST_WORKERS= runs serially.
+PYTEST_WORKERS ?= -n 2 --dist loadfile --no-loadscope-reorder
 
 .PHONY: demo test lint format bench clean clean-cache
 

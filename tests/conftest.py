@@ -78,3 +78,23 @@ def installed_plugin(tmp_path_factory):
         mp.undo()
         sys.modules.pop("quadafc_testpd", None)
         importlib.invalidate_caches()
+
+
+#: The test files that cost the most (mostly Numba compiling their kernels; measured with
+#: --durations from a cold cache, docs/performance.md), largest first. pytest-xdist hands
+#: out whole files (--dist loadfile) in collection order when told not to reorder them
+#: (--no-loadscope-reorder, the Makefile): started first, they leave the short files for
+#: the end, so neither worker idles while the other finishes a long one.
+SLOW_FIRST = (
+    "test_estimators.py", "test_stages_reference.py", "test_engine_reference.py",
+    "test_lane_kernel.py", "test_engine_v2.py", "test_realism_study.py", "test_pipeline.py",
+    "test_tune_robust.py", "test_realism_stages.py", "test_benchmark.py", "test_indi.py",
+    "test_fuzzy.py", "test_ownership.py", "test_study.py",
+)  # fmt: skip
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The files of SLOW_FIRST first, in its order; the others after them as collected (a
+    stable sort: the order within a file never changes)."""
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
