@@ -12,7 +12,7 @@ import pandas as pd
 
 from quadafc.io import atomic_write, write_csv
 from quadafc.study.benchmark import MEASURES, BenchmarkResult, normalised, rank_table
-from quadafc.study.report import _md_to_html
+from quadafc.study.report import write_pages
 
 __all__ = ["leaderboard_md", "write_benchmark"]
 
@@ -143,8 +143,5 @@ def write_benchmark(
     for bs in res.scenarios:
         md += [f"![{bs.name}](figures/response_{bs.name}.png)", ""]
     text = "\n".join(md)
-    atomic_write(out / "report.md", lambda p: p.write_text(text, encoding="utf-8"))
-    page = _md_to_html(text, out).replace("<title>quadafc study</title>",
-                                          "<title>quadafc benchmark</title>")  # fmt: skip
-    atomic_write(out / "report.html", lambda p: p.write_text(page, encoding="utf-8"))
+    write_pages(out, text, "quadafc benchmark")
     return out

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from quadafc.io import atomic_write, write_csv
+from quadafc.io import write_csv
 from quadafc.study.design import (
     AFC,
     AFC_CUTOFF,
@@ -23,7 +23,7 @@ from quadafc.study.design import (
     filter_delay,
     verdicts,
 )
-from quadafc.study.report import _md_to_html
+from quadafc.study.report import write_pages
 
 __all__ = ["all_verdicts", "answer", "headline", "report_md", "write_design"]
 
@@ -347,8 +347,5 @@ def write_design(res: DesignResult, out: str | Path, *,
                           ["png", "svg"] if svg else ["png"])  # fmt: skip
         figures[setting] = stem
     md = report_md(res, figures, command)
-    atomic_write(out / "report.md", lambda p: p.write_text(md, encoding="utf-8"))
-    page = _md_to_html(md, out).replace("<title>quadafc study</title>",
-                                        "<title>quadafc design study</title>")  # fmt: skip
-    atomic_write(out / "report.html", lambda p: p.write_text(page, encoding="utf-8"))
+    write_pages(out, md, "quadafc design study")
     return out

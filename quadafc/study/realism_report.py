@@ -12,7 +12,7 @@ import numpy as np
 import pandas as pd
 
 from quadafc.control.registry import SCHEMES
-from quadafc.io import atomic_write, write_csv
+from quadafc.io import write_csv
 from quadafc.study.realism import (
     GYRO_TYPICAL,
     IMU_TYPICAL,
@@ -22,7 +22,7 @@ from quadafc.study.realism import (
     residual,
     wind_forcing,
 )
-from quadafc.study.report import _md_to_html
+from quadafc.study.report import write_pages
 
 __all__ = ["findings", "main_table", "summary", "write_realism"]
 
@@ -615,8 +615,5 @@ def write_realism(
         figures[f.name] = stem
     say("writing the report")
     md = report_md(res, figures, command)
-    atomic_write(out / "report.md", lambda p: p.write_text(md, encoding="utf-8"))
-    page = _md_to_html(md, out).replace("<title>quadafc study</title>",
-                                        "<title>quadafc realism study</title>")  # fmt: skip
-    atomic_write(out / "report.html", lambda p: p.write_text(page, encoding="utf-8"))
+    write_pages(out, md, "quadafc realism study")
     return out

@@ -263,6 +263,15 @@ img { max-width: 100%; height: auto; }
 """
 
 
+def write_pages(out: Path, md: str, title: str) -> None:
+    """``report.md`` and its standalone ``report.html`` (titled ``title``) into ``out``,
+    each written atomically."""
+    atomic_write(out / "report.md", lambda p: p.write_text(md, encoding="utf-8"))
+    page = _md_to_html(md, out).replace("<title>quadafc study</title>",
+                                        f"<title>{title}</title>")  # fmt: skip
+    atomic_write(out / "report.html", lambda p: p.write_text(page, encoding="utf-8"))
+
+
 def _md_to_html(md: str, out: Path) -> str:
     """Render the report's Markdown with markdown-it-py (CommonMark and tables); each table in
     a scroll container, each figure embedded as base64 so the file stands alone."""

@@ -69,7 +69,6 @@ class RunValues:
     values: np.ndarray
     diverged: np.ndarray
     saturation: np.ndarray
-    metrics: list[dict] = field(repr=False, default_factory=list)
     #: (n, m) the largest tilt after the window's start, degrees (NaN: diverged); only
     #: with a tilt constraint
     tilt: np.ndarray | None = None
@@ -133,7 +132,7 @@ def run_values(spec: TuneSpec, population: np.ndarray, holdout: bool = False) ->
             continue
         values[i, c] = vals
     tilt = None if tilts is None else np.where(diverged, np.nan, tilts.reshape(n, mc))
-    return RunValues(values, diverged, saturation, mets, tilt)
+    return RunValues(values, diverged, saturation, tilt)
 
 
 def _recorded(spec: TuneSpec, scns: list) -> tuple[list[dict], np.ndarray]:
