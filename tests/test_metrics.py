@@ -150,3 +150,44 @@ def test_jerk_sample_time_differentiates_the_logged_acceleration():
     with pytest.raises(ConfigError) as e:
         MetricsConfig(jerk_sample_time=-0.02)
     assert e.value.field == "metrics.jerk_sample_time"
+
+
+def test_jerk_causal_filter_and_mean_decimation_against_hand_written_forms():
+    """The causal low-pass is the bilinear first-order section run forwards from rest,
+    y_k = (w (x_k + x_{k-1}) - (w - 1) y_{k-1}) / (w + 1) with w = tan(pi f h) (written out
+    here, not taken from scipy); the mean log averages each block of m samples ending at
+    the logged one."""
+    from quadafc.analysis.jerk import logged
+    from quadafc.analysis.metrics import MetricsConfig
+    from quadafc.errors import ConfigError
+
+    h, f = 1e-3, 15.0
+    rng = np.random.default_rng(7)
+    a = rng.standard_normal((400, 2))
+    raw = jerk(a, h)
+    w = np.tan(np.pi * f * h)
+    y = np.zeros_like(raw)
+    prev_x = np.zeros(2)
+    prev_y = np.zeros(2)
+    for k in range(raw.shape[0]):
+        y[k] = (w * (raw[k] + prev_x) - (w - 1) * prev_y) / (w + 1)
+        prev_x, prev_y = raw[k], y[k]
+    np.testing.assert_allclose(jerk(a, h, filter_hz=f, filter_type="causal"), y, atol=1e-9)
+    # the zero-phase default is another filter (it does not lag)
+    assert not np.allclose(jerk(a, h, filter_hz=f), y, atol=1e-3)
+
+    m, st = 10, 0.01
+    blocks = [a[0]] + [a[k - m + 1 : k + 1].mean(axis=0) for k in range(m, a.shape[0], m)]
+    coarse = np.diff(np.array(blocks), axis=0) / st
+    got = logged(jerk(a, h, sample_time=st, decimation="mean"), h, st)
+    np.testing.assert_allclose(got[1:], coarse, rtol=1e-12, atol=1e-9)
+    assert np.all(got[0] == 0)
+    # MetricsConfig takes both, and names a bad value
+    for key, bad in (("jerk_filter_type", "acausal"), ("jerk_decimation", "median")):
+        with pytest.raises(ConfigError) as e:
+            MetricsConfig(**{key: bad})
+        assert e.value.field == f"metrics.{key}"
+    cfg = MetricsConfig(jerk_sample_time=st, jerk_decimation="mean")
+    t = np.arange(a.shape[0]) * h
+    mm = axis_metrics(t, t * 0, t * 0, a[:, 0], 0.0, cfg)
+    assert mm["rms_jerk"] == pytest.approx(rms(np.r_[0.0, coarse[:, 0]]), rel=1e-12)

@@ -126,3 +126,31 @@ def test_prefiltered_step_loads_from_toml_and_refuses_a_bad_tau(tmp_path):
         with pytest.raises(ConfigError) as e:
             Scenario.from_toml(p)
         assert e.value.field == "reference.tau", str(e.value)
+
+
+def test_rate_limited_step_ramps_each_axis_at_the_rate_then_holds(tmp_path):
+    from quadafc import RateLimitedStep, Scenario
+    from quadafc.signals.references import evaluate_with_derivatives
+
+    p0 = np.array([0.5, 0.0, 0.0, 0.0])
+    r = RateLimitedStep(x=1.0, y=-1.0, z=2.0, psi=0.2, start_time=0.5, rate=0.8)
+    t = np.linspace(0.0, 5.0, 5001)
+    full = evaluate_with_derivatives(r, t, p0, order=2)
+    p1 = np.array([1.0, -1.0, 2.0, 0.2])
+    # what a Simulink Rate Limiter on a step gives: a clipped ramp per axis
+    ramp = np.clip((t[:, None] - 0.5) * 0.8, 0.0, np.abs(p1 - p0))
+    expect = p0 + np.sign(p1 - p0) * ramp
+    np.testing.assert_allclose(full[:, :4], expect, rtol=0, atol=1e-12)
+    # the ramp starts at the step (right derivative there) and stops at its corner
+    moving = (t[:, None] >= 0.5 - 1e-12) & (ramp < np.abs(p1 - p0) - 1e-9)
+    np.testing.assert_allclose(full[:, 4:8], np.where(moving, 0.8 * np.sign(p1 - p0), 0.0),
+                               atol=1e-12)  # fmt: skip
+    np.testing.assert_array_equal(full[:, 8:12], 0.0)  # no acceleration between corners
+    p = tmp_path / "s.toml"
+    p.write_text('[reference]\nkind = "rate_limited_step"\nz = 2.0\nrate = 0.5\n')
+    assert Scenario.from_toml(p).reference == RateLimitedStep(z=2.0, rate=0.5)
+    for bad in ("0.0", "-1", "'fast'"):
+        p.write_text(f'[reference]\nkind = "rate_limited_step"\nrate = {bad}\n')
+        with pytest.raises(ConfigError) as e:
+            Scenario.from_toml(p)
+        assert e.value.field == "reference.rate", str(e.value)

@@ -8,13 +8,18 @@ The paper does not say how it differentiated. Methods here:
 - ``"savgol"``: Savitzky-Golay derivative (``scipy.signal.savgol_filter``, cubic, window
   ``savgol_window`` samples) -- a smoothing differentiator.
 
-An optional first-order low-pass at ``filter_hz`` (zero-phase, ``scipy.signal.filtfilt``)
-applies after differentiation. With ``sample_time`` the acceleration is first taken every
-``sample_time`` seconds only (an integer multiple of the sample spacing) and differentiated
-at that spacing, as if logged by a Simulink To Workspace block with that sample time -- a
-hypothesis about how the paper's figures were made, not something it states. The jerk is
-held between the logged samples so it keeps the input's shape; its RMS is taken over the
-logged samples (:func:`logged`). docs/paper-notes.md shows how each choice moves RMS jerk.
+An optional first-order low-pass at ``filter_hz`` applies after differentiation:
+zero-phase (``filter_type="zero_phase"``, the default: ``scipy.signal.filtfilt``, offline) or
+causal (``"causal"``: the same Butterworth section by ``scipy.signal.lfilter``, from rest, as
+a discrete Transfer Fcn block in a Simulink model would filter it). With ``sample_time`` the
+acceleration is first taken every ``sample_time`` seconds only (an integer multiple of the
+sample spacing) and differentiated at that spacing, as if logged by a Simulink To Workspace
+block with that sample time -- a hypothesis about how the paper's figures were made, not
+something it states. ``decimation="pick"`` (default) keeps every m-th sample,
+``"mean"`` the mean of each block of m samples ending at it (a logger that averages over its
+interval; the first block is the first sample alone). The jerk is held between the logged
+samples so it keeps the input's shape; its RMS is taken over the logged samples
+(:func:`logged`). docs/paper-notes.md shows how each choice moves RMS jerk.
 """
 
 from __future__ import annotations
@@ -23,9 +28,11 @@ import numpy as np
 
 from quadafc.errors import ConfigError, require_choice
 
-__all__ = ["JERK_METHODS", "jerk", "logged", "rms"]
+__all__ = ["DECIMATIONS", "FILTER_TYPES", "JERK_METHODS", "jerk", "logged", "rms"]
 
 JERK_METHODS = ("backward", "central", "savgol")
+FILTER_TYPES = ("zero_phase", "causal")
+DECIMATIONS = ("pick", "mean")
 
 
 def jerk(
@@ -35,6 +42,8 @@ def jerk(
     filter_hz: float | None = None,
     savgol_window: int = 21,
     sample_time: float | None = None,
+    filter_type: str | None = None,
+    decimation: str | None = None,
 ) -> np.ndarray:
     """Jerk from sampled acceleration along axis 0.
 
@@ -52,6 +61,11 @@ def jerk(
     sample_time : float or None
         Differentiate the acceleration taken every ``sample_time`` seconds (a multiple of
         ``h``) instead of every sample; None (default) uses every sample.
+    filter_type : {"zero_phase", "causal"} or None
+        How the low-pass runs (module docstring); None is ``"zero_phase"``.
+    decimation : {"pick", "mean"} or None
+        How the logged samples are taken with ``sample_time`` (module docstring); None is
+        ``"pick"``.
 
     Returns
     -------
@@ -59,11 +73,14 @@ def jerk(
     i (row ``i * m``, m = sample_time / h) holds until the next one.
     """
     require_choice("metrics.jerk_method", method, JERK_METHODS)
+    ftype = require_choice("metrics.jerk_filter_type", filter_type or "zero_phase", FILTER_TYPES)
+    dec = require_choice("metrics.jerk_decimation", decimation or "pick", DECIMATIONS)
     m = _stride(h, sample_time)
     a = np.asarray(accel, dtype=np.float64)
     if m > 1:
         n = a.shape[0]
-        j = jerk(a[::m], h * m, method, filter_hz, savgol_window)
+        j = jerk(_decimate(a, m, dec), h * m, method, filter_hz, savgol_window,
+                 filter_type=ftype)  # fmt: skip
         return np.repeat(j, m, axis=0)[:n]
     n = a.shape[0]
     if n < 2:
@@ -87,9 +104,24 @@ def jerk(
         from scipy import signal
 
         b, aa = signal.butter(1, filter_hz / nyq)
-        if n > 3 * max(len(b), len(aa)):
+        if ftype == "causal":
+            j = signal.lfilter(b, aa, j, axis=0)
+        elif n > 3 * max(len(b), len(aa)):
             j = signal.filtfilt(b, aa, j, axis=0)
     return j
+
+
+def _decimate(a: np.ndarray, m: int, how: str) -> np.ndarray:
+    """Samples 0, m, 2m, ... of ``a`` (``"pick"``), or for ``"mean"`` the mean of the block
+    of m samples ending at each (rows k m - m + 1 .. k m; the first is row 0 alone)."""
+    if how == "pick":
+        return a[::m]
+    c = np.cumsum(a, axis=0)
+    idx = np.arange(0, a.shape[0], m)
+    out = np.empty((idx.size, *a.shape[1:]))
+    out[0] = a[0]
+    out[1:] = (c[idx[1:]] - c[idx[1:] - m]) / m
+    return out
 
 
 def _stride(h: float, sample_time: float | None) -> int:

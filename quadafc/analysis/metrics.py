@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from quadafc.analysis.jerk import JERK_METHODS, jerk, logged, rms
+from quadafc.analysis.jerk import DECIMATIONS, FILTER_TYPES, JERK_METHODS, jerk, logged, rms
 from quadafc.errors import ConfigError, require_choice, require_number
 
 __all__ = ["AFTER_TRANSIENT", "METRIC_NAMES", "METRIC_UNITS", "WINDOW_METRICS", "WINDOW_SUFFIX",
@@ -91,6 +91,12 @@ class MetricsConfig:
         recorded sample time) and take the RMS over those samples. None (default): every
         sample. 0.02 s is a guess at the paper's Simulink logging interval, not a stated fact
         (docs/paper-notes.md, "Body jerk").
+    jerk_filter_type : {"zero_phase", "causal"} or None
+        How ``jerk_filter_hz``'s low-pass runs: zero-phase (None, the default) or causal,
+        as a filter block in the loop would (:func:`quadafc.analysis.jerk.jerk`).
+    jerk_decimation : {"pick", "mean"} or None
+        How ``jerk_sample_time``'s log takes its samples: every m-th sample (None, the
+        default) or the mean over each interval.
     window : (float, float) or None, s
         ``(t0, t1)``: also compute the error and jerk metrics (:data:`WINDOW_METRICS`) over
         the samples with t0 <= t <= t1 (``t1 = inf`` or None: to the end of the run; TOML
@@ -116,6 +122,8 @@ class MetricsConfig:
     savgol_window: int = 21
     jerk_sample_time: float | None = None
     window: tuple[float, float] | None = None
+    jerk_filter_type: str | None = None
+    jerk_decimation: str | None = None
 
     def __post_init__(self) -> None:
         th = require_number("metrics.settling_threshold", self.settling_threshold, positive=True)
@@ -134,6 +142,10 @@ class MetricsConfig:
         if self.jerk_sample_time is not None:
             st = require_number("metrics.jerk_sample_time", self.jerk_sample_time, positive=True)
             object.__setattr__(self, "jerk_sample_time", st)
+        if self.jerk_filter_type is not None:
+            require_choice("metrics.jerk_filter_type", self.jerk_filter_type, FILTER_TYPES)
+        if self.jerk_decimation is not None:
+            require_choice("metrics.jerk_decimation", self.jerk_decimation, DECIMATIONS)
         object.__setattr__(self, "rise_limits", (float(lo), float(hi)))
         if self.window is not None:
             w = self.window
@@ -291,8 +303,9 @@ def axis_metrics(
 def _jerk_of(accel: np.ndarray, t: np.ndarray, cfg: MetricsConfig) -> np.ndarray:
     h = float(t[1] - t[0])
     return jerk(
-        accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window, cfg.jerk_sample_time
-    )
+        accel, h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window, cfg.jerk_sample_time,
+        cfg.jerk_filter_type, cfg.jerk_decimation,
+    )  # fmt: skip
 
 
 def window_metrics(

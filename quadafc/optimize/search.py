@@ -117,20 +117,30 @@ class _Archive:
 
 def run(problem: Problem, method: str, popsize: int, generations: int, seed: int,
         archive: Sequence[Batch] = (),
-        on_batch: Callable[[int, Batch, bool], None] | None = None) -> list[Batch]:  # fmt: skip
+        on_batch: Callable[[int, Batch, bool], None] | None = None,
+        init: np.ndarray | None = None) -> list[Batch]:  # fmt: skip
     """Search ``problem`` with ``method`` for ``generations`` batches after the first,
     replaying ``archive`` first; ``on_batch(k, batch, replayed)`` after each. Returns the
-    archive (fewer batches when the method stops on its own, e.g. CMA-ES converged)."""
+    archive (fewer batches when the method stops on its own, e.g. CMA-ES converged).
+
+    ``init`` (``de`` only): the initial population, (S, d) within the bounds, S >= 5,
+    instead of a Latin hypercube (a search started from another's best candidates)."""
     if method not in METHODS:
         raise ValueError(f"method {method!r}: one of {', '.join(METHODS)}")
+    if init is not None and method != "de":
+        raise ValueError(f"init: only for method 'de', not {method!r}")
     arc = _Archive(problem, archive, generations + 1, on_batch or (lambda *_: None))
-    {"de": _de, "cmaes": _cmaes, "nsga2": _nsga, "nsga3": _nsga}[method](
-        problem, arc, popsize, seed, method
-    )
+    if method == "de":
+        _de(problem, arc, popsize, seed, method, init)
+    else:
+        {"cmaes": _cmaes, "nsga2": _nsga, "nsga3": _nsga}[method](
+            problem, arc, popsize, seed, method
+        )
     return arc.batches
 
 
-def _de(problem: Problem, arc: _Archive, popsize: int, seed: int, _method: str) -> None:
+def _de(problem: Problem, arc: _Archive, popsize: int, seed: int, _method: str,
+        init: np.ndarray | None = None) -> None:  # fmt: skip
     from scipy.optimize import NonlinearConstraint, differential_evolution
 
     pending: dict[str, Any] = {}
@@ -152,7 +162,8 @@ def _de(problem: Problem, arc: _Archive, popsize: int, seed: int, _method: str) 
     try:
         differential_evolution(
             objective, list(zip(problem.lower, problem.upper, strict=True)), popsize=popsize,
-            maxiter=arc.total, seed=seed, init="latinhypercube", polish=False,
+            maxiter=arc.total, seed=seed, polish=False,
+            init="latinhypercube" if init is None else np.asarray(init, dtype=float),
             vectorized=True, updating="deferred", tol=0.0, constraints=cons,
         )  # fmt: skip
     except _Stop:

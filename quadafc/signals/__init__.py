@@ -7,6 +7,7 @@ from quadafc.signals.references import (
     MinimumJerk,
     MinimumSnap,
     PrefilteredStep,
+    RateLimitedStep,
     StepReference,
     Waypoints,
 )
@@ -20,6 +21,7 @@ __all__ = [
     "MinimumSnap",
     "PrefilteredStep",
     "Pulse",
+    "RateLimitedStep",
     "Sine",
     "Step",
     "StepReference",

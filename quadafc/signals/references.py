@@ -53,6 +53,7 @@ __all__ = [
     "MinimumJerk",
     "MinimumSnap",
     "PrefilteredStep",
+    "RateLimitedStep",
     "Reference",
     "StepReference",
     "Waypoints",
@@ -134,6 +135,67 @@ class PrefilteredStep:
         target = [self.x, self.y, self.z, self.psi]
         rows = [_seg(0.0, 0.0, start, start)] if self.start_time > 0 else []
         rows.append(_seg(self.start_time, 0.0, start, target, self.tau))
+        return np.array(rows)
+
+
+@dataclass(frozen=True)
+class RateLimitedStep:
+    """Set-point step at ``start_time`` [s] through a rate limiter: each axis ramps from the
+    initial pose at ``rate`` (m/s for x, y, z; rad/s for psi) until it reaches (x, y, z, psi),
+    then holds, as a Simulink Rate Limiter block on a step would make it. The velocity is
+    piecewise constant, so the acceleration is zero between the corners, where the ramp's
+    acceleration is an impulse the exact derivatives leave out (the loop sees the corners
+    through the position and velocity). One poly segment per interval between the axes'
+    corners, linear in each axis.
+
+    Parameters
+    ----------
+    x, y, z : float
+        Target position, m.
+    psi : float
+        Target yaw, rad.
+    start_time : float
+        Step time, s (>= 0).
+    rate : float
+        Slew rate, m/s and rad/s (> 0; 1 by default).
+    """
+
+    x: float = 1.0
+    y: float = 1.0
+    z: float = 1.0
+    psi: float = 0.0
+    start_time: float = 0.0
+    rate: float = 1.0
+    kind: ClassVar[str] = "rate_limited_step"
+
+    def __post_init__(self) -> None:
+        for a in (*_AXES, "start_time", "rate"):
+            v = require_number(
+                f"reference.{a}", getattr(self, a), nonneg=a == "start_time", positive=a == "rate"
+            )
+            object.__setattr__(self, a, v)
+
+    def segments(self, start: Sequence[float]) -> np.ndarray:
+        p0 = np.array(start[:4], dtype=float)
+        p1 = np.array([self.x, self.y, self.z, self.psi])
+        ends = self.start_time + np.abs(p1 - p0) / self.rate
+        corners = sorted({self.start_time, *(float(e) for e in ends)})
+
+        def at(t: float) -> np.ndarray:
+            frac = np.clip((t - self.start_time) / np.maximum(ends - self.start_time, 1e-300),
+                           0.0, 1.0)  # fmt: skip
+            return np.where(ends > self.start_time, p0 + (p1 - p0) * frac, p1)
+
+        rows = []
+        for ta, tb in itertools.pairwise(corners):
+            a, b = at(ta), at(tb)
+            r = _seg(ta, tb - ta, a, b)
+            r[R_KIND] = SEG_POLY
+            coef = np.zeros((4, 8))
+            coef[:, 0], coef[:, 1] = a, b - a
+            r[R_COEF : R_COEF + 32] = list(coef.ravel())
+            rows.append(r)
+        rows.append(_seg(corners[-1], 0.0, p1, p1))
         return np.array(rows)
 
 
@@ -487,11 +549,19 @@ class MinimumSnap:
 
 
 Reference = (
-    StepReference | PrefilteredStep | MinimumJerk | Waypoints | MinimumSnap | Circle | Lemniscate
+    StepReference
+    | PrefilteredStep
+    | RateLimitedStep
+    | MinimumJerk
+    | Waypoints
+    | MinimumSnap
+    | Circle
+    | Lemniscate
 )
 _KINDS: dict[str, type] = {
     "step": StepReference,
     "prefiltered_step": PrefilteredStep,
+    "rate_limited_step": RateLimitedStep,
     "min_jerk": MinimumJerk,
     "waypoints": Waypoints,
     "circle": Circle,

@@ -296,7 +296,7 @@ class SimulationResult:
         h = self.sample_time
         return _jerk(
             s["accel"], h, cfg.jerk_method, cfg.jerk_filter_hz, cfg.savgol_window,
-            cfg.jerk_sample_time,
+            cfg.jerk_sample_time, cfg.jerk_filter_type, cfg.jerk_decimation,
         )  # fmt: skip
 
     def to_dataframe(self, b: int | None = None) -> pd.DataFrame:
