@@ -424,10 +424,36 @@ def build_parser() -> argparse.ArgumentParser:
         "tunings/, figures/design_*.png, report.md and report.html",
     )
     st.add_argument(
+        "--fit-paper",
+        action="store_true",
+        help="search the settings the paper leaves open (reference shaping, set-points, the "
+        "PID's derivative and sample time, the disturbance's reading, ILAFC's learning, the "
+        "jerk estimator) for the one that reproduces Tables 5 and 6 and the stated "
+        "improvements (quadafc/study/paper_fit.py); writes numbers.csv, settings.csv, "
+        "subsets.csv, profiles.csv, complexity.csv, candidates.csv, setting.toml, "
+        "figures/fit_*.png, report.md and report.html",
+    )
+    st.add_argument(
+        "--setting",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="run the paper's study under a study setting file (a [study] table, e.g. the "
+        "setting.toml that --fit-paper writes) instead of quadafc's defaults",
+    )
+    st.add_argument(
+        "--seed",
+        type=_seed,
+        default=None,
+        metavar="N",
+        help="with --fit-paper: the search's seed (default 0); the same seed gives the same fit",
+    )
+    st.add_argument(
         "--quick",
         action="store_true",
         help="with --realism: 2 s runs, one seed, two levels per factor; with --design: PID "
-        "and PID-AFC, one setting, a tiny search (smoke tests, not for conclusions)",
+        "and PID-AFC, one setting, a tiny search; with --fit-paper: a tiny search (smoke "
+        "tests, not for conclusions)",
     )
     st.add_argument(
         "--seeds",
@@ -1034,14 +1060,24 @@ def cmd_study(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
     from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.figures import StudyFigures
-    from quadafc.study.paper import StudyConfig, run_sensitivity, run_study
+    from quadafc.study.paper import StudyConfig, paper_fit_setting, run_sensitivity, run_study
     from quadafc.study.report import write_study
 
     if args.realism and args.mat:
         raise ConfigError("--mat", True, "no value with --realism (the realism study has no "
                           ".mat export yet; its CSVs load with readtable)")  # fmt: skip
-    if args.realism and args.design:
-        raise ConfigError("--design", True, "not with --realism (one study per folder)")
+    studies = [f for f, v in (("--realism", args.realism), ("--design", args.design),
+                               ("--fit-paper", args.fit_paper)) if v]  # fmt: skip
+    if len(studies) > 1:
+        raise ConfigError(studies[1], True, f"not with {studies[0]} (one study per folder)")
+    if args.seed is not None and not args.fit_paper:
+        raise ConfigError("--seed", args.seed, "only with --fit-paper")
+    if args.setting is not None and studies:
+        raise ConfigError("--setting", str(args.setting), f"not with {studies[0]} (a "
+                          "setting is for the paper's study)")  # fmt: skip
+    if args.fit_paper and args.mat:
+        raise ConfigError("--mat", True, "no value with --fit-paper (its CSVs load with "
+                          "readtable)")  # fmt: skip
     if args.design and args.mat:
         raise ConfigError("--mat", True, "no value with --design (its CSVs load with "
                           "readtable)")  # fmt: skip
@@ -1049,10 +1085,12 @@ def cmd_study(args: argparse.Namespace) -> int:
         return cmd_study_realism(args)
     if args.design:
         return cmd_study_design(args)
+    if args.fit_paper:
+        return cmd_study_fit(args)
     for flag, value in (("--quick", args.quick), ("--seeds", args.seeds)):
         if value:
-            raise ConfigError(flag, value, "no value without --realism or --design (the "
-                              "paper's study runs each case once)")  # fmt: skip
+            raise ConfigError(flag, value, "no value without --realism, --design or "
+                              "--fit-paper (the paper's study runs each case once)")  # fmt: skip
     args.out = args.out or Path("results")
     t0 = time.perf_counter()
 
@@ -1061,11 +1099,20 @@ def cmd_study(args: argparse.Namespace) -> int:
 
     check_output_folder(args.out)
     check_replaceable(args.out, "study", force=args.force)  # before the work, as well as after it
-    cfg = StudyConfig(
-        frequency_unit=args.frequency_unit or "Hz", reference=args.reference or "step"
-    )
+    if args.setting is not None:
+        for flag, value in (("--frequency-unit", args.frequency_unit),
+                            ("--reference", args.reference)):  # fmt: skip
+            if value:
+                raise ConfigError(flag, value, "not with --setting (set it in the file)")
+        cfg = StudyConfig.from_toml(args.setting)
+    else:
+        cfg = StudyConfig(
+            frequency_unit=args.frequency_unit or "Hz", reference=args.reference or "step"
+        )
+    closest = paper_fit_setting()
     with StudyFigures(cfg, svg=args.svg) as figs:  # workers forked now: before any thread
-        res = run_study(cfg, progress=say, on_simulated=figs.simulated)
+        res = run_study(cfg, progress=say, on_simulated=figs.simulated,
+                        closest=None if cfg == closest else closest)  # fmt: skip
         sens = run_sensitivity(progress=say) if args.sensitivity else None
         with (
             _writing("--out", args.out),
@@ -1147,6 +1194,52 @@ def cmd_study_realism(args: argparse.Namespace) -> int:
 
 #: The command a design study's manifest names.
 DESIGN_COMMAND = "study --design"
+#: The command a paper fit's manifest names.
+FIT_COMMAND = "study --fit-paper"
+
+
+def cmd_study_fit(args: argparse.Namespace) -> int:
+    """``quadafc study --fit-paper``: the paper fit (quadafc/study/paper_fit.py) into --out."""
+    import shlex
+    import time
+
+    from quadafc.errors import ConfigError
+    from quadafc.results_folder import check_replaceable, replacing
+    from quadafc.study.paper_fit import FitConfig, run_fit
+    from quadafc.study.paper_fit_report import verdict, write_fit
+
+    _refuse_paper_flags(args, "--fit-paper", "its own settings")
+    for flag, value in (("--csv-digits", args.csv_digits), ("--seeds", args.seeds)):
+        if value is not None:
+            raise ConfigError(flag, value, "no value with --fit-paper")
+    out: Path = args.out or Path("results-fit")
+    t0 = time.perf_counter()
+
+    def say(msg: str) -> None:
+        log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
+
+    check_output_folder(out)
+    check_replaceable(out, FIT_COMMAND, force=args.force)
+    cfg = FitConfig.quick() if args.quick else FitConfig()
+    if args.seed is not None:
+        cfg = dataclasses.replace(cfg, seed=args.seed)
+    n_dims = len(cfg.dims)
+    log.info("budget: %d settings, DE population %d x %d, %d generations; subsets %s at %d; "
+             "complexity 1-%d at %d; profiles %d points; 5 runs of %g s per candidate; seed %d",
+             n_dims, cfg.popsize, n_dims, cfg.generations, ", ".join(cfg.subsets),
+             cfg.subset_generations, cfg.complexity, cfg.complexity_generations,
+             cfg.profile_points, cfg.base.duration, cfg.seed)  # fmt: skip
+    res = run_fit(cfg, progress=say)
+    command = "quadafc " + shlex.join(args.argv)
+    with _writing("--out", out), replacing(out, FIT_COMMAND, args.argv,
+                                           force=args.force) as tmp:  # fmt: skip
+        write_fit(res, tmp, command=command, svg=args.svg, progress=say)
+    print()
+    print(f"{len(res.candidates):,} settings, {res.runs:,} runs in {res.timing['total']:.1f} s")
+    print(verdict(res))
+    log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
+             time.perf_counter() - t0)  # fmt: skip
+    return EXIT_OK
 
 
 def cmd_study_design(args: argparse.Namespace) -> int:

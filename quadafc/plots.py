@@ -667,3 +667,85 @@ def design_figure(fronts: dict[str, Any], held: dict[str, dict[str, Any]],
         ax.legend(fontsize=8)
     fig.suptitle(title)
     return fig
+
+
+def fit_numbers_figure(numbers: Any, title: str) -> Figure:
+    """The paper-fit's numbers (:meth:`quadafc.study.paper_fit.FitResult.numbers`): ours
+    over the paper's per number on a log axis, the 10 % band shaded."""
+    plt = _pyplot()
+    n = len(numbers)
+    fig, ax = plt.subplots(figsize=(8, 0.3 * n + 1.4), constrained_layout=True)
+    y = np.arange(n)[::-1]
+    ratio = np.asarray(numbers["ratio"], dtype=float)
+    colors = ["#4c72b0" if k == "cell" else "#dd8452" for k in numbers["kind"]]
+    ax.axvspan(1 / 1.1, 1.1, color="#2ca02c", alpha=0.15, label="within 10 %")
+    ax.axvline(1.0, color="k", lw=0.8)
+    ax.barh(y, np.log10(np.where(ratio > 0, ratio, np.nan)), left=0, color=colors)
+    ax.set_yticks(y, list(numbers["number"]), fontsize=7)
+    span = np.nanmax(np.abs(np.log10(ratio[ratio > 0]))) if np.any(ratio > 0) else 1.0
+    lim = max(0.1, 1.1 * float(span))
+    ticks = [t for t in (0.1, 0.2, 0.5, 1, 2, 5, 10) if abs(math.log10(t)) <= lim]
+    ax.set_xticks([math.log10(t) for t in ticks], [f"{t:g}" for t in ticks])
+    ax.set_xlim(-lim, lim)
+    ax.axvspan(math.log10(1 / 1.1), math.log10(1.1), color="#2ca02c", alpha=0.2)
+    ax.set_xlabel("ours / the paper's (log scale; blue: table cells, orange: the improvements "
+                  "as the fraction of PID's jerk kept)", fontsize=8)  # fmt: skip
+    ax.grid(axis="x", alpha=0.3)
+    ax.set_title(title, fontsize=10)
+    return fig
+
+
+def fit_profiles_figure(profiles: Any, best: float, default: float, title: str) -> Figure:
+    """The paper-fit's profiles: the misfit as each setting moves alone from the best fit
+    (one panel per setting; the best's value filled, quadafc's default ringed)."""
+    plt = _pyplot()
+    names = list(dict.fromkeys(profiles["setting"]))
+    cols = 4
+    rows = math.ceil(len(names) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(11, 2.2 * rows + 0.6), constrained_layout=True,
+                             squeeze=False)  # fmt: skip
+    for ax, name in zip(axes.flat, names, strict=False):
+        p = profiles[profiles["setting"] == name]
+        vals = list(p["value"])
+        m = np.asarray(p["misfit"], dtype=float)
+        numeric = all(isinstance(v, (int, float, np.number)) for v in vals)
+        x = np.asarray(vals, dtype=float) if numeric else np.arange(len(vals))
+        ax.plot(x, m, "-o", ms=3, color="#4c72b0")
+        b = np.asarray(p["is_best"], dtype=bool)
+        d = np.asarray(p["is_default"], dtype=bool)
+        ax.plot(x[b], m[b], "o", ms=7, color="#c44e52", label="best fit")
+        ax.plot(x[d], m[d], "o", ms=10, mfc="none", color="k", label="quadafc default")
+        if numeric and np.all(x > 0) and x.max() / x.min() > 20:
+            ax.set_xscale("log")
+        if not numeric:
+            ax.set_xticks(x, [str(v).replace("_step", "").replace(",", ",\n") for v in vals],
+                          fontsize=6)  # fmt: skip
+        ax.axhline(best, color="#c44e52", lw=0.6, ls=":")
+        ax.set_title(name, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(names) :]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=6)
+    fig.suptitle(f"{title} (dotted: the best fit's misfit {best:.3f}; quadafc's default "
+                 f"{default:.3f})", fontsize=9)  # fmt: skip
+    return fig
+
+
+def fit_front_figure(z: Any, xy: Any, front_z: Any, front_xy: Any) -> Figure:
+    """The paper-fit's candidates by z misfit against x, y misfit, the trade-off front
+    joined (diverged or unbuildable candidates, misfit 10, left out)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.8), constrained_layout=True)
+    z, xy = np.asarray(z, dtype=float), np.asarray(xy, dtype=float)
+    ok = (z < 10) & (xy < 10)
+    ax.plot(z[ok], xy[ok], ".", ms=2, alpha=0.3, color="#8c8c8c", label="every candidate")
+    ax.plot(front_z, front_xy, "-o", ms=4, color="#c44e52", label="the trade-off front")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("misfit, z numbers only (RMS ln ratio)")
+    ax.set_ylabel("misfit, x and y numbers only")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    ax.set_title("Can the z and the x, y numbers hold together?", fontsize=10)
+    return fig

@@ -10,21 +10,38 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from quadafc.analysis.jerk import jerk, logged, rms
+from quadafc.analysis.jerk import DECIMATIONS, FILTER_TYPES, jerk, logged, rms
 from quadafc.analysis.metrics import AFTER_TRANSIENT
 from quadafc.control.registry import SCHEMES
-from quadafc.errors import ConfigError, require_choice
+from quadafc.errors import ConfigError, require_choice, require_number
+from quadafc.io import read_toml
 from quadafc.scenario import Scenario, paper_disturbance
-from quadafc.signals.references import MinimumJerk, PrefilteredStep
+from quadafc.signals.references import (
+    MinimumJerk,
+    PrefilteredStep,
+    RateLimitedStep,
+    StepReference,
+)
 from quadafc.sim.engine import simulate
 from quadafc.sim.result import SimulationResult
 from quadafc.vocabulary import DOF, POSITIONS, TRACKED
 
-__all__ = ["PAPER_TABLE5", "PAPER_TABLE6", "StudyConfig", "StudyResult", "run_study"]
+__all__ = [
+    "CLOSEST",
+    "PAPER_TABLE5",
+    "PAPER_TABLE6",
+    "REFERENCES",
+    "StudyConfig",
+    "StudyResult",
+    "jerk_rms",
+    "paper_fit_setting",
+    "run_study",
+]
 
 DISTURBANCES = ("sine", "pulse")
 CASES = ("PID without disturbance", "PID with disturbance", "PID-ILAFC with disturbance")
@@ -45,58 +62,178 @@ AXES = TRACKED
 TRANSIENT = AFTER_TRANSIENT  # s; "after the transient" metrics start here (metrics.window)
 
 
+#: The study's reference kinds (StudyConfig.reference).
+REFERENCES = ("step", "prefiltered_step", "rate_limited_step", "min_jerk")
+
+
 @dataclass(frozen=True)
 class StudyConfig:
     """Settings of the study; the defaults are the choices of docs/paper-notes.md.
+
+    Every setting the paper leaves open is here, so a setting found by
+    ``quadafc study --fit-paper`` (:mod:`quadafc.study.paper_fit`) is one of these and
+    ``quadafc study --setting FILE`` runs the whole study under it.
 
     Parameters
     ----------
     channels : channels the comparison's disturbances act on (default z, phi, theta).
     jerk_channels : channels of the body-jerk study's disturbance (the paper: z only).
     frequency_unit : "Hz" or "rad/s" for the paper's "1 Hz" sine.
-    reference : "step" (the paper's raw set-points), "min_jerk" (5 s quintic) or
-        "prefiltered_step" (the step through 1 / (prefilter_tau s + 1)).
+    amplitude : the disturbances' amplitude (the paper: 1).
+    reference : "step" (the paper's raw set-points), "prefiltered_step" (the step through
+        1 / (prefilter_tau s + 1)), "rate_limited_step" (ramps at ``slew_rate``) or
+        "min_jerk" (a quintic over ``min_jerk_duration``).
+    setpoint : (x, y, z) of the step, m (the paper's figures: 1 m each).
     prefilter_tau : s, the prefilter's time constant (``reference = "prefiltered_step"``).
+    slew_rate : m/s, the rate limiter's (``reference = "rate_limited_step"``).
+    min_jerk_duration : s (``reference = "min_jerk"``).
     filter_coefficient : the PID derivative filter N.
+    derivative : the PID's derivative on the "error" (default) or the "measurement".
+    control_dt : s, the controller's sample time (None: the plant step, 1 ms).
+    inertia_factor : the AFC schemes' estimated inertia IN over the nominal (ILAFC's initial
+        IN); 1 by default.
+    learning_phi, learning_psi : ILAFC's learning parameters (None: the defaults of
+        :class:`quadafc.control.learning.LearningConfig`).
     jerk_method : "backward", "central" or "savgol".
     jerk_sample_time : s, or None; jerk from the acceleration logged at this interval
         (:class:`quadafc.analysis.metrics.MetricsConfig`).
+    jerk_decimation : "pick" or "mean": how that log takes its samples.
+    jerk_filter_hz : Hz, or None: a first-order low-pass on the jerk.
+    jerk_filter_type : "zero_phase" or "causal": how it runs.
+    jerk_from : s; Tables 5 and 6's RMS over the (logged) samples from this time on (0: the
+        whole run, as the paper's tables).
     duration : s.
     """
 
     channels: tuple[str, ...] = ("z", "phi", "theta")
     jerk_channels: tuple[str, ...] = ("z",)
     frequency_unit: str = "Hz"
+    amplitude: float = 1.0
     reference: str = "step"
+    setpoint: tuple[float, float, float] = (1.0, 1.0, 1.0)
     prefilter_tau: float = 0.4
+    slew_rate: float = 1.0
+    min_jerk_duration: float = 5.0
     filter_coefficient: float = 100.0
+    derivative: str = "error"
+    control_dt: float | None = None
+    inertia_factor: float = 1.0
+    learning_phi: float | None = None
+    learning_psi: float | None = None
     jerk_method: str = "backward"
     jerk_sample_time: float | None = None
+    jerk_decimation: str = "pick"
+    jerk_filter_hz: float | None = None
+    jerk_filter_type: str = "zero_phase"
+    jerk_from: float = 0.0
     duration: float = 20.0
 
     def __post_init__(self) -> None:
         require_choice("study.frequency_unit", self.frequency_unit, ("Hz", "rad/s"))
-        require_choice("study.reference", self.reference, ("step", "min_jerk", "prefiltered_step"))
+        require_choice("study.reference", self.reference, REFERENCES)
         require_choice("study.jerk_method", self.jerk_method, ("backward", "central", "savgol"))
+        require_choice("study.derivative", self.derivative, ("error", "measurement"))
+        require_choice("study.jerk_decimation", self.jerk_decimation, DECIMATIONS)
+        require_choice("study.jerk_filter_type", self.jerk_filter_type, FILTER_TYPES)
+        for name in ("channels", "jerk_channels"):
+            v = getattr(self, name)
+            if isinstance(v, str) or not all(c in DOF for c in v) or not v:
+                raise ConfigError(f"study.{name}", v, "a non-empty list of " + ", ".join(DOF))
+            object.__setattr__(self, name, tuple(v))
+        sp = self.setpoint
+        if isinstance(sp, str) or len(sp) != 3:
+            raise ConfigError("study.setpoint", sp, "three numbers [x, y, z], m")
+        object.__setattr__(self, "setpoint", tuple(require_number("study.setpoint", v) for v in sp))
+        for name in ("amplitude", "prefilter_tau", "slew_rate", "min_jerk_duration",
+                     "filter_coefficient", "inertia_factor", "duration"):  # fmt: skip
+            object.__setattr__(self, name, require_number(f"study.{name}", getattr(self, name),
+                                                          positive=True))  # fmt: skip
+        require_number("study.jerk_from", self.jerk_from, nonneg=True)
+        if self.jerk_from >= self.duration:
+            end = f"a time before the end of the run ({self.duration:g} s)"
+            raise ConfigError("study.jerk_from", self.jerk_from, end)
+        for name in ("control_dt", "jerk_sample_time", "jerk_filter_hz"):
+            if getattr(self, name) is not None:
+                require_number(f"study.{name}", getattr(self, name), positive=True)
+        for name in ("learning_phi", "learning_psi"):
+            if getattr(self, name) is not None:
+                require_number(f"study.{name}", getattr(self, name))
 
     def base(self) -> Scenario:
-        scn = Scenario(duration=self.duration)
-        pid = dataclasses.replace(scn.pid, filter_coefficient=self.filter_coefficient)
+        scn = Scenario(duration=self.duration, control_dt=self.control_dt)
+        pid = dataclasses.replace(scn.pid, filter_coefficient=self.filter_coefficient,
+                                  derivative=self.derivative)  # fmt: skip
+        afc = dataclasses.replace(scn.afc, inertia_factor=self.inertia_factor)
+        learning = scn.learning
+        for name in ("phi", "psi"):
+            v = getattr(self, f"learning_{name}")
+            if v is not None:
+                learning = dataclasses.replace(learning, **{name: v})
         # The after-transient figures are the metrics window's: at every plant step.
         window = (TRANSIENT, math.inf) if self.duration > TRANSIENT else None
         metrics = dataclasses.replace(
             scn.metrics, jerk_method=self.jerk_method, jerk_sample_time=self.jerk_sample_time,
-            window=window,
+            jerk_filter_hz=self.jerk_filter_hz, window=window,
+            jerk_filter_type=None if self.jerk_filter_type == "zero_phase" else "causal",
+            jerk_decimation=None if self.jerk_decimation == "pick" else "mean",
         )  # fmt: skip
-        scn = scn.replace(pid=pid, metrics=metrics)
+        scn = scn.replace(pid=pid, afc=afc, learning=learning, metrics=metrics)
+        x, y, z = self.setpoint
         if self.reference == "min_jerk":
-            scn = scn.replace(reference=MinimumJerk(duration=5.0))
+            ref = MinimumJerk(x=x, y=y, z=z, duration=self.min_jerk_duration)
         elif self.reference == "prefiltered_step":
-            scn = scn.replace(reference=PrefilteredStep(tau=self.prefilter_tau))
-        return scn
+            ref = PrefilteredStep(x=x, y=y, z=z, tau=self.prefilter_tau)
+        elif self.reference == "rate_limited_step":
+            ref = RateLimitedStep(x=x, y=y, z=z, rate=self.slew_rate)
+        else:
+            ref = StepReference(x=x, y=y, z=z)
+        return scn.replace(reference=ref)
 
     def disturbance(self, kind: str, channels: tuple[str, ...]) -> tuple:
-        return paper_disturbance(kind, channels, self.frequency_unit)
+        d = paper_disturbance(kind, channels, self.frequency_unit)
+        if self.amplitude != 1.0:
+            d = tuple(dataclasses.replace(c, amplitude=self.amplitude) for c in d)
+        return d
+
+    def jerk_options(self) -> dict:
+        """The jerk estimator's settings as :func:`quadafc.analysis.jerk.jerk` takes them."""
+        return {
+            "method": self.jerk_method, "filter_hz": self.jerk_filter_hz,
+            "sample_time": self.jerk_sample_time, "filter_type": self.jerk_filter_type,
+            "decimation": self.jerk_decimation,
+        }  # fmt: skip
+
+    def to_dict(self) -> dict:
+        """The settings as a TOML ``[study]`` table (None fields left out)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if v is not None:
+                out[f.name] = list(v) if isinstance(v, tuple) else v
+        return out
+
+    @classmethod
+    def from_dict(cls, data: dict) -> StudyConfig:
+        """From a TOML ``[study]`` table; an unknown key is a :class:`ConfigError`."""
+        if not isinstance(data, dict):
+            raise ConfigError("study", data, "a table of study settings")
+        names = [f.name for f in dataclasses.fields(cls)]
+        for k, v in data.items():
+            if k not in names:
+                raise ConfigError(f"study.{k}", v, "one of " + ", ".join(names))
+        data = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return cls(**data)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> StudyConfig:
+        """A study setting file: a ``[study]`` table (e.g. ``quadafc study --fit-paper``'s
+        ``setting.toml``)."""
+        data = read_toml(Path(path), "--setting", "study setting file")
+        extra = [k for k in data if k != "study"]
+        if extra:
+            raise ConfigError(extra[0], data[extra[0]], "only a [study] table in a study "
+                              "setting file")  # fmt: skip
+        return cls.from_dict(data.get("study", {}))
 
 
 @dataclass
@@ -176,11 +313,24 @@ def _characteristics(r: SimulationResult, names: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _jerk_rms(r: SimulationResult, b: int, cfg: StudyConfig, after: float = 0.0) -> np.ndarray:
-    """RMS body jerk x, y, z of run ``b``, over the (logged) samples from ``after`` [s] on."""
-    s, h, st = r.series(b), r.sample_time, cfg.jerk_sample_time
-    j = logged(jerk(s["accel"][:, :3], h, cfg.jerk_method, sample_time=st), h, st)
-    return rms(j[logged(s["t"], h, st) >= after])
+def _jerk_rms(
+    r: SimulationResult, b: int, cfg: StudyConfig, after: float | None = None
+) -> np.ndarray:
+    """RMS body jerk x, y, z of run ``b``, over the (logged) samples from ``after`` [s] on
+    (None: ``cfg.jerk_from``)."""
+    s = r.series(b)
+    return jerk_rms(s["t"], s["accel"][:, :3], cfg, after)
+
+
+def jerk_rms(
+    t: np.ndarray, accel: np.ndarray, cfg: StudyConfig, after: float | None = None
+) -> np.ndarray:
+    """RMS body jerk of ``accel`` (n, k) sampled at ``t`` by the study's estimator: over the
+    logged samples from ``after`` [s] on (None: ``cfg.jerk_from``)."""
+    h, st = float(t[1] - t[0]), cfg.jerk_sample_time
+    j = logged(jerk(accel, h, **cfg.jerk_options()), h, st)
+    t0 = cfg.jerk_from if after is None else after
+    return rms(j[logged(t, h, st) >= t0 - 1e-9])
 
 
 def _tables(r: SimulationResult, names: list[str], cfg: StudyConfig) -> dict[str, pd.DataFrame]:
@@ -420,16 +570,31 @@ def _claims(r: SimulationResult, names: list[str], ch: pd.DataFrame, tables) -> 
     return pd.DataFrame(rows)
 
 
+#: The claims table's column of the closest documented setting's figures.
+CLOSEST = "closest documented setting"
+#: The setting ``quadafc study --fit-paper`` found closest to Tables 5 and 6 (package data).
+PAPER_FIT_FILE = Path(__file__).with_name("paper-fit.toml")
+
+
+def paper_fit_setting() -> StudyConfig:
+    """The documented setting closest to the paper's jerk tables (``paper-fit.toml`` beside
+    this module, written by a full ``quadafc study --fit-paper``; docs/paper-notes.md)."""
+    return StudyConfig.from_toml(PAPER_FIT_FILE)
+
+
 def run_study(
     config: StudyConfig | None = None,
     progress: Callable[[str], None] | None = None,
     on_simulated: Callable[[SimulationResult, list[str]], None] | None = None,
+    closest: StudyConfig | None = None,
 ) -> StudyResult:
     """Run the study (no files written; see :func:`quadafc.study.report.write_study`).
 
     ``on_simulated(result, names)`` is called once the batch is simulated and checked,
     before the tables are computed (``quadafc study`` starts drawing the figures there:
-    :meth:`quadafc.study.figures.StudyFigures.simulated`)."""
+    :meth:`quadafc.study.figures.StudyFigures.simulated`). With ``closest`` (e.g.
+    :func:`paper_fit_setting`) the study also runs under that setting and the claims table
+    gains its figures in the column :data:`CLOSEST`."""
     cfg = config or StudyConfig()
     say = progress or (lambda _msg: None)
     scns, names = _scenarios(cfg)
@@ -444,6 +609,11 @@ def run_study(
     ch = _characteristics(r, names)
     tables = _tables(r, names, cfg)
     claims = _claims(r, names, ch, tables)
+    if closest is not None:
+        say("the study again under the closest documented setting")
+        other = run_study(closest).claims.set_index("claim")["ours"]
+        claims.insert(claims.columns.get_loc("ours") + 1, CLOSEST,
+                      [other.get(c, "-") for c in claims.claim])  # fmt: skip
     return StudyResult(cfg, r, names, ch, tables, claims)
 
 

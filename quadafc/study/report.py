@@ -15,6 +15,7 @@ from quadafc.io import atomic_write, write_csv
 from quadafc.study.figures import StudyFigures
 from quadafc.study.paper import (
     CASES,
+    CLOSEST,
     PAPER_IMPROVEMENT,
     PAPER_TABLE5,
     PARTLY,
@@ -200,9 +201,19 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
         f"{100 * PARTLY:g} % of the cases), and **not reproduced** otherwise. Claims on the "
         "paper's own measure (whole-run RMS jerk, as in Tables 5 and 6) are judged on it; rows "
         "marked *ours, not the paper's* use a measure of ours, shown beside it and never in "
-        "its place.",
+        "its place."
+        + (
+            f" The column *{CLOSEST}* gives the same figures under the setting "
+            "`quadafc study --fit-paper` found closest to Tables 5 and 6 (package file "
+            '`quadafc/study/paper-fit.toml`; docs/paper-notes.md, "Body jerk"): an option, '
+            "not the default."
+            if CLOSEST in claims
+            else ""
+        ),
         "",
-        _md_table(claims[["claim", "paper", "ours", "verdict"]]),
+        _md_table(
+            claims[[c for c in ("claim", "paper", "ours", CLOSEST, "verdict") if c in claims]]
+        ),
         "",
         "How each claim is judged:",
         "",
