@@ -678,18 +678,23 @@ def fit_numbers_figure(numbers: Any, title: str) -> Figure:
     y = np.arange(n)[::-1]
     ratio = np.asarray(numbers["ratio"], dtype=float)
     colors = ["#4c72b0" if k == "cell" else "#dd8452" for k in numbers["kind"]]
-    ax.axvspan(1 / 1.1, 1.1, color="#2ca02c", alpha=0.15, label="within 10 %")
     ax.axvline(1.0, color="k", lw=0.8)
     ax.barh(y, np.log10(np.where(ratio > 0, ratio, np.nan)), left=0, color=colors)
     ax.set_yticks(y, list(numbers["number"]), fontsize=7)
     span = np.nanmax(np.abs(np.log10(ratio[ratio > 0]))) if np.any(ratio > 0) else 1.0
     lim = max(0.1, 1.1 * float(span))
-    ticks = [t for t in (0.1, 0.2, 0.5, 1, 2, 5, 10) if abs(math.log10(t)) <= lim]
+    ticks = [
+        t
+        for t in (0.1, 0.2, 0.3, 0.5, 0.7, 0.8, 0.9, 1, 1.1, 1.25, 1.5, 2, 3, 5, 10)
+        if abs(math.log10(t)) <= lim
+    ]
     ax.set_xticks([math.log10(t) for t in ticks], [f"{t:g}" for t in ticks])
     ax.set_xlim(-lim, lim)
-    ax.axvspan(math.log10(1 / 1.1), math.log10(1.1), color="#2ca02c", alpha=0.2)
-    ax.set_xlabel("ours / the paper's (log scale; blue: table cells, orange: the improvements "
-                  "as the fraction of PID's jerk kept)", fontsize=8)  # fmt: skip
+    ax.axvspan(math.log10(1 / 1.1), math.log10(1.1), color="#2ca02c", alpha=0.2,
+               label="within 10 %")  # fmt: skip
+    ax.legend(fontsize=7, loc="lower right")
+    ax.set_xlabel("ours / the paper's (log scale)\nblue: table cells; orange: the improvements, "
+                  "as the fraction of PID's jerk ILAFC keeps", fontsize=8)  # fmt: skip
     ax.grid(axis="x", alpha=0.3)
     ax.set_title(title, fontsize=10)
     return fig

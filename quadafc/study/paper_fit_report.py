@@ -29,7 +29,10 @@ __all__ = ["front_table", "paper_inconsistency", "subset_table", "verdict", "wri
 
 
 def _pct(ratio: float) -> str:
-    return f"{100 * (ratio - 1):+.0f} %" if math.isfinite(ratio) else "-"
+    if not math.isfinite(ratio):
+        return "-"
+    v = round(100 * (ratio - 1))
+    return "0 %" if v == 0 else f"{v:+d} %"
 
 
 def subset_table(res: FitResult) -> pd.DataFrame:
