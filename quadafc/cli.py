@@ -1060,7 +1060,13 @@ def cmd_study(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
     from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.figures import StudyFigures
-    from quadafc.study.paper import StudyConfig, paper_fit_setting, run_sensitivity, run_study
+    from quadafc.study.paper import (
+        StudyConfig,
+        load_setting,
+        paper_fit_setting,
+        run_sensitivity,
+        run_study,
+    )
     from quadafc.study.report import write_study
 
     if args.realism and args.mat:
@@ -1104,7 +1110,7 @@ def cmd_study(args: argparse.Namespace) -> int:
                             ("--reference", args.reference)):  # fmt: skip
             if value:
                 raise ConfigError(flag, value, "not with --setting (set it in the file)")
-        cfg = StudyConfig.from_toml(args.setting)
+        cfg = load_setting(args.setting)
     else:
         cfg = StudyConfig(
             frequency_unit=args.frequency_unit or "Hz", reference=args.reference or "step"

@@ -39,6 +39,7 @@ __all__ = [
     "StudyConfig",
     "StudyResult",
     "jerk_rms",
+    "load_setting",
     "paper_fit_setting",
     "run_study",
 ]
@@ -234,6 +235,9 @@ class StudyConfig:
             raise ConfigError(extra[0], data[extra[0]], "only a [study] table in a study "
                               "setting file")  # fmt: skip
         return cls.from_dict(data.get("study", {}))
+
+
+_STUDY_CONFIG = StudyConfig
 
 
 @dataclass
@@ -576,10 +580,17 @@ CLOSEST = "closest documented setting"
 PAPER_FIT_FILE = Path(__file__).with_name("paper-fit.toml")
 
 
+def load_setting(path: str | Path) -> StudyConfig:
+    """A study setting file (:meth:`StudyConfig.from_toml`), by the class itself: a caller
+    that swaps the module's ``StudyConfig`` for a factory (tests shorten the study so) still
+    loads files."""
+    return _STUDY_CONFIG.from_toml(path)
+
+
 def paper_fit_setting() -> StudyConfig:
     """The documented setting closest to the paper's jerk tables (``paper-fit.toml`` beside
     this module, written by a full ``quadafc study --fit-paper``; docs/paper-notes.md)."""
-    return StudyConfig.from_toml(PAPER_FIT_FILE)
+    return load_setting(PAPER_FIT_FILE)
 
 
 def run_study(

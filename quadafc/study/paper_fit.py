@@ -782,7 +782,7 @@ def run_fit(config: FitConfig | None = None,
 
 #: Profile rounds at most: a profile that finds a better setting moves the fit there and
 #: profiles again (a coordinate search polishing the evolution's best).
-PROFILE_ROUNDS = 3
+PROFILE_ROUNDS = 8
 
 
 def _profiles(fit: _Fit, best: dict[str, Any],
