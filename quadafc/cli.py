@@ -364,7 +364,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--realism, the realism study instead: where AFC stops helping under sensor noise, "
         "latency, filters, motor lag, rotor limits, a wrong IN, turbulence and combined "
         "settings (realism.csv, realism_runs.csv, figures/realism_*.png, report.md, "
-        "report.html, manifest.json).",
+        "report.html, manifest.json). With --design, the design study; with --fit-paper, "
+        "the search for the setting closest to Tables 5 and 6.",
     )
     st.add_argument(
         "--out",

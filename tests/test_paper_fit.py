@@ -257,6 +257,7 @@ def test_the_z_against_xy_front_is_the_nondominated_set():
     f = np.round(np.c_[z, 3 - z + rng.random(400)], 1)  # a trade-off, with ties
     f[::37] = 10.0
     c = pd.DataFrame({"misfit_z": f[:, 0], "misfit_xy": f[:, 1], "misfit_all": f.sum(1)})
-    got = set(front_table(SimpleNamespace(candidates=c)).candidate)
-    want = set(np.flatnonzero(nondominated(f, f.max(axis=1) < 10)))
-    assert got == want and len(want) > 3
+    got = front_table(SimpleNamespace(candidates=c))
+    want = np.flatnonzero(nondominated(f, f.max(axis=1) < 10))
+    pairs = {tuple(f[i]) for i in want}
+    assert {tuple(f[i]) for i in got.candidate} == pairs and len(got) == len(pairs) > 3

@@ -605,7 +605,7 @@ def run_study(
     before the tables are computed (``quadafc study`` starts drawing the figures there:
     :meth:`quadafc.study.figures.StudyFigures.simulated`). With ``closest`` (e.g.
     :func:`paper_fit_setting`) the study also runs under that setting and the claims table
-    gains its figures in the column :data:`CLOSEST`."""
+    gains its figures, and its verdict in brackets, in the column :data:`CLOSEST`."""
     cfg = config or StudyConfig()
     say = progress or (lambda _msg: None)
     scns, names = _scenarios(cfg)
@@ -622,9 +622,10 @@ def run_study(
     claims = _claims(r, names, ch, tables)
     if closest is not None:
         say("the study again under the closest documented setting")
-        other = run_study(closest).claims.set_index("claim")["ours"]
-        claims.insert(claims.columns.get_loc("ours") + 1, CLOSEST,
-                      [other.get(c, "-") for c in claims.claim])  # fmt: skip
+        other = run_study(closest).claims.set_index("claim")
+        cells = [f"{other.ours[c]} ({other.verdict[c]})" if c in other.index else "-"
+                 for c in claims.claim]  # fmt: skip
+        claims.insert(claims.columns.get_loc("ours") + 1, CLOSEST, cells)
     return StudyResult(cfg, r, names, ch, tables, claims)
 
 

@@ -86,7 +86,7 @@ def paper_inconsistency() -> list[str]:
 def front_table(res: FitResult) -> pd.DataFrame:
     """The trade-off between the z and the x, y numbers over every candidate tried: the
     candidates no other beats on both misfits (:func:`quadafc.optimize.pareto.nondominated`),
-    ordered by the z misfit."""
+    ordered by the z misfit, one per pair of misfits."""
     from quadafc.optimize.pareto import nondominated
 
     c = res.candidates
@@ -100,6 +100,7 @@ def front_table(res: FitResult) -> pd.DataFrame:
     stair = order[f[order, 1] <= run_min]
     idx = stair[nondominated(f[stair])]
     front = c.iloc[idx].sort_values("misfit_z", kind="stable")
+    front = front.drop_duplicates(["misfit_z", "misfit_xy"])  # the same setting found again
     return pd.DataFrame({"candidate": front.index, "misfit: z only": front.misfit_z,
                          "misfit: x and y only": front.misfit_xy,
                          "misfit: all numbers": front.misfit_all})  # fmt: skip
@@ -142,8 +143,8 @@ def _origin_note(res: FitResult) -> str:
     m = float(res.candidates.loc[res.best["all"], "misfit_all"])
     if origin <= m + 1e-12:
         return ""
-    return (f" The profiles are drawn around the setting of misfit {origin:.3f}; their last "
-            f"round found the best, {m:.3f}, and the rounds stopped there.")  # fmt: skip
+    return (f" The profiles are drawn around the setting of misfit {origin:.4f}; their last "
+            f"round found the best, {m:.4f}, and the rounds stopped there.")  # fmt: skip
 
 
 def _numbers_table(res: FitResult) -> pd.DataFrame:

@@ -203,7 +203,7 @@ def _report_md(res: StudyResult, figures: list[tuple[str, str]], sensitivity) ->
         "marked *ours, not the paper's* use a measure of ours, shown beside it and never in "
         "its place."
         + (
-            f" The column *{CLOSEST}* gives the same figures under the setting "
+            f" The column *{CLOSEST}* gives the same figures (and verdict) under the setting "
             "`quadafc study --fit-paper` found closest to Tables 5 and 6 (package file "
             '`quadafc/study/paper-fit.toml`; docs/paper-notes.md, "Body jerk"): an option, '
             "not the default."
