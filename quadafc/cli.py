@@ -1232,10 +1232,11 @@ def cmd_study_fit(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, seed=args.seed)
     n_dims = len(cfg.dims)
     log.info("budget: %d settings, DE population %d x %d, %d generations; subsets %s at %d; "
-             "complexity 1-%d at %d; profiles %d points; 5 runs of %g s per candidate; seed %d",
+             "complexity 1-%d at %d; profiles %d points, up to %d rounds; 5 runs of %g s per "
+             "candidate; seed %d",
              n_dims, cfg.popsize, n_dims, cfg.generations, ", ".join(cfg.subsets),
              cfg.subset_generations, cfg.complexity, cfg.complexity_generations,
-             cfg.profile_points, cfg.base.duration, cfg.seed)  # fmt: skip
+             cfg.profile_points, cfg.profile_rounds, cfg.base.duration, cfg.seed)  # fmt: skip
     res = run_fit(cfg, progress=say)
     command = "quadafc " + shlex.join(args.argv)
     with _writing("--out", out), replacing(out, FIT_COMMAND, args.argv,

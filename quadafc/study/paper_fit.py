@@ -474,7 +474,8 @@ class FitConfig:
     ``duration``; ``dims``: the settings searched (:data:`DIMENSIONS` names);
     ``popsize``: DE's population per searched setting; ``generations``: after the first;
     ``subset_generations`` for each subset's search, ``complexity_generations`` for each of
-    the 1..``complexity`` settings' searches; ``profile_points`` per numeric setting;
+    the 1..``complexity`` settings' searches; ``profile_points`` per numeric setting, in at
+    most ``profile_rounds`` rounds (a round that finds a better setting starts another);
     ``paper``: other reference numbers in :func:`targets`' order (a planted optimum, for
     testing the search), the paper's by default.
     """
@@ -488,6 +489,7 @@ class FitConfig:
     complexity: int = 3
     complexity_generations: int = 12
     profile_points: int = 9
+    profile_rounds: int = 8
     seed: int = 0
     paper: tuple[float, ...] | None = None
 
@@ -501,7 +503,7 @@ class FitConfig:
             if s not in SUBSETS or s == "all":
                 raise ConfigError("fit.subsets", s, "one of z, xy, improvements")
         for name in ("popsize", "generations", "subset_generations", "complexity_generations",
-                     "profile_points"):  # fmt: skip
+                     "profile_points", "profile_rounds"):  # fmt: skip
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"fit.{name}", v, "an integer >= 1")
@@ -512,7 +514,7 @@ class FitConfig:
     def quick(cls) -> FitConfig:
         """A smoke test's budget (about 1,300 runs; not for conclusions)."""
         return cls(popsize=1, generations=3, subset_generations=1, complexity=2,
-                   complexity_generations=1, profile_points=3)  # fmt: skip
+                   complexity_generations=1, profile_points=3, profile_rounds=1)  # fmt: skip
 
 
 @dataclass
@@ -780,18 +782,14 @@ def run_fit(config: FitConfig | None = None,
                      timing, fit.ev.runs)  # fmt: skip
 
 
-#: Profile rounds at most: a profile that finds a better setting moves the fit there and
-#: profiles again (a coordinate search polishing the evolution's best).
-PROFILE_ROUNDS = 8
-
-
 def _profiles(fit: _Fit, best: dict[str, Any],
               default: dict[str, Any]) -> tuple[pd.DataFrame, pd.DataFrame]:  # fmt: skip
     """Each searched setting moved alone from the best fit over its range, and reset to
     quadafc's default; the importance table orders them by what the reset costs. When a
     profile finds a better setting, the fit moves there and the profiles are drawn again
-    (at most :data:`PROFILE_ROUNDS` rounds); the last round's are returned."""
-    for _ in range(PROFILE_ROUNDS):
+    (a coordinate search polishing the evolution's best; at most ``profile_rounds``
+    rounds); the last round's are returned."""
+    for _ in range(fit.cfg.profile_rounds):
         m0 = fit.rows[fit.best_row(None, "all")]["misfit_all"]
         prof, imp = _profile_round(fit, best, default)
         r = fit.best_row(None, "all")

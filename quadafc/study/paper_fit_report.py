@@ -138,7 +138,7 @@ def verdict(res: FitResult) -> str:
 
 def _origin_note(res: FitResult) -> str:
     """Says so when the last profile round found a better setting than the one it was
-    drawn around (the rounds stop at PROFILE_ROUNDS)."""
+    drawn around (the rounds stop at ``profile_rounds``)."""
     origin = float(res.profiles[res.profiles.is_best].misfit.min())
     m = float(res.candidates.loc[res.best["all"], "misfit_all"])
     if origin <= m + 1e-12:
