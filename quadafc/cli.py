@@ -36,6 +36,7 @@ import tempfile
 import warnings
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
+from typing import Any
 
 from quadafc.vocabulary import DOF
 
@@ -1154,49 +1155,70 @@ def _refuse_paper_flags(args: argparse.Namespace, study: str, runs: str) -> None
             raise ConfigError(flag, value, f"no value with {study} (it runs {runs})")
 
 
-#: The command a realism study's manifest names: its folder is not a paper study's.
-REALISM_COMMAND = "study --realism"
-
-
-def cmd_study_realism(args: argparse.Namespace) -> int:
-    """``quadafc study --realism``: the realism study (quadafc/study/realism.py) into --out."""
+def _run_variant(
+    args: argparse.Namespace,
+    command: str,
+    default_out: str,
+    run: Callable[[Callable[[str], None]], Any],
+    write: Callable[..., Any],
+    summary: Callable[[Any], list[str]],
+) -> int:
+    """The shape every study other than the paper's shares: check ``--out`` (a new folder,
+    or one ``quadafc command`` wrote), ``run(say)``, then write into a temporary folder that
+    replaces ``--out`` whole (``write(res, tmp, command=..., svg=..., progress=...)``), then
+    print ``summary(res)``."""
     import shlex
     import time
 
     from quadafc.results_folder import check_replaceable, replacing
-    from quadafc.study.realism import RealismConfig, run_realism
-    from quadafc.study.realism_report import main_table, write_realism
 
-    _refuse_paper_flags(args, "--realism", "the paper's 1 Hz sine and step reference")
-    out: Path = args.out or Path("results-realism")
+    out: Path = args.out or Path(default_out)
     t0 = time.perf_counter()
 
     def say(msg: str) -> None:
         log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
 
     check_output_folder(out)
-    check_replaceable(out, REALISM_COMMAND, force=args.force)
-    cfg = RealismConfig.quick_config() if args.quick else RealismConfig()
-    if args.seeds is not None:
-        cfg = dataclasses.replace(cfg, seeds=args.seeds)
-    res = run_realism(cfg, progress=say)
-    command = "quadafc " + shlex.join(args.argv)
-    with (
-        _writing("--out", out),
-        replacing(out, REALISM_COMMAND, args.argv, force=args.force) as tmp,
-    ):
-        write_realism(res, tmp, command=command, svg=args.svg, progress=say)
+    check_replaceable(out, command, force=args.force)
+    res = run(say)
+    with _writing("--out", out), replacing(out, command, args.argv, force=args.force) as tmp:
+        write(res, tmp, command="quadafc " + shlex.join(args.argv), svg=args.svg, progress=say)
     print()
-    late = cfg.duration - cfg.late
-    print(f"{res.n_runs} runs in {res.timing['simulate']:.1f} s (simulation); z RMS error, PID's "
-          f"from {cfg.transient:g} s [mm] and each scheme's over PID's, from {cfg.transient:g} s "
-          f"/ over the last {late:g} s:")  # fmt: skip
-    print(main_table(res).to_string(index=False))
-    if not res.table.empty and (res.table.diverged_runs > 0).any():
-        print("div k/N: k of N seeds diverged; *: some did (mean over the others)")
+    for line in summary(res):
+        print(line)
     log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
              time.perf_counter() - t0)  # fmt: skip
     return EXIT_OK
+
+
+#: The command a realism study's manifest names: its folder is not a paper study's.
+REALISM_COMMAND = "study --realism"
+
+
+def cmd_study_realism(args: argparse.Namespace) -> int:
+    """``quadafc study --realism``: the realism study (quadafc/study/realism.py) into --out."""
+    from quadafc.study.realism import RealismConfig, run_realism
+    from quadafc.study.realism_report import main_table, write_realism
+
+    _refuse_paper_flags(args, "--realism", "the paper's 1 Hz sine and step reference")
+    cfg = RealismConfig.quick_config() if args.quick else RealismConfig()
+
+    def run(say: Callable[[str], None]) -> Any:
+        c = cfg if args.seeds is None else dataclasses.replace(cfg, seeds=args.seeds)
+        return run_realism(c, progress=say)
+
+    def summary(res: Any) -> list[str]:
+        c = res.config
+        late = c.duration - c.late
+        lines = [f"{res.n_runs} runs in {res.timing['simulate']:.1f} s (simulation); z RMS "
+                 f"error, PID's from {c.transient:g} s [mm] and each scheme's over PID's, from "
+                 f"{c.transient:g} s / over the last {late:g} s:",
+                 main_table(res).to_string(index=False)]  # fmt: skip
+        if not res.table.empty and (res.table.diverged_runs > 0).any():
+            lines.append("div k/N: k of N seeds diverged; *: some did (mean over the others)")
+        return lines
+
+    return _run_variant(args, REALISM_COMMAND, "results-realism", run, write_realism, summary)
 
 
 #: The command a design study's manifest names.
@@ -1207,11 +1229,7 @@ FIT_COMMAND = "study --fit-paper"
 
 def cmd_study_fit(args: argparse.Namespace) -> int:
     """``quadafc study --fit-paper``: the paper fit (quadafc/study/paper_fit.py) into --out."""
-    import shlex
-    import time
-
     from quadafc.errors import ConfigError
-    from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.paper_fit import FitConfig, run_fit
     from quadafc.study.paper_fit_report import verdict, write_fit
 
@@ -1219,44 +1237,30 @@ def cmd_study_fit(args: argparse.Namespace) -> int:
     for flag, value in (("--csv-digits", args.csv_digits), ("--seeds", args.seeds)):
         if value is not None:
             raise ConfigError(flag, value, "no value with --fit-paper")
-    out: Path = args.out or Path("results-fit")
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
-
-    check_output_folder(out)
-    check_replaceable(out, FIT_COMMAND, force=args.force)
     cfg = FitConfig.quick() if args.quick else FitConfig()
     if args.seed is not None:
         cfg = dataclasses.replace(cfg, seed=args.seed)
-    n_dims = len(cfg.dims)
-    log.info("budget: %d settings, DE population %d x %d, %d generations; subsets %s at %d; "
-             "complexity 1-%d at %d; profiles %d points, up to %d rounds; 5 runs of %g s per "
-             "candidate; seed %d",
-             n_dims, cfg.popsize, n_dims, cfg.generations, ", ".join(cfg.subsets),
-             cfg.subset_generations, cfg.complexity, cfg.complexity_generations,
-             cfg.profile_points, cfg.profile_rounds, cfg.base.duration, cfg.seed)  # fmt: skip
-    res = run_fit(cfg, progress=say)
-    command = "quadafc " + shlex.join(args.argv)
-    with _writing("--out", out), replacing(out, FIT_COMMAND, args.argv,
-                                           force=args.force) as tmp:  # fmt: skip
-        write_fit(res, tmp, command=command, svg=args.svg, progress=say)
-    print()
-    print(f"{len(res.candidates):,} settings, {res.runs:,} runs in {res.timing['total']:.1f} s")
-    print(verdict(res))
-    log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
-             time.perf_counter() - t0)  # fmt: skip
-    return EXIT_OK
+
+    def run(say: Callable[[str], None]) -> Any:
+        n_dims = len(cfg.dims)
+        log.info("budget: %d settings, DE population %d x %d, %d generations; subsets %s at "
+                 "%d; complexity 1-%d at %d; profiles %d points, up to %d rounds; 5 runs of %g "
+                 "s per candidate; seed %d",
+                 n_dims, cfg.popsize, n_dims, cfg.generations, ", ".join(cfg.subsets),
+                 cfg.subset_generations, cfg.complexity, cfg.complexity_generations,
+                 cfg.profile_points, cfg.profile_rounds, cfg.base.duration, cfg.seed)  # fmt: skip
+        return run_fit(cfg, progress=say)
+
+    def summary(res: Any) -> list[str]:
+        return [f"{len(res.candidates):,} settings, {res.runs:,} runs in "
+                f"{res.timing['total']:.1f} s", verdict(res)]  # fmt: skip
+
+    return _run_variant(args, FIT_COMMAND, "results-fit", run, write_fit, summary)
 
 
 def cmd_study_design(args: argparse.Namespace) -> int:
     """``quadafc study --design``: the design study (quadafc/study/design.py) into --out."""
-    import shlex
-    import time
-
     from quadafc.errors import ConfigError
-    from quadafc.results_folder import check_replaceable, replacing
     from quadafc.study.design import DesignConfig, run_design
     from quadafc.study.design_report import answer, headline, write_design
 
@@ -1264,30 +1268,17 @@ def cmd_study_design(args: argparse.Namespace) -> int:
     if args.csv_digits is not None:
         raise ConfigError("--csv-digits", args.csv_digits, "no value with --design (it "
                           "writes no time series)")  # fmt: skip
-    out: Path = args.out or Path("results-design")
-    t0 = time.perf_counter()
-
-    def say(msg: str) -> None:
-        log.info("[%6.1f s] %s", time.perf_counter() - t0, msg)
-
-    check_output_folder(out)
-    check_replaceable(out, DESIGN_COMMAND, force=args.force)
     cfg = DesignConfig.quick_config() if args.quick else DesignConfig()
-    if args.seeds is not None:
-        cfg = dataclasses.replace(cfg, samples=args.seeds)
-    res = run_design(cfg, progress=say)
-    command = "quadafc " + shlex.join(args.argv)
-    with _writing("--out", out), replacing(out, DESIGN_COMMAND, args.argv,
-                                           force=args.force) as tmp:  # fmt: skip
-        write_design(res, tmp, command=command, svg=args.svg, progress=say)
-    print()
-    print(f"{res.runs:,} runs in {res.timing['total']:.1f} s ({len(res.tunings)} tunings)")
-    print(headline(res))
-    for line in answer(res):
-        print("- " + line.replace("**", ""))
-    log.info("wrote %s and %s in %.1f s", out / "report.md", out / "report.html",
-             time.perf_counter() - t0)  # fmt: skip
-    return EXIT_OK
+
+    def run(say: Callable[[str], None]) -> Any:
+        c = cfg if args.seeds is None else dataclasses.replace(cfg, samples=args.seeds)
+        return run_design(c, progress=say)
+
+    def summary(res: Any) -> list[str]:
+        head = f"{res.runs:,} runs in {res.timing['total']:.1f} s ({len(res.tunings)} tunings)"
+        return [head, headline(res), *("- " + a.replace("**", "") for a in answer(res))]
+
+    return _run_variant(args, DESIGN_COMMAND, "results-design", run, write_design, summary)
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:

@@ -101,7 +101,7 @@ DIMS = ("shaping_time", "jerk_log_ms")
 
 
 def _planted_config(**kw) -> FitConfig:
-    target = _Evaluator(lambda _m: None).numbers([apply(PLANTED, BASE)])[0]
+    target = _Evaluator().numbers([apply(PLANTED, BASE)])[0][0]
     assert np.isfinite(target).all()
     opts = dict(base=BASE, dims=DIMS, popsize=6, generations=14, subsets=("z",),
                 subset_generations=1, complexity=1, complexity_generations=1,
@@ -235,7 +235,7 @@ def test_the_packaged_setting_is_the_documented_fit_and_fills_the_claims_column(
     header = PAPER_FIT_FILE.read_text().splitlines()[0]
     stated = float(re.search(r"misfit (\d+\.\d+)", header).group(1))
     setting = paper_fit_setting()
-    vals = _Evaluator(lambda _m: None).numbers([setting])[0]
+    vals = _Evaluator().numbers([setting])[0][0]
     assert misfit(vals) == pytest.approx(stated, abs=5e-5)
     res = run_study(StudyConfig(duration=6.0), closest=setting)
     row = res.claims[res.claims.claim == "ILAFC improves RMS body jerk in z by at least 17 %"]

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from quadafc.control.learning import DEFAULT_PHI, DEFAULT_PSI
 from quadafc.errors import ConfigError
 from quadafc.optimize.search import Batch, Problem
 from quadafc.optimize.search import run as run_search
@@ -168,11 +169,12 @@ def _run_name(scheme: str, dist: str) -> str:
     return f"{'pid' if scheme == 'pid' else 'ilafc'}_{dist}"
 
 
-def residuals(values: np.ndarray) -> np.ndarray:
-    """ln(ours / paper) per target; ``values`` (..., n_targets) in :func:`targets`' order."""
-    paper = np.array([t.paper for t in TARGETS])
+def residuals(values: np.ndarray, paper: np.ndarray | None = None) -> np.ndarray:
+    """ln(ours / paper) per target; ``values`` (..., n_targets) in :func:`targets`' order.
+    ``paper``: other reference values in that order (a planted optimum)."""
+    p = np.array([t.paper for t in TARGETS]) if paper is None else np.asarray(paper, float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.log(np.asarray(values, dtype=float) / paper)
+        return np.log(np.asarray(values, dtype=float) / p)
 
 
 def misfit(values: np.ndarray, subset: str = "all",
@@ -182,13 +184,11 @@ def misfit(values: np.ndarray, subset: str = "all",
     ``paper``: other reference values in the targets' order (a planted optimum)."""
     if subset not in SUBSETS:
         raise ConfigError("subset", subset, "one of " + ", ".join(SUBSETS))
-    v = np.asarray(values, dtype=float)
-    p = np.array([t.paper for t in TARGETS]) if paper is None else np.asarray(paper, float)
     sel = np.array([SUBSETS[subset](t) for t in TARGETS])
     w = np.array([t.weight for t in TARGETS])[sel]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.log(v[..., sel] / p[sel])
-    m = np.sqrt(np.sum(w * r * r, axis=-1) / w.sum())
+    r = residuals(values, paper)[..., sel]
+    with np.errstate(invalid="ignore"):
+        m = np.sqrt(np.sum(w * r * r, axis=-1) / w.sum())
     return np.where(np.isfinite(m), m, PENALTY)
 
 
@@ -423,8 +423,6 @@ def dimension_values(cfg: StudyConfig) -> dict[str, Any]:
 
 
 def _learning(cfg: StudyConfig, name: str) -> float:
-    from quadafc.control.learning import DEFAULT_PHI, DEFAULT_PSI
-
     v = getattr(cfg, f"learning_{name}")
     return float({"phi": DEFAULT_PHI, "psi": DEFAULT_PSI}[name] if v is None else v)
 
@@ -549,39 +547,46 @@ class _Evaluator:
     """The five runs of each candidate setting, simulated CHUNK candidates at a time, and
     the numbers read from them."""
 
-    def __init__(self, say: Callable[[str], None]) -> None:
-        self.say = say
+    def __init__(self) -> None:
         self.runs = 0
         self.seconds = 0.0
 
-    def numbers(self, settings: Sequence[StudyConfig | None]) -> np.ndarray:
-        """(n, n_targets); NaN rows for None (unbuildable) or a diverged run. A batch shares
-        one control rate, so the candidates go by control rate, CHUNK at a time."""
+    def numbers(
+        self, settings: Sequence[StudyConfig | None]
+    ) -> tuple[np.ndarray, list[str | None]]:
+        """(n, n_targets) numbers, NaN rows for a setting that cannot be built (None, or its
+        scenarios refused) or whose runs diverged; and per candidate the runs that diverged
+        (comma-separated, "" for none; None: not built). A batch shares one control rate, so
+        the candidates go by control rate, CHUNK at a time."""
         out = np.full((len(settings), len(TARGETS)), np.nan)
-        self.diverged = [""] * len(settings)
-        groups: dict[float | None, list[int]] = {}
+        diverged: list[str | None] = [None] * len(settings)
+        groups: dict[float | None, list[tuple[int, StudyConfig, list[Scenario]]]] = {}
         for i, s in enumerate(settings):
-            if s is not None:
-                groups.setdefault(s.control_dt, []).append(i)
-        for idx in groups.values():
-            for lo in range(0, len(idx), CHUNK):
-                self._chunk([(i, settings[i]) for i in idx[lo : lo + CHUNK]], out)
-        return out
+            try:
+                scns = None if s is None else _scenarios(s)
+            except ConfigError:  # e.g. the derivative filter unstable at the control rate
+                scns = None
+            if scns is not None:
+                diverged[i] = ""
+                groups.setdefault(s.control_dt, []).append((i, s, scns))
+        for part in groups.values():
+            for lo in range(0, len(part), CHUNK):
+                self._chunk(part[lo : lo + CHUNK], out, diverged)
+        return out, diverged
 
-    def _chunk(self, part: list[tuple[int, Any]], out: np.ndarray) -> None:
-        scns: list[Scenario] = []
-        for _, s in part:
-            scns += _scenarios(s)
+    def _chunk(self, part: list[tuple[int, StudyConfig, list[Scenario]]], out: np.ndarray,
+               diverged: list[str | None]) -> None:  # fmt: skip
+        scns = [sc for *_, group in part for sc in group]
         t0 = time.perf_counter()
         r = simulate(scns, metrics=False)
         self.seconds += time.perf_counter() - t0
         self.runs += len(scns)
-        for j, (i, s) in enumerate(part):
+        for j, (i, s, _) in enumerate(part):
             idx = range(j * len(RUNS), (j + 1) * len(RUNS))
             bad = [name for (name, *_), b in zip(RUNS, idx, strict=True)
                    if r.outcomes[b] != "completed"]  # fmt: skip
             if bad:
-                self.diverged[i] = ",".join(bad)
+                diverged[i] = ",".join(bad)
                 continue
             jerks = {}
             for (name, *_), b in zip(RUNS, idx, strict=True):
@@ -599,37 +604,30 @@ def _scenarios(cfg: StudyConfig) -> list[Scenario]:
     return out
 
 
-def _buildable(cfg: StudyConfig) -> StudyConfig | None:
-    try:
-        cfg.base()  # the derivative filter's stability at the control rate, ...
-    except ConfigError:
-        return None
-    return cfg
-
-
 class _Fit:
     """The searches of one fit, sharing one archive of candidates."""
 
     def __init__(self, cfg: FitConfig, say: Callable[[str], None]) -> None:
         self.cfg = cfg
         self.say = say
-        self.ev = _Evaluator(say)
+        self.ev = _Evaluator()
+        self.default = dimension_values(cfg.base)
         self.rows: list[dict[str, Any]] = []
         self.values: list[np.ndarray] = []
         self.paper = None if cfg.paper is None else np.array(cfg.paper, dtype=float)
 
     def evaluate(self, settings: list[dict[str, Any]], search: str, generation: int) -> np.ndarray:
-        built = []
+        built: list[StudyConfig | None] = []
         for v in settings:
             try:
-                built.append(_buildable(apply(v, self.cfg.base)))
+                built.append(apply(v, self.cfg.base))
             except ConfigError:
                 built.append(None)
-        vals = self.ev.numbers(built)
-        for v, row, s, dv in zip(settings, vals, built, self.ev.diverged, strict=True):
-            full = dimension_values(self.cfg.base) | v
-            rec = {"search": search, "generation": generation, "buildable": s is not None,
-                   "diverged": dv,
+        vals, diverged = self.ev.numbers(built)
+        for v, row, dv in zip(settings, vals, diverged, strict=True):
+            full = self.default | v
+            rec = {"search": search, "generation": generation,
+                   "buildable": dv is not None, "diverged": dv or "",
                    **{d.name: _cell(full[d.name]) for d in DIMENSIONS}}  # fmt: skip
             rec.update({t.key: float(x) for t, x in zip(TARGETS, row, strict=True)})
             for sub in SUBSETS:
@@ -669,15 +667,14 @@ class _Fit:
 
         init = None
         if init_from:
-            init = self.seed_population(init_from, subset, dd, fixed, n_pop, lo, hi)
+            init = self.seed_population(init_from, subset, dd, n_pop, lo, hi)
         self._gen = 0
         run_search(Problem(lo, hi, 1, 0, evaluate), "de", popsize, generations, cfg.seed,
                    on_batch=on_batch, init=init)  # fmt: skip
         return self.best_row(name, subset)
 
-    def seed_population(self, searches: list[str], subset: str, dd: list[Dimension],
-                        fixed: dict[str, Any], n: int, lo: np.ndarray,
-                        hi: np.ndarray) -> np.ndarray | None:  # fmt: skip
+    def seed_population(self, searches: list[str], subset: str, dd: list[Dimension], n: int,
+                        lo: np.ndarray, hi: np.ndarray) -> np.ndarray | None:  # fmt: skip
         """The ``n`` best distinct earlier candidates for ``subset``, encoded (DE's init)."""
         df = self.frame()
         df = df[df.search.isin(searches)].sort_values(f"misfit_{subset}", kind="stable")
@@ -736,38 +733,31 @@ def run_fit(config: FitConfig | None = None,
             progress: Callable[[str], None] | None = None) -> FitResult:  # fmt: skip
     """The whole fit (module docstring); writes no file (:mod:`quadafc.study.paper_fit_report`)."""
     cfg = config or FitConfig()
-    say = progress or (lambda _msg: None)
-    fit = _Fit(cfg, say)
+    fit = _Fit(cfg, progress or (lambda _msg: None))
     timing: dict[str, float] = {}
     t0 = time.perf_counter()
-    default = dimension_values(cfg.base)
+    default = fit.default
     fixed = {k: v for k, v in default.items() if k not in cfg.dims}
 
     # quadafc's default, the first candidate: its misfit is every later table's baseline
     fit.evaluate([default], "default", 0)
-    best = {"all": fit.search("all", "all", cfg.dims, cfg.generations, fixed)}
+    fit.search("all", "all", cfg.dims, cfg.generations, fixed)
     timing["search"] = time.perf_counter() - t0
 
     t1 = time.perf_counter()
     done = ["default", "all"]
     for sub in cfg.subsets:
-        best[sub] = fit.search(sub, sub, cfg.dims, cfg.subset_generations, fixed,
-                               init_from=list(done))  # fmt: skip
+        fit.search(sub, sub, cfg.dims, cfg.subset_generations, fixed, init_from=list(done))
         done.append(sub)
     # the whole fit again, started from the best candidates of every search so far (a
     # subset's search may have found a region the first search missed)
     if cfg.subsets:
         fit.search("all, restarted", "all", cfg.dims, cfg.subset_generations, fixed,
                    init_from=list(done))  # fmt: skip
-    # a subset's best over every candidate of every search (a search for another subset
-    # may have found a better one)
-    for sub in ("all", *cfg.subsets):
-        best[sub] = fit.best_row(None, sub)
     timing["subsets"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
-    best_set = fit.settings_of(best["all"])
-    profiles, importance = _profiles(fit, best_set, default)
+    profiles, importance = _profiles(fit, fit.settings_of(fit.best_row(None, "all")), default)
     timing["profiles"] = time.perf_counter() - t2
 
     t3 = time.perf_counter()
@@ -775,8 +765,9 @@ def run_fit(config: FitConfig | None = None,
     timing["complexity"] = time.perf_counter() - t3
     timing["total"] = time.perf_counter() - t0
     timing["simulate"] = fit.ev.seconds
-    for sub in ("all", *cfg.subsets):  # the profiles and complexity searches count too
-        best[sub] = fit.best_row(None, sub)
+    # each subset's best over every candidate of every search (a search for another subset,
+    # the profiles or the complexity searches may have found a better one)
+    best = {sub: fit.best_row(None, sub) for sub in ("all", *cfg.subsets)}
     setting = apply(fit.settings_of(best["all"]), cfg.base)
     return FitResult(cfg, fit.frame(), best, setting, profiles, importance, complexity,
                      timing, fit.ev.runs)  # fmt: skip
@@ -844,7 +835,7 @@ def _complexity(fit: _Fit, importance: pd.DataFrame, default: dict[str, Any],
     rows = []
 
     def row(k: Any, names: list[str], r: int) -> dict[str, Any]:
-        res = np.abs(residuals(fit.values[r]))
+        res = np.abs(residuals(fit.values[r], fit.paper))
         return {"free_settings": k, "settings": ", ".join(names) or "(none: quadafc's default)",
                 "misfit": fit.rows[r]["misfit_all"],
                 "worst_pct": 100 * (math.exp(np.nanmax(res)) - 1) if np.isfinite(res).all()

@@ -51,10 +51,7 @@ def subset_table(res: FitResult) -> pd.DataFrame:
 
 def _within(res: FitResult, row: int) -> str:
     vals = np.array([res.candidates.loc[row, t.key] for t in TARGETS], dtype=float)
-    if res.config.paper is not None:
-        r = np.log(vals / np.array(res.config.paper))
-    else:
-        r = residuals(vals)
+    r = residuals(vals, res.config.paper)
     return f"{int(np.sum(np.abs(r) <= math.log(WITHIN)))} of {len(TARGETS)}"
 
 
