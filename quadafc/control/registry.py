@@ -274,3 +274,13 @@ def _builtin(scheme: CascadeScheme) -> Callable[[], CascadeScheme]:
 
 for _name, _scheme in SCHEMES.items():
     register_scheme(_name, _builtin(_scheme), _scheme.description, _source="built-in")
+
+
+def _c_library(library: str, compiler: str | None = None) -> Any:
+    """A controller exported as C (quadafc export-c), run in the loop: [controller] library"""
+    from quadafc.control.c_library import CLibraryController
+
+    return CLibraryController(library, compiler)
+
+
+register_scheme("c", _c_library, _source="built-in")

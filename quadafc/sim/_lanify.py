@@ -193,6 +193,8 @@ class _Rewrite(ast.NodeTransformer):
         return self.generic_visit(node)
 
     def _assumed(self, node: ast.expr) -> bool:
+        if self.owner.scalar:  # one lane at a time: lanes_assume(c) is the test c
+            return False
         return (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
                 and _is_marker(self.glob.get(node.func.id), lanes_assume))  # fmt: skip
 
@@ -410,14 +412,14 @@ def _parsed(fn: Any) -> ast.stmt | Exception:
         return e
 
 
-def _source_tree(fn: Any) -> ast.FunctionDef:
+def _source_tree(fn: Any, scalar: bool = False) -> ast.FunctionDef:
     parsed = _parsed(fn)
     if isinstance(parsed, Exception):
         raise NotLaneable(f"{getattr(fn, '__name__', fn)}: no Python source ({parsed})")
     tree = parsed
     if not isinstance(tree, ast.FunctionDef):
         raise NotLaneable(f"{fn.__name__}: not a function definition")
-    if getattr(fn, PER_LANE, False):
+    if getattr(fn, PER_LANE, False) and not scalar:
         raise NotLaneable(f"{fn.__name__}: declared to run per lane (kernel(lanes=False))")
     taken = sorted(stored(tree) & _RESERVED)
     if taken:  # the rewrite's own names: a local l would overwrite the lane index
@@ -458,12 +460,20 @@ def _function(name: str, params: list[str], body: list[ast.stmt]) -> ast.Functio
 class Lanifier:
     """Collects the rewritten functions of one generated module (:meth:`source`)."""
 
-    def __init__(self, shared: dict[Any, tuple[int, int, str]] | None = None) -> None:
+    def __init__(
+        self, shared: dict[Any, tuple[int, int, str]] | None = None, *, scalar: bool = False
+    ) -> None:
         """``shared``: kernels whose value may be the same for every lane of a chunk, as
         ``{kernel: (output argument position, its width, flag row)}``. In a distributed
         kernel (:meth:`top` with ``distribute``) a call of one is evaluated for lane 0
         alone and broadcast when row ``flag row`` (a name of the generated module) of lane
-        0 is non-zero, and for every lane otherwise."""
+        0 is non-zero, and for every lane otherwise.
+
+        ``scalar``: the rewrite is for a target that runs one lane at a time (the C
+        emitter, :mod:`quadafc.export.c_emit`), not for vector lanes: kernels declared to
+        run per lane are rewritten too, and ``lanes_assume(c)`` stays the test ``c`` with
+        both branches kept, so the rewrite means exactly what the scalar kernel does."""
+        self.scalar = scalar
         self._imports: dict[str, str] = {}  # alias -> import line
         self._defs: dict[tuple, tuple[str, str]] = {}  # (function, array mask) -> (name, text)
         self._order: list[tuple] = []
@@ -498,7 +508,7 @@ class Lanifier:
         key = (fn, mask, consts, widths)
         if key in self._defs:
             return self._defs[key][0]
-        tree = _source_tree(fn)
+        tree = _source_tree(fn, self.scalar)
         params = [a.arg for a in tree.args.args]
         if len(params) != len(mask):
             raise NotLaneable(f"{where}: calls {fn.__name__} with {len(mask)} arguments")
@@ -543,7 +553,7 @@ class Lanifier:
         components); a call of a ``shared`` kernel is evaluated once when its flag row
         says so. A local assigned in one of those loops and read in another is refused."""
         fn = getattr(kernel, "py_func", kernel)
-        tree = _source_tree(fn)
+        tree = _source_tree(fn, self.scalar)
         params = [a.arg for a in tree.args.args]
         unknown = (set(arrays) | set(uniform)) - set(params)
         if unknown:

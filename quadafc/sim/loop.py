@@ -99,7 +99,7 @@ def loop_source(
     else:
         header.append("ctl_evaluate = None")
     text = _splice(_template_text(), header)
-    text = f"# Generated loop for {controller_name(controller)!r}; do not edit.\n" + text
+    text = f"# Generated loop for {_kernel_name(controller)!r}; do not edit.\n" + text
     return text, [*roots, *proots], {**injected, **pinjected}
 
 
@@ -119,6 +119,14 @@ def _splice(text: str, header: list[str]) -> str:
     return text[:a] + block + text[b:]
 
 
+def _kernel_name(controller: Any) -> str:
+    """The name generated loops carry: the controller's ``kernel_name`` when it has one
+    (controllers that share one step, as every C library's :func:`~quadafc.control.
+    c_library.c_step`, then share one compiled loop), else its name."""
+    name = getattr(controller, "kernel_name", None)
+    return name if isinstance(name, str) and name else controller_name(controller)
+
+
 def loop_module(controller: Any, stages: Stages | Pipeline | None = None) -> Any:
     """The generated, cached loop module for ``controller`` with ``stages`` (as in
     :func:`loop_source`)."""
@@ -126,7 +134,7 @@ def loop_module(controller: Any, stages: Stages | Pipeline | None = None) -> Any
         controller.module()  # generate the scheme's step first, so the loop can import it
     pipeline = _pipeline(stages, controller)
     text, roots, injected = loop_source(controller, pipeline)
-    stem = "loop_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
+    stem = "loop_" + "".join(c if c.isalnum() else "_" for c in _kernel_name(controller))[:40]
     stem += pipeline.stages.tag + ("_custom" if pipeline.custom else "")
     return load_module(stem, text, roots, injected=injected)
 
@@ -242,7 +250,7 @@ def lane_source(
         lz.source(inline=True) if lane_ctl else "",
     ]
     text = _splice(_template_text(_LANE_TEMPLATE), header)
-    text = f"# Generated lane kernel for {controller_name(controller)!r}; do not edit.\n" + text
+    text = f"# Generated lane kernel for {_kernel_name(controller)!r}; do not edit.\n" + text
     return text, [*roots, loop], injected
 
 
@@ -287,7 +295,7 @@ def lane_module(
         with _LOCK:
             _LANE_TEXT[key] = cached
     text, roots, injected = cached
-    stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in controller_name(controller))[:40]
+    stem = "lanes_" + "".join(c if c.isalnum() else "_" for c in _kernel_name(controller))[:40]
     return load_module(f"{stem}{pipeline.stages.tag}_w{int(width)}", text,
                        [*roots, staged], injected=injected)  # fmt: skip
 
