@@ -625,6 +625,33 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--frame", type=_number("--frame", positive=False), default=None,
                     metavar="T",
                     help="write only the frame at T s, as a PNG (--out FILE.png)")  # fmt: skip
+    ec = sub.add_parser(
+        "export-c",
+        parents=[talk, trust],
+        help="the controller as a self-contained C99 library (flight code)",
+        description="Write SCHEME's step as C99 into DIR: NAME.h, NAME.c (the scenario's "
+        'parameters baked in), NAME_sil.c (for scheme "c"), a Crazyflie out-of-tree '
+        "wrapper, README.md and export.json, generated from the controller's own Python "
+        'source. Run it in the loop with scheme = "c" and [controller] library = "DIR" '
+        "(docs/flight-code.md).",
+    )
+    ec.add_argument("scheme", metavar="SCHEME", help="a scheme (quadafc schemes lists them)")
+    ec.add_argument("scenario", nargs="?", type=Path, metavar="SCENARIO.toml",
+                    help="scenario whose vehicle and gains the parameters come from (default: "
+                    "the paper's)")  # fmt: skip
+    ec.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="output folder (default export-NAME), replaced as a whole, with a "
+                    "manifest.json; if it exists it must be one 'quadafc export-c' wrote, or "
+                    "empty, or --force")  # fmt: skip
+    ec.add_argument(
+        "--float32",
+        action="store_true",
+        help="single precision: float arithmetic, literals and math functions",
+    )
+    ec.add_argument("--name", default=None,
+                    help="the C prefix (default: the scheme's name, - as _)")  # fmt: skip
+    ec.add_argument("--force", action="store_true",
+                    help="replace --out even when export-c did not write it")  # fmt: skip
     return p
 
 
@@ -1372,6 +1399,50 @@ def cmd_analyze_loops(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_export_c(args: argparse.Namespace) -> int:
+    """``quadafc export-c``: the controller as C into --out, replaced as a whole."""
+    import json
+
+    from quadafc.control.registry import make_controller
+    from quadafc.errors import ConfigError
+    from quadafc.export.c_emit import NotExportable
+    from quadafc.export.c_library import c_name, library_files, write_library
+    from quadafc.results_folder import check_replaceable, replacing
+    from quadafc.scenario import Scenario
+
+    scn = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
+    if args.name is not None and not re.fullmatch(r"[A-Za-z_]\w{0,40}", args.name):
+        raise ConfigError("--name", args.name, "a C identifier (letters, digits, _)")
+    if args.scheme == "c":
+        raise ConfigError("SCHEME", "c", "a scheme with Python source (scheme c runs a library "
+                          "exported already: export the scheme it came from)")  # fmt: skip
+    options = scn.controller if scn.scheme == args.scheme else None
+    ctrl = make_controller(args.scheme, options)
+    name = c_name(args.name or args.scheme)
+    out = args.out or Path(f"export-{name}")
+    check_output_folder(out)
+    check_replaceable(out, "export-c", force=args.force)
+    try:
+        files = library_files(ctrl, scn, real="float" if args.float32 else "double", name=name,
+                              scheme=args.scheme,
+                              scenario_label=args.scenario.name if args.scenario else
+                              "the paper's scenario")  # fmt: skip
+    except NotExportable as e:
+        raise ConfigError(
+            "SCHEME", args.scheme, f"a controller the C emitter can write: {e}"
+        ) from None
+    with _writing("--out", out), replacing(out, "export-c", args.argv, force=args.force) as tmp:
+        write_library(tmp, files)
+    print(
+        f"{args.scheme}: {out / (name + '.h')}, {out / (name + '.c')} "
+        f"({'float' if args.float32 else 'double'}; {len(files)} files)"
+    )
+    for w in json.loads(files["export.json"])["float_warnings"]:
+        log.warning("float changes a constant: %s", w)
+    log.info("wrote %s", out)
+    return EXIT_OK
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
     from quadafc.io import read_toml
@@ -1551,6 +1622,8 @@ def _dispatch(parser: argparse.ArgumentParser, args: argparse.Namespace) -> int:
         return cmd_analyze_loops(args)
     if args.command == "animate":
         return cmd_animate(args)
+    if args.command == "export-c":
+        return cmd_export_c(args)
     if args.command == "schemes":
         from quadafc.control.registry import describe_schemes
 

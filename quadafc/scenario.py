@@ -28,7 +28,7 @@ from quadafc.control.afc import AFCConfig
 from quadafc.control.cascade import CascadePIDConfig
 from quadafc.control.fuzzy_inertia import FuzzyInertiaConfig
 from quadafc.control.learning import LearningConfig
-from quadafc.control.registry import check_file_scheme, get_scheme
+from quadafc.control.registry import check_file_library, check_file_scheme, get_scheme
 from quadafc.control.selftuning import SelfTuningConfig
 from quadafc.errors import (
     ConfigError,
@@ -452,6 +452,15 @@ def check_table(data: dict[str, Any], base_dir: Path, *, prefix: str = "",
     ``prefix`` names the table in errors (``base.``)."""
     if from_file and "scheme" in data:
         check_file_scheme(data["scheme"], f"{prefix}scheme", base_dir)
+    ctl = data.get("controller")
+    if data.get("scheme") == "c" and isinstance(ctl, dict) and isinstance(ctl.get("library"), str):
+        # an exported C library (loading it runs its code): relative to the file, and, in a
+        # file, one under the file's own folder unless allowed, as an import path is
+        lib = Path(ctl["library"]).expanduser()
+        lib = (lib if lib.is_absolute() else base_dir / lib).resolve()
+        ctl["library"] = str(lib)
+        if from_file:
+            check_file_library(lib, f"{prefix}controller.library", base_dir)
     fi = data.get("fuzzy_inertia")
     if not isinstance(fi, dict):
         return

@@ -47,6 +47,7 @@ __all__ = [
     "SCHEMES",
     "SchemeEntry",
     "allow_import",
+    "check_file_library",
     "check_file_scheme",
     "describe_schemes",
     "get_scheme",
@@ -203,6 +204,18 @@ def check_file_scheme(name: Any, field: str, folder: str | Path) -> None:
                       f"file's folder {here}, or an import allowed with --allow-import {module} "
                       f"(or {ALLOW_IMPORT_ENV}={module}): an import path in a file runs that "
                       "module's code (README, Security)")  # fmt: skip
+
+
+def check_file_library(library: Path, field: str, folder: str | Path) -> None:
+    """Refuse an exported C library (``scheme = "c"``) named in a file in ``folder`` that
+    lies outside that folder, unless allowed (``--allow-import c``): loading a shared
+    library runs its code, as importing a module does."""
+    here = Path(folder).resolve()
+    if Path(library).resolve().is_relative_to(here) or _allowed("c"):
+        return
+    raise ConfigError(field, str(library), f"a library folder under the file's folder {here}, "
+                      f"or one allowed with --allow-import c (or {ALLOW_IMPORT_ENV}=c): "
+                      "loading a C library runs its code (README, Security)")  # fmt: skip
 
 
 def get_scheme(name: str, field: str = "scheme") -> SchemeEntry:

@@ -54,8 +54,9 @@ PAPER_SCHEMES = ("pid", "pid-afc", "pid-ilafc", "pid-flafc", "st-fpid", "st-fpid
 
 def default_schemes() -> tuple[str, ...]:
     """Every registered scheme and installed entry point (the paper's six and the
-    baselines, and any installed package's): the default ``--schemes``."""
-    return tuple(scheme_names())
+    baselines, and any installed package's): the default ``--schemes``. Not ``c``, which
+    runs an exported C library and needs its folder (``[controller] library``)."""
+    return tuple(n for n in scheme_names() if n != "c")
 
 
 RECORD_EVERY = 10  # plant steps between recorded samples (100 Hz at dt = 1 ms)
