@@ -33,8 +33,8 @@ PAPER = ("pid", "pid-afc", "pid-ilafc", "pid-flafc", "st-fpid", "st-fpid-afc")
 SCHEMES = (*PAPER, "adrc", "indi", "smc")
 STRICT = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2")
 #: what the library may call: libm (and the compiler's own helpers for 64-bit integers)
-LIBM = {"sqrt", "sqrtf", "rint", "rintf", "fabs", "fabsf", "floor", "floorf", "exp", "expf",
-        "atan2", "atan2f", "sin", "sinf", "cos", "cosf", "tanh", "tanhf", "pow", "powf"}  # fmt: skip
+LIBM = {f + s for f in ("sqrt", "rint", "fabs", "floor", "exp", "atan2", "sin", "cos", "tanh",
+                        "pow") for s in ("", "f")}  # fmt: skip
 CC = c_compiler()
 
 
@@ -68,7 +68,7 @@ def test_compiles_strict_and_calls_only_libm(libs, name, real):
     undefined = {line.split()[-1] for line in out.splitlines() if line.strip()}
     assert undefined <= LIBM, undefined - LIBM
     text = (folder / f"{n}.c").read_text() + (folder / f"{n}.h").read_text()
-    for word in ("malloc", "calloc", "free(", "static double", "static float")[:3]:
+    for word in ("malloc", "calloc", "free("):
         assert word not in text
     # the header is the documented API
     header = (folder / f"{n}.h").read_text()
@@ -188,7 +188,7 @@ def test_scheme_c_in_a_batch_and_from_a_file(libs, tmp_path):
     outside = tmp_path / "elsewhere" / "s.toml"
     outside.parent.mkdir()
     outside.write_text(f'scheme = "c"\n[controller]\nlibrary = "{lib}"\n')
-    with pytest.raises(ConfigError, match="controller.library.*--allow-import c"):
+    with pytest.raises(ConfigError, match=r"controller.library.*--allow-import c"):
         Scenario.from_toml(outside)
 
 
