@@ -436,6 +436,15 @@ def build_parser() -> argparse.ArgumentParser:
         "figures/fit_*.png, report.md and report.html",
     )
     st.add_argument(
+        "--flight-code",
+        action="store_true",
+        help="export every scheme as C (double and float), run each in the loop beside its "
+        "Numba step under the paper's disturbances and the typical realistic setting, time "
+        "the steps and size them for a Cortex-M4F (quadafc/study/flight_code.py); writes "
+        "precision.csv, timing.csv, mcu.csv, libraries/, figures/flight_code.png, report.md "
+        "and report.html",
+    )
+    st.add_argument(
         "--setting",
         type=Path,
         default=None,
@@ -1102,7 +1111,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         raise ConfigError("--mat", True, "no value with --realism (the realism study has no "
                           ".mat export yet; its CSVs load with readtable)")  # fmt: skip
     studies = [f for f, v in (("--realism", args.realism), ("--design", args.design),
-                               ("--fit-paper", args.fit_paper)) if v]  # fmt: skip
+                               ("--fit-paper", args.fit_paper),
+                               ("--flight-code", args.flight_code)) if v]  # fmt: skip
     if len(studies) > 1:
         raise ConfigError(studies[1], True, f"not with {studies[0]} (one study per folder)")
     if args.seed is not None and not args.fit_paper:
@@ -1122,6 +1132,8 @@ def cmd_study(args: argparse.Namespace) -> int:
         return cmd_study_design(args)
     if args.fit_paper:
         return cmd_study_fit(args)
+    if args.flight_code:
+        return cmd_study_flight_code(args)
     for flag, value in (("--quick", args.quick), ("--seeds", args.seeds)):
         if value:
             raise ConfigError(flag, value, "no value without --realism, --design or "
@@ -1246,6 +1258,35 @@ def cmd_study_realism(args: argparse.Namespace) -> int:
         return lines
 
     return _run_variant(args, REALISM_COMMAND, "results-realism", run, write_realism, summary)
+
+
+#: The command a flight-code study's manifest names.
+FLIGHT_COMMAND = "study --flight-code"
+
+
+def cmd_study_flight_code(args: argparse.Namespace) -> int:
+    """``quadafc study --flight-code``: the exported C in the loop, float32 and a
+    microcontroller's budget (quadafc/study/flight_code.py) into --out."""
+    from quadafc.errors import ConfigError
+    from quadafc.study.flight_code import FlightCodeConfig, run_flight_code
+    from quadafc.study.flight_code_report import summary_lines, write_flight_code
+
+    _refuse_paper_flags(args, "--flight-code", "the exported schemes")
+    for flag, value in (("--seeds", args.seeds), ("--mat", args.mat)):
+        if value:
+            raise ConfigError(flag, value, "no value with --flight-code")
+    cfg = FlightCodeConfig.quick_config() if args.quick else FlightCodeConfig()
+
+    build = Path(tempfile.mkdtemp(prefix="quadafc-flight-"))  # the libraries, until copied
+
+    def run(say: Callable[[str], None]) -> Any:
+        return run_flight_code(cfg, build, progress=say)
+
+    try:
+        return _run_variant(args, FLIGHT_COMMAND, "results-flight-code", run, write_flight_code,
+                            summary_lines)  # fmt: skip
+    finally:
+        shutil.rmtree(build, ignore_errors=True)
 
 
 #: The command a design study's manifest names.

@@ -754,3 +754,30 @@ def fit_front_figure(z: Any, xy: Any, front_z: Any, front_xy: Any) -> Figure:
     ax.legend(fontsize=8)
     ax.set_title("Can the z and the x, y numbers hold together?", fontsize=10)
     return fig
+
+
+def flight_code_figure(traces: dict[str, dict[str, np.ndarray]]) -> Figure:
+    """For each scheme, |z of the C run - z of the Numba run| over time, double and float,
+    on a log scale (zeros drawn at 1e-17)."""
+    plt = _pyplot()
+    n = len(traces)
+    cols = min(3, n)
+    rows = math.ceil(n / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 2.6 * rows), squeeze=False,
+                             sharex=True, sharey=True, constrained_layout=True)  # fmt: skip
+    for ax, (name, tr) in zip(axes.flat, traces.items(), strict=False):
+        for real, color in (("double", "#4c72b0"), ("float", "#c44e52")):
+            d = np.maximum(np.abs(tr[real] - tr["numba"]), 1e-17)
+            ax.plot(tr["t"], d, lw=0.8, color=color, label=f"C {real}")
+        ax.set_yscale("log")
+        ax.set_title(name, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+    for ax in list(axes.flat)[n:]:
+        ax.set_visible(False)
+    axes[0, 0].legend(fontsize=7)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    for ax in axes[:, 0]:
+        ax.set_ylabel("|z(C) - z(Numba)| [m]")
+    fig.suptitle("The exported C in the loop against the Numba step (paper's pulse)", fontsize=10)
+    return fig

@@ -169,6 +169,8 @@ class CLibraryController:
         self.c_name: str = self.info["name"]
         self.real: str = self.info["real"]
         self.needs_accel = bool(self.info.get("needs_accel", True))
+        self.probes = {str(k): int(v) for k, v in dict(self.info.get("probes") or {}).items()}
+        self.inertia_probes = tuple(self.info.get("inertia_probes") or ())
         self._so = build_shared(self.folder, list(self.info["sources"]), compiler)
         with _LOCK:
             lib = _LOADED.get(str(self._so))

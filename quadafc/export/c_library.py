@@ -301,6 +301,8 @@ def library_files(controller: Any, scenario: Any, *, real: str = "double",
         "sources": [f"{n}.c", f"{n}_sil.c"],
         "float_warnings": list(step.warnings),
         "step_source": _step_origin(controller),
+        "probes": {k: int(v) for k, v in dict(getattr(controller, "probes", {}) or {}).items()},
+        "inertia_probes": list(getattr(controller, "inertia_probes", ()) or ()),
     }
     files["README.md"] = readme(n, scheme, real, p.size, x0.size, step.warnings)
     files[EXPORT_FILE] = json.dumps(manifest, indent=2, sort_keys=True) + "@@HASHJSON@@"
