@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from quadafc.io import write_csv
-from quadafc.study.flight_code import ARM_FLAGS, CPI, LOOP_HZ, MCU_HZ, FlightCodeResult
+from quadafc.study.flight_code import ARM_FLAGS, LOOP_HZ, MCU_HZ, FlightCodeResult
 from quadafc.study.report import write_pages
 
 __all__ = ["summary_lines", "write_flight_code"]
