@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from quadafc.io import write_csv
-from quadafc.study.flight_code import ARM_FLAGS, LOOP_HZ, MCU_HZ, FlightCodeResult
+from quadafc.study.flight_code import ARM_FLAGS, CPI, LOOP_HZ, MCU_HZ, FlightCodeResult
 from quadafc.study.report import write_pages
 
 __all__ = ["summary_lines", "write_flight_code"]
@@ -156,7 +156,8 @@ def report_md(res: FlightCodeResult, command: str) -> str:
         "disassembly (every function but `init`). A step without loops (its constant loops "
         "unrolled) runs at most that many per sample, fewer where a branch skips a block; "
         "where the table says loops remain (a fuzzy inference's general path), each pass "
-        "through them adds its body again, so the count is a lower bound there. The time is that count x {CPI:g} cycles per instruction "
+        "through them adds its body again, so the count is a lower bound there. "
+        f"The time is that count x {CPI:g} cycles per instruction "
         "(an assumed average, pessimistic for this code: most Cortex-M4 integer and "
         "single-precision instructions take 1 cycle, loads 1-2, divides and square roots "
         f"14) at {MCU_HZ / 1e6:.0f} MHz; the share is of the {1e3 / LOOP_HZ:g} ms of a "
