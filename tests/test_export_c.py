@@ -288,3 +288,38 @@ def test_cortex_m4f_float32_code_size(libs):
              if ln.startswith(".")}  # fmt: skip
     assert 1000 < sizes[".text"] <= 4096, sizes
     assert sizes.get(".data", 0) == 0 and sizes.get(".bss", 0) == 0  # nothing that changes
+
+
+def test_flight_code_study(tmp_path):
+    """The study's machinery on one scheme and 1 s runs: its numbers are the ones the tests
+    above pin (double equal to Numba, float close but not equal), its files complete."""
+    import dataclasses
+
+    from quadafc.study.flight_code import FlightCodeConfig, run_flight_code
+    from quadafc.study.flight_code_report import write_flight_code
+
+    cfg = dataclasses.replace(FlightCodeConfig.quick_config(), schemes=("pid",), duration=1.0,
+                              timing_calls=200)  # fmt: skip
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("QUADAFC_KERNEL", "scalar")
+        res = run_flight_code(cfg, tmp_path / "build")
+    p = res.precision
+    assert len(p) == 2 * 3 and set(p.real) == {"double", "float"}
+    assert p[p.real == "double"].max_state_diff.max() <= 1e-12
+    assert 1e-9 < p[p.real == "float"].max_state_diff.max() <= FLOAT_TOL
+    assert (res.timing[["numba_ns", "c_double_ns", "c_float_ns"]] > 0).all(axis=None)
+    if shutil.which("arm-none-eabi-gcc"):
+        m = res.mcu.iloc[0]
+        assert 500 < m.text_bytes <= 4096 and m.step_instructions > 100 and m.step_loops == 0
+    out = write_flight_code(res, tmp_path / "out")
+    for rel in ("precision.csv", "timing.csv", "mcu.csv", "report.md", "report.html",
+                "figures/flight_code.png", "libraries/pid-float/pid.h"):  # fmt: skip
+        assert (out / rel).is_file(), rel
+    assert "Cortex-M4F" in (out / "report.md").read_text()
+
+
+def test_flight_code_flags_are_refused_in_one_line(tmp_path, capsys):
+    assert main(["study", "--flight-code", "--fit-paper", "--out", str(tmp_path / "a")]) == 2
+    assert main(["study", "--flight-code", "--seeds", "2", "--out", str(tmp_path / "b")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all(e.startswith("quadafc: error:") for e in err)

@@ -43,8 +43,15 @@ from quadafc.sim.engine import simulate
 from quadafc.study.paper import StudyConfig
 from quadafc.study.realism import TYPICAL, RealismConfig, build
 
-__all__ = ["ARM_FLAGS", "CPI", "MCU_HZ", "FlightCodeConfig", "FlightCodeResult",
-           "run_flight_code"]  # fmt: skip
+__all__ = [
+    "ARM_FLAGS",
+    "CPI",
+    "MCU_HZ",
+    "FlightCodeConfig",
+    "FlightCodeResult",
+    "run_flight_code",
+    "step_ns",
+]  # fmt: skip
 
 SCHEMES = ("pid", "pid-afc", "pid-ilafc", "pid-flafc", "st-fpid", "st-fpid-afc", "adrc",
            "indi", "smc")  # fmt: skip
@@ -114,7 +121,9 @@ def _axis(res: Any, b: int) -> dict[str, float]:
     return {"z_rms": float(z.get("rms_error", np.nan)), "z_jerk": float(z.get("rms_jerk", np.nan))}
 
 
-def _ns_per_step(step: Any, p: np.ndarray, x0: np.ndarray, n: int) -> float:
+def step_ns(step: Any, p: np.ndarray, x0: np.ndarray, n: int) -> float:
+    """The cost of one call of ``step`` [ns], called ``n`` times from compiled code (the
+    best of 5 such runs; fixed records whose time and altitude move)."""
     from quadafc.study._step_timing import time_steps
 
     meas = np.zeros(N_MEAS)
@@ -224,11 +233,11 @@ def run_flight_code(
         say(f"{name}: timing the steps")
         sc = Scenario()
         p, x0 = np.asarray(ctl.params(sc), float), np.asarray(ctl.init_state(sc), float)
-        t_row = {"scheme": name, "numba_ns": _ns_per_step(step_function(ctl), p, x0,
+        t_row = {"scheme": name, "numba_ns": step_ns(step_function(ctl), p, x0,
                                                            cfg.timing_calls)}  # fmt: skip
         for real in ("double", "float"):
             c = CLibraryController(libs[(name, real)])
-            t_row[f"c_{real}_ns"] = _ns_per_step(c.step, c.params(sc), c.init_state(sc),
+            t_row[f"c_{real}_ns"] = step_ns(c.step, c.params(sc), c.init_state(sc),
                                                  cfg.timing_calls)  # fmt: skip
         t_row["c_double_over_numba"] = t_row["c_double_ns"] / t_row["numba_ns"]
         trows.append(t_row)
