@@ -7,8 +7,9 @@ setting (MEMS IMU, 5 ms latency, 30 ms motors, moderate turbulence; several seed
 study reports
 
 - precision: how far the C runs are from the Numba run (the largest state difference, in
-  units of the state's scale) and what float changes in the z error, the body jerk and,
-  where the scheme learns an inertia, the estimate it ends with;
+  units of the state's scale), beside how far the Numba run moves when its initial state
+  moves by one ulp (what the closed loop does to roundoff), and what float changes in the
+  z error, the body jerk and, where the scheme learns an inertia, the estimate it ends with;
 - time: the step's cost in ns on this machine, called from compiled code (Numba's step,
   the C step through the loop's own indirect call; the float one includes the double to
   float conversions of its records);
@@ -202,6 +203,11 @@ def run_flight_code(
         say(f"{name}: exported; running {len(conds)} conditions x (Numba, C double, C float)")
         scns = [s.replace(scheme=name, name=f"{name}|{label}") for label, s in conds]
         runs = {"numba": simulate(scns, controller=ctl)}
+        # the Numba loop against itself, every initial state moved by one ulp: how much the
+        # closed loop amplifies roundoff, which no other arithmetic can be held closer than
+        nudged = [s.replace(initial_state=tuple(np.nextafter(np.array(s.initial_state), np.inf)))
+                  for s in scns]  # fmt: skip
+        runs["ulp"] = simulate(nudged, controller=ctl)
         for real in ("double", "float"):
             runs[real] = simulate(scns, controller=CLibraryController(libs[(name, real)]))
         warn[name] = list(CLibraryController(libs[(name, "float")]).info["float_warnings"])
@@ -211,6 +217,7 @@ def run_flight_code(
             want = ref.state[b]
             scale = np.abs(want).max(axis=0)
             base = _axis(ref, b)
+            ulp = float((np.abs(runs["ulp"].state[b] - want).max(axis=0) / (1.0 + scale)).max())
             for real in ("double", "float"):
                 got = runs[real]
                 d = np.abs(got.state[b] - want).max(axis=0) / (1.0 + scale)
@@ -221,7 +228,7 @@ def run_flight_code(
                        "z_rms_change": m["z_rms"] / base["z_rms"] - 1.0,
                        "z_jerk_numba": base["z_jerk"], "z_jerk": m["z_jerk"],
                        "z_jerk_change": m["z_jerk"] / base["z_jerk"] - 1.0,
-                       "max_state_diff": float(d.max()),
+                       "max_state_diff": float(d.max()), "ulp_state_diff": ulp,
                        "worst_state": int(np.argmax(d))}  # fmt: skip
                 if inertia and got.inertia is not None and ref.inertia is not None:
                     a, g = ref.inertia[b, ref.n_valid[b] - 1], got.inertia[b, got.n_valid[b] - 1]
