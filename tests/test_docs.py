@@ -27,9 +27,13 @@ def _run(doc: str, monkeypatch) -> dict:
     return namespace
 
 
-@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md"])
+@pytest.mark.parametrize("doc", ["README.md", "docs/architecture.md", "docs/flight-code.md"])
 def test_python_examples_run(doc, monkeypatch, capsys):
     namespace = _run(doc, monkeypatch)
+    if doc == "docs/flight-code.md":  # "about 1e-14 m": the exported C equals the Numba step
+        ns = namespace
+        assert abs(ns["c_run"].state - ns["numba_run"].state).max() < 1e-12
+        assert ns["c_run"].scenarios[0].scheme == "c"
     if doc == "docs/architecture.md":
         result = namespace["result"]
         assert result.outcomes[0] == "completed"

@@ -7,7 +7,7 @@ setting (MEMS IMU, 5 ms latency, 30 ms motors, moderate turbulence; several seed
 study reports
 
 - precision: how far the C runs are from the Numba run (the largest state difference, in
-  units of the state's scale), beside how far the Numba run moves when its initial state
+  units of the state's scale), beside how far the Numba run moves when the vehicle's mass
   moves by one ulp (what the closed loop does to roundoff), and what float changes in the
   z error, the body jerk and, where the scheme learns an inertia, the estimate it ends with;
 - time: the step's cost in ns on this machine, called from compiled code (Numba's step,
@@ -203,9 +203,11 @@ def run_flight_code(
         say(f"{name}: exported; running {len(conds)} conditions x (Numba, C double, C float)")
         scns = [s.replace(scheme=name, name=f"{name}|{label}") for label, s in conds]
         runs = {"numba": simulate(scns, controller=ctl)}
-        # the Numba loop against itself, every initial state moved by one ulp: how much the
-        # closed loop amplifies roundoff, which no other arithmetic can be held closer than
-        nudged = [s.replace(initial_state=tuple(np.nextafter(np.array(s.initial_state), np.inf)))
+        # the Numba loop against itself with the vehicle's mass moved by one ulp (plant and
+        # controller): how much the closed loop amplifies roundoff, which no other
+        # arithmetic can be held closer than
+        nudged = [s.replace(vehicle=s.vehicle.replace(mass=float(np.nextafter(s.vehicle.mass,
+                                                                               np.inf))))
                   for s in scns]  # fmt: skip
         runs["ulp"] = simulate(nudged, controller=ctl)
         for real in ("double", "float"):

@@ -41,7 +41,7 @@ def precision_table(res: FlightCodeResult) -> pd.DataFrame:
             "scheme": name,
             "double: state diff, paper": _g(paper_d.max_state_diff.max()),
             "double: state diff, typical": _g(typical.max_state_diff.max()),
-            "Numba, 1 ulp nudge: state diff, typical": _g(typical.ulp_state_diff.max()),
+            "Numba, mass + 1 ulp: state diff, typical": _g(typical.ulp_state_diff.max()),
             "float: state diff": _g(f.max_state_diff.max()),
             "float: z RMS error change": _g(f.z_rms_change.abs().max()),
             "float: z jerk change": _g(f.z_jerk_change.abs().max()),
@@ -93,7 +93,7 @@ def summary_lines(res: FlightCodeResult) -> list[str]:
         "C double against the Numba step: largest state difference "
         f"{_g(paper.max_state_diff.max())} of the state's scale under the paper's "
         f"disturbances, {_g(d.max_state_diff.max())} under the typical setting's noise, "
-        "where a one-ulp nudge of the Numba run's initial state moves it by "
+        "where a one-ulp change of the vehicle's mass moves the Numba run by "
         f"{_g(d.ulp_state_diff.max())}.",
         f"C float: largest state difference {_g(f.max_state_diff.max())}; z RMS error changed by "
         f"at most {_g(f.z_rms_change.abs().max())}, z jerk by {_g(f.z_jerk_change.abs().max())} "
@@ -131,12 +131,12 @@ def report_md(res: FlightCodeResult, command: str) -> str:
         "## Precision",
         "",
         "The largest difference over the run of any state, in units of that state's largest "
-        "magnitude (plus one). Beside the C double run's, the Numba run's own when every "
-        "initial state moves by one ulp: a closed loop that amplifies roundoff (AFC on a "
-        "noisy accelerometer) cannot be held closer to one arithmetic than that by any "
-        "other. Then the changes float makes to the z RMS error, the z RMS body jerk "
-        "and the last estimate of a learned inertia (PID-ILAFC, PID-FLAFC), relative to the "
-        "Numba run; the worst over the conditions (`precision.csv` has each run).",
+        "magnitude (plus one). Beside the C double run's, the Numba run's own when the "
+        "vehicle's mass moves by one ulp (2e-16 of it): a closed loop that amplifies "
+        "roundoff (AFC on a noisy accelerometer) cannot be held closer to one arithmetic "
+        "than that by any other. Then the changes float makes to the z RMS error, the z "
+        "RMS body jerk and the last estimate of a learned inertia (PID-ILAFC, PID-FLAFC), "
+        "relative to the Numba run; the worst over the conditions (`precision.csv` has each run).",
         "",
         _md(precision_table(res)),
         "",
