@@ -47,15 +47,15 @@ def main() -> None:
             print(f"{name:<10} step: Numba {numba_ns:6.1f} ns, C {c_ns:6.1f} ns, "
                   f"C / Numba {c_ns / numba_ns:.2f} ({ok})")  # fmt: skip
             scn = Scenario(scheme=name, disturbances=paper_disturbance("pulse"))
-            times = {}
-            for label, ctrl in (("numba", ctl), ("c", c)):
+            times = {"numba": np.inf, "c": np.inf}
+            runs = (("numba", ctl), ("c", c))
+            for _, ctrl in runs:
                 simulate(scn, controller=ctrl, kernel="scalar")  # compile or load
-                best = np.inf
-                for _ in range(3):
+            for _ in range(9):  # interleaved, the best of each: a 20 ms run meets host noise
+                for label, ctrl in runs:
                     t = time.perf_counter()
                     simulate(scn, controller=ctrl, kernel="scalar")
-                    best = min(best, time.perf_counter() - t)
-                times[label] = best
+                    times[label] = min(times[label], time.perf_counter() - t)
             print(
                 f"{name:<10} 20 s run: Numba {times['numba'] * 1e3:6.1f} ms, C "
                 f"{times['c'] * 1e3:6.1f} ms, C / Numba {times['c'] / times['numba']:.2f}"
