@@ -23,7 +23,7 @@ from quadafc.study.design import (
     filter_delay,
     verdicts,
 )
-from quadafc.study.report import write_pages
+from quadafc.study.report import text_table, write_pages
 
 __all__ = ["all_verdicts", "answer", "headline", "report_md", "write_design"]
 
@@ -43,14 +43,6 @@ def _pm(mean: Any, half: Any, scale: float = 1.0, digits: int = 3) -> str:
         return "-"
     h = "" if half is None or not math.isfinite(float(half)) else f" ± {_g(scale * half, 2)}"
     return f"{_g(scale * mean, digits)}{h}"
-
-
-def _md(df: pd.DataFrame) -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in df.iterrows():
-        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
-    return "\n".join(lines)
 
 
 def _case_means(res: DesignResult, setting: str, scheme: str) -> dict[int, tuple[float, float]]:
@@ -247,7 +239,12 @@ def report_md(res: DesignResult, figures: dict[str, str], command: str) -> str:
         "smaller improvement, min(PID's error / its error, PID's jerk / its jerk).",
         "",
     ]
-    lines += ["## Against PID's knee, on each held-out case", "", _md(_verdict_table(res)), ""]
+    lines += [
+        "## Against PID's knee, on each held-out case",
+        "",
+        text_table(_verdict_table(res)),
+        "",
+    ]
     lines += [
         "## The knees",
         "",
@@ -256,13 +253,13 @@ def report_md(res: DesignResult, figures: dict[str, str], command: str) -> str:
         "(pulse and sine together, so the intervals are wide: the two disturbances "
         "differ); then each held-out disturbance alone.",
         "",
-        _md(_knee_table(res)),
+        text_table(_knee_table(res)),
         "",
     ]
     if not res.untuned.empty:
         lines += ["## What tuning buys", "", "The same parameters at the paper's values (and "
                   "the baselines' defaults) on the same held-out cases.", "",
-                  _md(_untuned_table(res)), ""]  # fmt: skip
+                  text_table(_untuned_table(res)), ""]  # fmt: skip
     lines += ["## The fronts", ""]
     for setting, stem in figures.items():
         lines += [

@@ -12,17 +12,9 @@ import pandas as pd
 
 from quadafc.io import write_csv
 from quadafc.study.flight_code import ARM_FLAGS, CPI, LOOP_HZ, MCU_HZ, FlightCodeResult
-from quadafc.study.report import write_pages
+from quadafc.study.report import text_table, write_pages
 
 __all__ = ["summary_lines", "write_flight_code"]
-
-
-def _md(df: pd.DataFrame) -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in df.iterrows():
-        lines.append("| " + " | ".join(str(r[c]) for c in cols) + " |")
-    return "\n".join(lines)
 
 
 def _g(v: float, digits: int = 2) -> str:
@@ -138,7 +130,7 @@ def report_md(res: FlightCodeResult, command: str) -> str:
         "RMS body jerk and the last estimate of a learned inertia (PID-ILAFC, PID-FLAFC), "
         "relative to the Numba run; the worst over the conditions (`precision.csv` has each run).",
         "",
-        _md(precision_table(res)),
+        text_table(precision_table(res)),
         "",
         warn_text,
         "",
@@ -152,7 +144,7 @@ def report_md(res: FlightCodeResult, command: str) -> str:
         "parameters and state to float and back at every call, which a flight build does not "
         "do. Absolute times drift between days; the ratio is measured in one run.",
         "",
-        _md(timing_table(res)),
+        text_table(timing_table(res)),
         "",
         "## On a microcontroller",
         "",
@@ -168,7 +160,7 @@ def report_md(res: FlightCodeResult, command: str) -> str:
         f"14) at {MCU_HZ / 1e6:.0f} MHz; the share is of the {1e3 / LOOP_HZ:g} ms of a "
         f"{LOOP_HZ:.0f} Hz loop.",
         "",
-        _md(mcu_table(res)),
+        text_table(mcu_table(res)),
         "",
     ]) + "\n"  # fmt: skip
 

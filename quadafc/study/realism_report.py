@@ -22,7 +22,7 @@ from quadafc.study.realism import (
     residual,
     wind_forcing,
 )
-from quadafc.study.report import write_pages
+from quadafc.study.report import text_table, write_pages
 
 __all__ = ["findings", "main_table", "summary", "write_realism"]
 
@@ -81,14 +81,6 @@ def main_table(res: RealismResult, spread: bool = False) -> pd.DataFrame:
                                       + ("*" if r.diverged_runs else ""))  # fmt: skip
             rows.append(row)
     return pd.DataFrame(rows)
-
-
-def _md(df: pd.DataFrame) -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, row in df.iterrows():
-        lines.append("| " + " | ".join(str(row[c]).replace("|", "\\|") for c in cols) + " |")
-    return "\n".join(lines)
 
 
 def _range(r: pd.Series, col: str, k: float = 1.0) -> str:
@@ -557,7 +549,7 @@ def report_md(res: RealismResult, figures: dict[str, str], command: str) -> str:
         f"{cfg.duration - cfg.late:g} s (`*`: some seeds diverged, the mean is over the "
         "others; `div k/N`: k of N diverged).",
         "",
-        _md(main_table(res)),
+        text_table(main_table(res)),
         "",
     ]
     where = (f"**Where the advantage goes**: z error ratio to PID, from {cfg.transient:g} s / "
@@ -566,7 +558,8 @@ def report_md(res: RealismResult, figures: dict[str, str], command: str) -> str:
     for f in res.factors:
         parts += [f"## {f.title}", "", f"{f.note}." if f.note else "", "",
                   "**Why.** " + _mechanism(res, f.name), "", where, "",
-                  *findings(res, f.name), "", _md(_factor_table(res, f.name)), ""]  # fmt: skip
+                  *findings(res, f.name), "",
+                  text_table(_factor_table(res, f.name)), ""]  # fmt: skip
         if f.name in figures:
             parts += [f"![{f.title}](figures/{figures[f.name]}.png)", ""]
     parts += [

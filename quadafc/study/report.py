@@ -23,7 +23,7 @@ from quadafc.study.paper import (
     StudyResult,
 )
 
-__all__ = ["write_study", "write_study_mat"]
+__all__ = ["text_table", "write_pages", "write_study", "write_study_mat"]
 
 #: s; the share of the z jerk in the first START seconds tells a start-up kick from the rest
 START = 0.1
@@ -70,6 +70,16 @@ def _md_table(df: pd.DataFrame) -> str:
             i = cols.index("timeseries")
             cells[i] = f"[{Path(cells[i]).name}]({cells[i]})"
         lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def text_table(df: pd.DataFrame) -> str:
+    """A Markdown table of ``df``'s cells as they are (already formatted text), a ``|`` in a
+    cell escaped: the studies' report tables."""
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for _, row in df.iterrows():
+        lines.append("| " + " | ".join(str(row[c]).replace("|", "\\|") for c in cols) + " |")
     return "\n".join(lines)
 
 
