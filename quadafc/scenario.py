@@ -453,9 +453,10 @@ def check_table(data: dict[str, Any], base_dir: Path, *, prefix: str = "",
     if from_file and "scheme" in data:
         check_file_scheme(data["scheme"], f"{prefix}scheme", base_dir)
     ctl = data.get("controller")
-    if data.get("scheme") == "c" and isinstance(ctl, dict) and isinstance(ctl.get("library"), str):
-        # an exported C library (loading it runs its code): relative to the file, and, in a
-        # file, one under the file's own folder unless allowed, as an import path is
+    if isinstance(ctl, dict) and isinstance(ctl.get("library"), str):
+        # an exported C library (scheme "c", named here or in a sweep's schemes; loading it
+        # runs its code): relative to the file, and, in a file, one under the file's own
+        # folder unless allowed, as an import path is
         lib = Path(ctl["library"]).expanduser()
         lib = (lib if lib.is_absolute() else base_dir / lib).resolve()
         ctl["library"] = str(lib)

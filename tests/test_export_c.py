@@ -154,12 +154,13 @@ def test_closed_loop_double_equals_numba(libs, name):
     assert np.all(np.abs(got - want) <= 1e-12 * (1 + scale)), np.abs(got - want).max()
 
 
-#: float32 in the closed loop: the largest state difference measured over the paper's run,
-#: in units of each state's scale (docs/flight-code.md has the table), with a factor 10
+#: float32 in the closed loop: the largest state difference measured over the paper's runs,
+#: in units of each state's scale, was 2.4e-5 (ST-FPID; docs/flight-code.md has the table):
+#: held to 4x that
 FLOAT_TOL = 1e-4
 
 
-@pytest.mark.parametrize("name", ["pid", "pid-ilafc", "st-fpid-afc"])
+@pytest.mark.parametrize("name", SCHEMES)
 def test_closed_loop_float_within_the_measured_tolerance(libs, name):
     want, got, ref, run = _loop_pair(libs[(name, "float")], name)
     assert list(run.outcomes) == list(ref.outcomes)
@@ -274,14 +275,17 @@ def test_a_users_controller_exports_and_one_outside_the_subset_is_refused(tmp_pa
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
                     reason="arm-none-eabi-gcc not installed (.ci/run installs it)")  # fmt: skip
-def test_cortex_m4f_float32_code_size(libs):
-    """PID-ILAFC in float fits 4 KB of Cortex-M4F code (.text; the parameter tables are
-    .rodata), built as the issue says."""
-    folder = libs[("pid-ilafc", "float")]
+def test_cortex_m4f_builds_and_float32_code_size(libs):
+    """Every float library builds for a Cortex-M4F, warning-free; PID-ILAFC fits 4 KB of
+    code (.text; the parameter tables are .rodata), built as the issue says."""
     flags = ["-mcpu=cortex-m4", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-mthumb", *STRICT]
-    r = subprocess.run(["arm-none-eabi-gcc", *flags, "-c", "pid_ilafc.c", "-o", "m4.o"],
-                       cwd=folder, capture_output=True, text=True, check=False)  # fmt: skip
-    assert r.returncode == 0, r.stderr
+    for name in SCHEMES:  # every one builds warning-free for the Cortex-M4F
+        n = name.replace("-", "_")
+        r = subprocess.run(["arm-none-eabi-gcc", *flags, "-c", f"{n}.c", "-o", "m4.o"],
+                           cwd=libs[(name, "float")], capture_output=True, text=True,
+                           check=False)  # fmt: skip
+        assert r.returncode == 0, (name, r.stderr)
+    folder = libs[("pid-ilafc", "float")]
     out = subprocess.run(["arm-none-eabi-size", "-A", "m4.o"], cwd=folder, capture_output=True,
                          text=True, check=True).stdout  # fmt: skip
     sizes = {ln.split()[0]: int(ln.split()[1]) for ln in out.splitlines()
@@ -323,3 +327,26 @@ def test_flight_code_flags_are_refused_in_one_line(tmp_path, capsys):
     assert main(["study", "--flight-code", "--seeds", "2", "--out", str(tmp_path / "b")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and all(e.startswith("quadafc: error:") for e in err)
+
+
+def test_scheme_c_in_a_sweep(libs, tmp_path):
+    """A sweep of scheme c over the vehicle's mass (the library's own gains fixed: how the
+    flight code copes with the vehicle it meets), each run equal to a direct simulation."""
+    import pandas as pd
+
+    shutil.copytree(libs[("pid-ilafc", "double")], tmp_path / "lib")
+    spec = tmp_path / "spec.toml"
+    spec.write_text('name = "csil"\nsamples = 2\nseed = 1\nchunk_size = 2\nschemes = ["c"]\n'
+                    '[base]\nduration = 2.0\n[base.controller]\nlibrary = "lib"\n[parameters]\n'
+                    '"vehicle.mass" = { dist = "uniform", low = 0.6, high = 0.8 }\n')  # fmt: skip
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("QUADAFC_KERNEL", "scalar")
+        assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "-q"]) == 0
+        df = pd.concat(pd.read_parquet(f) for f in sorted((tmp_path / "out" / "parts").glob("*")))
+        c = CLibraryController(tmp_path / "lib")
+        for _, row in df.iterrows():
+            scn = Scenario(duration=2.0)
+            scn = scn.replace(vehicle=scn.vehicle.replace(mass=row["param.vehicle.mass"]))
+            want = simulate(scn, controller=c).metrics(0)["axes"]["z"]["rms_error"]
+            assert row["z.rms_error"] == pytest.approx(want, rel=1e-12)
+    assert len(df) == 2 and (df.outcome == "completed").all()

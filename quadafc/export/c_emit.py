@@ -1215,8 +1215,8 @@ def emit_step(controller: Any, real: str = "double", prefix: str | None = None) 
     for key in em.order:
         _propagate(em, em.fns[key])
         _dead_code(em, em.fns[key])
-    printed = {em.fns[k].name: _print_fn(em, em.fns[k], static=k != "ctl_lanes")
-               for k in em.order}  # fmt: skip
+    printed = {em.fns[k].name: _print_fn(em, em.fns[k], static=True)  # (the core too: the
+               for k in em.order}  # library's public functions call it)  # fmt: skip
     reach, todo = set(), [top.name]  # only what the core calls: no unused static function
     while todo:
         name = todo.pop()
