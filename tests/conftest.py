@@ -88,7 +88,8 @@ def installed_plugin(tmp_path_factory):
 SLOW_FIRST = (
     "test_estimators.py", "test_stages_reference.py", "test_engine_reference.py",
     "test_lane_kernel.py", "test_engine_v2.py", "test_realism_study.py", "test_pipeline.py",
-    "test_tune_robust.py", "test_paper_fit.py", "test_realism_stages.py", "test_benchmark.py",
+    "test_tune_robust.py", "test_paper_fit.py", "test_export_c.py", "test_realism_stages.py",
+    "test_benchmark.py",
     "test_indi.py", "test_fuzzy.py", "test_ownership.py", "test_study.py",
 )  # fmt: skip
 
