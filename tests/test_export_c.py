@@ -195,7 +195,10 @@ def test_scheme_c_in_a_batch_and_from_a_file(libs, tmp_path):
 
 def test_export_is_reproducible_and_hashed(tmp_path, capsys):
     a, b = tmp_path / "a", tmp_path / "b"
+    from quadafc.export import c_emit
+
     assert main(["export-c", "pid-ilafc", "--out", str(a), "-q"]) == 0
+    c_emit._SOURCES.clear()  # the second export rewrites the step again, from nothing
     assert main(["export-c", "pid-ilafc", "--out", str(b), "-q"]) == 0
     files = sorted(p.relative_to(a) for p in a.rglob("*") if p.is_file())
     assert files == sorted(p.relative_to(b) for p in b.rglob("*") if p.is_file())

@@ -663,9 +663,6 @@ class _Printer:
                 return self.lit(v)
         return self._e(e)[0]
 
-    def name(self, n: str) -> str:
-        return _cname(n)
-
     def _wrap(self, e: ast.expr, prec: int) -> str:
         text, p = self._e(e)
         return text if p > prec else f"({text})"
@@ -689,7 +686,7 @@ class _Printer:
             ta, tb = em.type_of(fn, e.left), em.type_of(fn, e.right)
             if "p" in (ta, tb):
                 ptr, terms = em._pointer(fn, e)
-                return (f"{ptr} + {self._terms(terms)}" if terms else ptr), 11
+                return (f"{_cname(ptr)} + {self._terms(terms)}" if terms else _cname(ptr)), 11
             op = type(e.op)
             if op is ast.Pow:
                 return self._pow(e, ta, tb), 20
@@ -1071,52 +1068,52 @@ def _as_list(x: Any) -> list[Any]:
 
 
 class _Subst(ast.NodeTransformer):
-    def __init__(self, name: str, value: ast.expr) -> None:
-        self.name, self.value = name, value
+    """Replace loads of names by a name or a constant (``{name: expr}``)."""
+
+    def __init__(self, subs: dict[str, ast.expr]) -> None:
+        self.subs = subs
 
     def visit_Name(self, node: ast.Name) -> Any:
-        if node.id == self.name and isinstance(node.ctx, ast.Load):
-            return (
-                ast.copy_location(ast.Name(self.value.id, ast.Load()), node)
-                if isinstance(self.value, ast.Name)
-                else ast.copy_location(ast.Constant(self.value.value), node)
-            )
-        return node
+        v = self.subs.get(node.id) if isinstance(node.ctx, ast.Load) else None
+        if v is None:
+            return node
+        if isinstance(v, ast.Name):
+            return ast.copy_location(ast.Name(v.id, ast.Load()), node)
+        return ast.copy_location(ast.Constant(v.value), node)
 
 
 def _propagate(em: _Emitter, fn: _Fn) -> None:
     """Substitute the locals assigned once, at the top level, from a constant or from a
     name itself never reassigned (the rewrite's aliases ``o_x_i0 = o_x``, ``w = X_WORK``),
-    so the C indexes ``x[37]`` rather than ``o_x_i7[w_i7 + 6]``."""
-    while True:
-        stores: dict[str, int] = {}
-        for st in fn.tree.body:
-            for n in ast.walk(st):
-                if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store):
-                    stores[n.id] = stores.get(n.id, 0) + 1
-        for i, st in enumerate(fn.tree.body):
-            if not (isinstance(st, ast.Assign) and len(st.targets) == 1
-                    and isinstance(st.targets[0], ast.Name)):  # fmt: skip
-                continue
+    so the C indexes ``x[37]`` rather than ``o_x_i7[w_i7 + 6]``. One pass, in order: a
+    statement is rewritten with the substitutions found before it."""
+    stores: dict[str, int] = {}
+    for st in fn.tree.body:
+        for n in ast.walk(st):
+            if isinstance(n, ast.Name) and isinstance(n.ctx, ast.Store):
+                stores[n.id] = stores.get(n.id, 0) + 1
+    subs: dict[str, ast.expr] = {}
+    body: list[ast.stmt] = []
+    for st in fn.tree.body:
+        if subs:
+            st = _Subst(subs).visit(st)
+        if (isinstance(st, ast.Assign) and len(st.targets) == 1
+                and isinstance(st.targets[0], ast.Name)):  # fmt: skip
             name, v = st.targets[0].id, st.value
-            if name in fn.params or stores.get(name) != 1:
-                continue
-            if isinstance(v, ast.Name) and (v.id in fn.types or v.id in fn.params):
-                if stores.get(v.id, 0) > (0 if v.id in fn.params else 1):
+            if name not in fn.params and stores.get(name) == 1:
+                value: ast.expr | None = None
+                if isinstance(v, ast.Name) and (v.id in fn.types or v.id in fn.params):
+                    if stores.get(v.id, 0) <= (0 if v.id in fn.params else 1):
+                        value = v
+                elif isinstance(v, ast.Name | ast.Constant):
+                    obj = v.value if isinstance(v, ast.Constant) else em._obj(fn, v.id)
+                    if isinstance(obj, bool | int | np.integer):
+                        value = ast.Constant(int(obj) if not isinstance(obj, bool) else obj)
+                if value is not None:
+                    subs[name] = value
                     continue
-                value: ast.expr = v
-            elif isinstance(v, ast.Name | ast.Constant):
-                obj = v.value if isinstance(v, ast.Constant) else em._obj(fn, v.id)
-                if not isinstance(obj, bool | int | np.integer):
-                    continue
-                value = ast.Constant(int(obj) if not isinstance(obj, bool) else obj)
-            else:
-                continue
-            rest = [_Subst(name, value).visit(s) for s in fn.tree.body[i + 1 :]]
-            fn.tree.body = fn.tree.body[:i] + rest
-            break
-        else:
-            return
+        body.append(st)
+    fn.tree.body = body
 
 
 def _dead_code(em: _Emitter, fn: _Fn) -> None:
@@ -1192,18 +1189,28 @@ def _print_fn(em: _Emitter, fn: _Fn, static: bool) -> tuple[str, set[str], set[s
     return "\n".join([head, "{", *decl, *unused, *body, "}"]), pr.calls, pr.needs
 
 
+_SOURCES: dict[Any, str] = {}  # step function -> its one-lane rewrite (a second export, in
+# the other real type, reuses it: the rewrite is half an export's time)
+
+
+def _lane_source(fn: Any) -> str:
+    if fn not in _SOURCES:
+        lz = Lanifier(scalar=True)
+        try:
+            lz.top(fn, "ctl_lanes", tuple(r for r, _ in RECORDS), options="")
+            _SOURCES[fn] = lz.source(inline=True)
+        except NotLaneable as e:
+            raise NotExportable(str(e)) from None
+    return _SOURCES[fn]
+
+
 def emit_step(controller: Any, real: str = "double", prefix: str | None = None) -> CStep:
     """The C of ``controller``'s step (:class:`CStep`): ``real`` ``"double"`` or
     ``"float"``, names prefixed by ``prefix`` (the scheme's name by default). Raises
     :class:`NotExportable` naming a construct outside the subset."""
     fn = step_function(controller)
     prefix = prefix or "".join(c if c.isalnum() else "_" for c in controller_name(controller))
-    lz = Lanifier(scalar=True)
-    try:
-        lz.top(fn, "ctl_lanes", tuple(r for r, _ in RECORDS), options="")
-        source = lz.source(inline=True)
-    except NotLaneable as e:
-        raise NotExportable(str(e)) from None
+    source = _lane_source(fn)
     em = _Emitter(real, prefix)
     em.add_lane_source(source, "ctl_lanes")
     em.infer()
