@@ -353,3 +353,55 @@ def test_scheme_c_in_a_sweep(libs, tmp_path):
             want = simulate(scn, controller=c).metrics(0)["axes"]["z"]["rms_error"]
             assert row["z.rms_error"] == pytest.approx(want, rel=1e-12)
     assert len(df) == 2 and (df.outcome == "completed").all()
+
+
+def _data_module(name: str):
+    import importlib.util
+    import sys
+
+    path = Path(__file__).parent / "data" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_the_subset_keeps_pythons_arithmetic(tmp_path):
+    """Every construct the emitter accepts beyond the built-in schemes' (while, break,
+    continue, run-time loops, // and % of negatives, powers, tuple helpers, min/max of
+    three, chains, int() of negatives, a tuple indexed at run time), from 2,000 random
+    records: the C equals the Numba step, sample by sample."""
+    mod = _data_module("c_subset_controller")
+    ctl = mod.Subset()
+    write_library(tmp_path, library_files(ctl, Scenario(), name="subset"))
+    _cc([*STRICT, "-c", "subset.c", "-o", "s.o"], tmp_path)
+    c = CLibraryController(tmp_path)
+    sil = c._lib.subset_sil
+    dp = ctypes.POINTER(ctypes.c_double)
+    sil.argtypes = [dp] * 5
+    rng = np.random.default_rng(3)
+    p = ctl.params(Scenario())
+    seen = set()
+    for _ in range(2000):
+        meas = np.zeros(N_MEAS)
+        meas[M_T], meas[M_TS] = rng.uniform(-0.5, 2.0), 0.01
+        meas[M_STATE : M_STATE + 12] = rng.normal(0.0, 2.0, 12)
+        ref = np.zeros(N_REF)
+        ref[2] = rng.normal(0.0, 3.0)
+        x_py = rng.normal(0.0, 1.0, 2)
+        x_c, u_py, u_c = x_py.copy(), np.zeros(4), np.zeros(4)
+        mod.step(p, x_py, meas, ref, u_py)
+        sil(*(a.ctypes.data_as(dp) for a in (p, x_c, meas, ref, u_c)))
+        np.testing.assert_allclose(u_c, u_py, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(x_c, x_py, rtol=1e-13, atol=1e-13)
+        seen.add((u_py[2], x_py[1] > 0))  # n and the branch: many paths were taken
+    assert len(seen) > 20
+
+
+@pytest.mark.parametrize(("kind", "named"), [("whole", "np.sum"), ("shape", "shape"),
+                                             ("random", "random")])  # fmt: skip
+def test_constructs_outside_the_subset_are_named(kind, named):
+    mod = _data_module("c_subset_controller")
+    with pytest.raises(NotExportable, match=named):
+        emit_step(mod.Refused(kind))

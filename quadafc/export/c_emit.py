@@ -103,6 +103,15 @@ class _Fn:
 
 
 @dataclass(frozen=True)
+class _Table:
+    """A module-level tuple of numbers indexed at run time: a ``static const`` C array."""
+
+    name: str
+    type: str  # "i", "l" or "r"
+    values: list[Any]
+
+
+@dataclass(frozen=True)
 class CStep:
     """The emitted step: C text of its static functions (callees first) and of the core
     function ``<prefix>_core(p, x, meas, ref, u)``, and what it needs."""
@@ -140,6 +149,7 @@ class _Emitter:
         self._snap: dict[str, Any] = {}
         self.inferring = False
         self.warnings: set[str] = set()  # what the real type changes (a constant's value)
+        self.tables: dict[int, _Table] = {}  # module tuples indexed at run time
 
     # -- collecting functions ------------------------------------------------------------
     def add_lane_source(self, source: str, top: str) -> None:
@@ -352,7 +362,8 @@ class _Emitter:
             return self._const_type(self._attribute(fn, e), w)
         if isinstance(e, ast.Subscript):
             if _lane_access(e) is None:
-                return self._const_type(self._table_item(fn, e), w)
+                item = self._table_item(fn, e)
+                return item.type if isinstance(item, _Table) else self._const_type(item, w)
             self._element(fn, e)
             return "r"
         if isinstance(e, ast.BinOp):
@@ -406,16 +417,37 @@ class _Emitter:
         raise NotExportable(f"{w}: {ast.unparse(e)} ({type(e).__name__})")
 
     def _table_item(self, fn: _Fn, e: ast.Subscript) -> Any:
-        """An element of a module-level tuple or array at a constant index."""
+        """An element of a module-level tuple or 1-D array at a constant index, or, at an
+        index known only at run time, the :class:`_Table` it is read from."""
         table = self._obj(fn, e.value.id) if isinstance(e.value, ast.Name) else None
-        if isinstance(table, tuple | list | np.ndarray):
-            index = _Printer(self, fn)._static(e.slice)
-            if isinstance(index, int) and -len(table) <= index < len(table):
-                v = table[index]
-                if isinstance(v, bool | int | float | np.number):
-                    return v
+        if isinstance(table, tuple | list | np.ndarray) and np.ndim(table) == 1 and len(table):
+            values = list(np.asarray(table).tolist())
+            if all(isinstance(v, bool | int | float) for v in values):
+                index = _Printer(self, fn)._static(e.slice)
+                if isinstance(index, int):
+                    if -len(values) <= index < len(values):
+                        return table[index]
+                elif self.type_of(fn, e.slice) in ("i", "l", "b", None):
+                    return self._table(fn, e.value.id, table, values)
         raise NotExportable(f"{fn.where}: {ast.unparse(e)} (indexing outside the records, "
-                            "other than a module constant at a constant index)")  # fmt: skip
+                            "other than a module tuple of numbers)")  # fmt: skip
+
+    def _table(self, fn: _Fn, name: str, obj: Any, values: list[Any]) -> _Table:
+        key = id(obj)
+        if key not in self.tables:
+            real = any(isinstance(v, float) for v in values)
+            big = not all(-(2**31) <= int(v) < 2**31 for v in values) if not real else False
+            cname = self._unique_table("qa_" + name.split("__")[-1].lower().lstrip("_"))
+            self.tables[key] = _Table(cname, "r" if real else "l" if big else "i", values)
+        return self.tables[key]
+
+    def _unique_table(self, name: str) -> str:
+        taken = {t.name for t in self.tables.values()} | {f.name for f in self.fns.values()}
+        base, k = name, 1
+        while name in taken:
+            k += 1
+            name = f"{base}_{k}"
+        return name
 
     def _attribute(self, fn: _Fn, e: ast.Attribute) -> Any:
         if isinstance(e.value, ast.Name):
@@ -624,6 +656,7 @@ class _Printer:
         self.temps: list[tuple[str, str]] = []
         self.calls: set[str] = set()
         self.needs: set[str] = set()
+        self.tables: set[str] = set()
 
     def ctype(self, t: Any, name: str = "") -> str:
         if t == "p":
@@ -679,7 +712,12 @@ class _Printer:
             return self.lit(em._attribute(fn, e)), 20
         if isinstance(e, ast.Subscript):
             if _lane_access(e) is None:
-                return self.lit(em._table_item(fn, e)), 20
+                item = em._table_item(fn, e)
+                if not isinstance(item, _Table):
+                    return self.lit(item), 20
+                self.tables.add(item.name)  # Python's negative indexes count from the end
+                i, n = self._wrap(e.slice, 2), len(item.values)
+                return f"{item.name}[{i} < 0 ? {i} + {n} : {i}]", 19
             ptr, terms = em._element(fn, e)
             return f"{_cname(ptr)}[{self._terms(terms)}]", 19
         if isinstance(e, ast.BinOp):
@@ -887,7 +925,7 @@ class _Printer:
                 out += [f"{ind}}} else {{", *self.block(orelse, ind + "    ")]
             return [*out, f"{ind}}}"]
         if isinstance(st, ast.While):
-            if st.orelse:
+            if any(not isinstance(x, ast.Pass) for x in st.orelse):
                 raise NotExportable(f"{fn.where}: while ... else")
             return [f"{ind}while ({self.expr(st.test)}) {{", *self.block(st.body, ind + "    "),
                     f"{ind}}}"]  # fmt: skip
@@ -949,7 +987,7 @@ class _Printer:
 
     def _for(self, st: ast.For, ind: str) -> list[str]:
         assert isinstance(st.target, ast.Name) and isinstance(st.iter, ast.Call)
-        if st.orelse:
+        if any(not isinstance(x, ast.Pass) for x in st.orelse):
             raise NotExportable(f"{self.fn.where}: for ... else")
         args = [self.expr(a) for a in st.iter.args]
         lo, hi, step = ("0", args[0], "1") if len(args) == 1 else (*args[:2], "1")
@@ -1186,7 +1224,8 @@ def _print_fn(em: _Emitter, fn: _Fn, static: bool) -> tuple[str, set[str], set[s
     decl += [f"    {ct} {n} = 0;" for n, ct in pr.temps]
     read = _reads(fn.tree.body)
     unused = [f"    (void){_cname(n)};" for n in [*fn.params, *locals_] if n not in read]
-    return "\n".join([head, "{", *decl, *unused, *body, "}"]), pr.calls, pr.needs
+    text = "\n".join([head, "{", *decl, *unused, *body, "}"])
+    return text, pr.calls, pr.needs | {f"table:{t}" for t in pr.tables}
 
 
 _SOURCES: dict[Any, str] = {}  # step function -> its one-lane rewrite (a second export, in
@@ -1230,11 +1269,19 @@ def emit_step(controller: Any, real: str = "double", prefix: str | None = None) 
         if name not in reach:
             reach.add(name)
             todo.extend(printed[name][1])
-    needs = sorted({n for k in reach for n in printed[k][2]})
+    needs = sorted({n for k in reach for n in printed[k][2] if not n.startswith("table:")})
+    used = {n[6:] for k in reach for n in printed[k][2] if n.startswith("table:")}
+    tables = []
+    for t in em.tables.values():
+        if t.name in used:
+            pr = _Printer(em, top)
+            ct = {"i": "int", "l": "long long", "r": real}[t.type]
+            vals = ", ".join(pr.lit(float(v) if t.type == "r" else int(v)) for v in t.values)
+            tables.append(f"static const {ct} {t.name}[{len(t.values)}] = {{{vals}}};")
     zero, one = ("0.0f", "1.0f") if real == "float" else ("0.0", "1.0")
     floor = "floorf" if real == "float" else "floor"
     runtime = [_RUNTIME[k].format(r=real, one=one, zero=zero, floor=floor) for k in needs]
     order = [em.fns[k].name for k in em.order if em.fns[k].name in reach]
     body = [printed[n][0] for n in order]
-    return CStep("\n\n".join([*runtime, *body]) + "\n", top.name, tuple(order[:-1]),
+    return CStep("\n\n".join([*tables, *runtime, *body]) + "\n", top.name, tuple(order[:-1]),
                  tuple(sorted(em.warnings)))  # fmt: skip
