@@ -37,7 +37,7 @@ test: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks docs/scripts examples
 	$(BIN)/ruff format --check quadafc tests benchmarks docs/scripts examples
 	$(BIN)/lint-imports
-	$(BIN)/python -m pytest -q $(PYTEST_WORKERS)
+	$(BIN)/python -m pytest -q --durations=15 $(PYTEST_WORKERS)
 
 lint: $(STAMP)
 	$(BIN)/ruff check quadafc tests benchmarks
