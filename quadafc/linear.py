@@ -419,6 +419,8 @@ class LoopAnalysis:
 
 _TABLE_NOTE = (
     "GM < 0 dB: the loop is conditionally stable and the margin is a gain *reduction*; "
+    "a loop whose closed loop is unstable has a negative PM here and no stability margin "
+    "(loops.csv: sm NaN); "
     "Nyquist N: clockwise encirclements of -1 (no L has poles in the right half plane, so N "
     "is the number of unstable closed-loop poles); bandwidth: -3 dB of the closed loop from "
     "the loop's set-point to its variable."
@@ -475,7 +477,10 @@ def loop_analysis(scenario: Scenario | None = None, out: str | Path | None = Non
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore")
                     nq = control.nyquist_response(lt)
-                row = {"loop": loop, "derivative": d, **margins(lt), "bandwidth": bw,
+                m = margins(lt)
+                if not stable:  # |1 + L|'s minimum measures the distance to instability, and an
+                    m["sm"] = math.nan  # unstable loop has none (GM, PM keep their signs)
+                row = {"loop": loop, "derivative": d, **m, "bandwidth": bw,
                        "encirclements": int(nq.count), "stable": stable}  # fmt: skip
             rows.append(row)
     with _numerically(scenario, None):

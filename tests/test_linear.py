@@ -219,3 +219,21 @@ def test_docs_table_is_what_loop_analysis_prints():
     assert len(table) == 13
     for ln in table:
         assert ln in doc, ln
+
+
+def test_an_unstable_loop_has_no_stability_margin():
+    """The x loop with D on the measurement is unstable (two right-half-plane poles,
+    Nyquist N = 2); control.stability_margins still returns a healthy-looking min |1 + L|
+    for it, which loops.csv must not report as a margin. A z gain of 60 makes the z loop
+    unstable too. The stable loops keep theirs."""
+    res = loop_analysis(None, figures=False)
+    row = {(r["loop"], r["derivative"]): r for r in res.rows}
+    x = row["x", "measurement"]
+    assert not x["stable"] and x["encirclements"] == 2 and math.isnan(x["sm"])
+    raw = control.stability_margins(loop_transfer(None, "x", derivative="measurement"))
+    assert raw[2] > 0.5  # what loops.csv used to say
+    assert x["pm_deg"] < 0 and x["wgc"] > 0  # the phase deficit and the crossover stay
+    assert all(r["sm"] > 0 for r in res.rows if r["stable"])
+    scn = Scenario(pid=CascadePIDConfig().with_gains(z={"kp": 60.0, "kd": 0.01}))
+    z = [r for r in loop_analysis(scn, figures=False).rows if r["loop"] == "z"]
+    assert z and all(not r["stable"] and math.isnan(r["sm"]) for r in z)
