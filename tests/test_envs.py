@@ -124,13 +124,18 @@ def test_same_step_and_disabled_autoreset():
     vec = QuadAFCVectorEnv(2, scn, autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
     first, _ = vec.reset(seed=0)
     a = np.full((2, 4), 0.2, np.float32)
-    for _ in range(4):
+    for k in range(4):
         _, _, _, trunc, info = vec.step(a)
-        assert not trunc.any() and info == {}
+        assert not trunc.any() and set(info) == {"t", "_t"} and info["_t"].all()
+        np.testing.assert_allclose(info["t"], [0.01 * (k + 1)] * 2)  # 10 ms env steps
     obs, rew, _, trunc, info = vec.step(a)
     assert trunc.all() and info["_final_obs"].all() and rew.any()
     np.testing.assert_array_equal(obs, first)  # restarted in the same step
     assert not np.array_equal(info["final_obs"], first)
+    # Gymnasium's SAME_STEP info: the ended lanes' own info, and the restarted lanes' time
+    assert info["_final_info"].all() and info["final_info"]["_t"].all()
+    np.testing.assert_allclose(info["final_info"]["t"], [0.05, 0.05])
+    np.testing.assert_array_equal(info["t"], [0.0, 0.0])
     off = QuadAFCVectorEnv(2, scn, autoreset_mode="Disabled")
     off.reset(seed=0)
     for _ in range(5):

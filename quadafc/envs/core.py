@@ -355,7 +355,13 @@ class QuadAFCVectorEnv(VectorEnv):
         self._reset_lanes(idx)
         self._pending[idx] = False
         self.lanes.look()
-        return self._out(self.lanes.obs), {}
+        return self._out(self.lanes.obs), self._time_info()
+
+    def _time_info(self) -> dict[str, np.ndarray]:
+        """Gymnasium's vector info: each lane's time [s] (``t``) and the mask of the lanes
+        it holds (``_t``: every lane)."""
+        t = self.lanes.K * self.lanes.sim.plant.dt
+        return {"t": t.astype(np.float64), "_t": np.ones(self.num_envs, np.bool_)}
 
     def _out(self, a: np.ndarray) -> np.ndarray:
         return a.copy() if self.copy else a
@@ -377,13 +383,15 @@ class QuadAFCVectorEnv(VectorEnv):
         else:
             lanes.step()
         done = lanes.term | lanes.trunc
-        info: dict[str, Any] = {}
+        info: dict[str, Any] = self._time_info()
         if mode == AutoresetMode.SAME_STEP and done.any():
             idx = np.flatnonzero(done)
             final = lanes.obs.copy()
+            final_info = {"t": np.where(done, info["t"], 0.0), "_t": done.copy()}
             self._reset_lanes(idx)
             lanes.look()  # observations of the restarted lanes (the others unchanged)
-            info = {"final_obs": final, "_final_obs": done.copy()}
+            info = {**self._time_info(), "final_obs": final, "_final_obs": done.copy(),
+                    "final_info": final_info, "_final_info": done.copy()}  # fmt: skip
         elif mode == AutoresetMode.NEXT_STEP:
             self._pending[:] = done
         return (self._out(lanes.obs), self._out(lanes.rew), self._out(lanes.term),
