@@ -36,9 +36,12 @@ from quadafc._jit import cache_root, kernel, lazy_intrinsic
 from quadafc.errors import ConfigError
 from quadafc.records import N_MEAS, N_REF
 
-__all__ = ["CFLAGS", "CLibraryController", "build_shared", "c_compiler", "c_step"]
+__all__ = ["CFLAGS", "EXPORT_FILE", "LIBRARY_FORMAT", "CLibraryController", "build_shared",
+           "c_compiler", "c_step"]  # fmt: skip
 
-EXPORT_FILE = "export.json"  # (quadafc.export.c_library writes it; this layer only reads)
+#: The file an export folder describes itself in, and its format tag: written by
+#: quadafc.export.c_library, read here
+EXPORT_FILE = "export.json"
 LIBRARY_FORMAT = "quadafc-c-library"
 #: How the loop's shared library is built (strict ISO C: no fused multiply-add contraction)
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared")

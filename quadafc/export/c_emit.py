@@ -42,7 +42,7 @@ from quadafc._jit import lanes_assume, same_in_every_lane
 from quadafc.control.protocol import controller_name, step_function
 from quadafc.sim._lanify import Lanifier, NotLaneable
 
-__all__ = ["CStep", "NotExportable", "emit_step"]
+__all__ = ["CStep", "NotExportable", "c_literal", "emit_step"]
 
 #: The step's records, in the order of the protocol's arguments, and whether C may write them
 RECORDS = (("p", False), ("x", True), ("meas", False), ("ref", False), ("u", True))
@@ -146,7 +146,6 @@ class _Emitter:
         self.fns: dict[str, _Fn] = {}
         self.order: list[str] = []
         self._helpers: dict[Any, str] = {}  # python function -> C name
-        self._snap: dict[str, Any] = {}
         self.inferring = False
         self.warnings: set[str] = set()  # what the real type changes (a constant's value)
         self.tables: dict[int, _Table] = {}  # module tuples indexed at run time
@@ -231,18 +230,14 @@ class _Emitter:
 
     # -- type inference ------------------------------------------------------------------
     def infer(self) -> None:
+        """Passes over every function (a pass may type a callee's parameters, or find a
+        new helper) until one changes nothing."""
         self.inferring = True
         for _ in range(50):
-            changed = False
+            before = {k: _snapshot(self.fns[k]) for k in self.order}
             for key in list(self.order):
-                fn = self.fns[key]
-                before = (dict(fn.types), fn.ret, set(fn.written))
-                self._infer_fn(fn)
-                changed |= before != (fn.types, fn.ret, fn.written)
-                for k in list(self.order):  # callees' parameter types may have changed
-                    changed |= k not in self._snap or self._snap[k] != _snapshot(self.fns[k])
-            self._snap = {k: _snapshot(self.fns[k]) for k in self.order}
-            if not changed:
+                self._infer_fn(self.fns[key])
+            if {k: _snapshot(self.fns[k]) for k in self.order} == before:
                 self.inferring = False
                 return
         raise NotExportable("type inference did not settle")
@@ -674,16 +669,8 @@ class _Printer:
             f = float(np.float32(v))
             if (f == 0.0) != (v == 0.0) or math.isinf(f):
                 self.em.warnings.add(f"{self.fn.where}: the constant {v!r} is {f!r} in float")
-            v = f
-        if math.isnan(v):
-            return "NAN"
-        if math.isinf(v):
-            return "INFINITY" if v > 0 else "(-INFINITY)"
-        text = repr(abs(v))
-        if "e" not in text and "." not in text:
-            text += ".0"
-        text += "f" if self.real == "float" else ""
-        return f"(-{text})" if math.copysign(1.0, v) < 0 else text
+        text = c_literal(v, self.real)
+        return f"({text})" if text.startswith("-") else text  # (inside any expression)
 
     def math(self, name: str) -> str:
         return name + ("f" if self.real == "float" else "")
@@ -1030,6 +1017,21 @@ def _cname(n: str) -> str:
     if n in _C_RESERVED or n.startswith(("qa_", "tmp_", "end_", "out_")):
         return n + "_"
     return n
+
+
+def c_literal(v: float, real: str) -> str:
+    """A real number as a C literal of type ``real`` (``float``: rounded to float first,
+    with the ``f`` suffix), exact: ``repr`` round-trips; ``NAN``, ``INFINITY`` from math.h."""
+    v = float(np.float32(v)) if real == "float" else float(v)
+    if math.isnan(v):
+        return "NAN"
+    if math.isinf(v):
+        return "INFINITY" if v > 0 else "-INFINITY"
+    text = repr(abs(v))
+    if "e" not in text and "." not in text:
+        text += ".0"
+    text += "f" if real == "float" else ""
+    return f"-{text}" if math.copysign(1.0, v) < 0 else text
 
 
 def _fold(terms: list[tuple[int, Any]]) -> list[tuple[int, Any]]:

@@ -31,8 +31,9 @@ from typing import Any
 
 import numpy as np
 
+from quadafc.control.c_library import EXPORT_FILE, LIBRARY_FORMAT
 from quadafc.control.protocol import controller_name, step_function
-from quadafc.export.c_emit import CStep, emit_step
+from quadafc.export.c_emit import CStep, c_literal, emit_step
 from quadafc.records import (
     M_ACC,
     M_BARO,
@@ -50,8 +51,6 @@ from quadafc.records import (
 
 __all__ = ["EXPORT_FILE", "LIBRARY_FORMAT", "c_name", "library_files", "write_library"]
 
-EXPORT_FILE = "export.json"
-LIBRARY_FORMAT = "quadafc-c-library"
 _HASH = "content hash: "
 
 
@@ -68,22 +67,10 @@ def c_name(name: str) -> str:
     return out if not out[0].isdigit() else "c_" + out
 
 
-def _lit(v: float, real: str) -> str:
-    v = float(np.float32(v)) if real == "float" else float(v)
-    if v != v:
-        return "NAN"
-    if v in (float("inf"), float("-inf")):
-        return "INFINITY" if v > 0 else "-INFINITY"
-    text = repr(v)
-    if "e" not in text and "." not in text:
-        text += ".0"
-    return text + ("f" if real == "float" else "")
-
-
 def _table(values: np.ndarray, real: str) -> str:
     if values.size == 0:
         return "    0"  # C has no empty initialiser; the table then has one unused slot
-    items = [_lit(v, real) for v in values]
+    items = [c_literal(v, real) for v in values]
     lines = []
     for i in range(0, len(items), 4):
         lines.append("    " + ", ".join(items[i : i + 4]) + ",")
@@ -283,7 +270,7 @@ def library_files(controller: Any, scenario: Any, *, real: str = "double",
         f"{n}.h": _header(n, step, real, p.size, x0.size, info),
         f"{n}.c": _source(n, step, real, p, x0, info),
         f"{n}_sil.c": _sil(n, real, p.size, x0.size, info),
-        **crazyflie_files(n, real),
+        **crazyflie_files(n),
     }
     manifest = {
         "format": LIBRARY_FORMAT,

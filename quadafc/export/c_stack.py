@@ -183,7 +183,7 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint,
 """
 
 
-def crazyflie_files(n: str, real: str) -> dict[str, str]:
+def crazyflie_files(n: str) -> dict[str, str]:
     """The Crazyflie wrapper of library ``n`` and its stub headers."""
     text = _WRAPPER.replace("@N@", n).replace("@U@", n.upper())
     return {

@@ -21,7 +21,6 @@ study reports
 
 from __future__ import annotations
 
-import dataclasses
 import re
 import shutil
 import subprocess
@@ -200,6 +199,7 @@ def run_flight_code(
             files = library_files(ctl, Scenario(), real=real, scheme=name)
             write_library(folder, files)
             libs[(name, real)] = folder
+        c_ctl = {real: CLibraryController(libs[(name, real)]) for real in ("double", "float")}
         say(f"{name}: exported; running {len(conds)} conditions x (Numba, C double, C float)")
         scns = [s.replace(scheme=name, name=f"{name}|{label}") for label, s in conds]
         runs = {"numba": simulate(scns, controller=ctl)}
@@ -211,8 +211,8 @@ def run_flight_code(
                   for s in scns]  # fmt: skip
         runs["ulp"] = simulate(nudged, controller=ctl)
         for real in ("double", "float"):
-            runs[real] = simulate(scns, controller=CLibraryController(libs[(name, real)]))
-        warn[name] = list(CLibraryController(libs[(name, "float")]).info["float_warnings"])
+            runs[real] = simulate(scns, controller=c_ctl[real])
+        warn[name] = list(c_ctl["float"].info["float_warnings"])
         inertia = getattr(ctl, "inertia_probes", ())
         for b, (label, _) in enumerate(conds):
             ref = runs["numba"]
@@ -245,12 +245,12 @@ def run_flight_code(
         t_row = {"scheme": name, "numba_ns": step_ns(step_function(ctl), p, x0,
                                                            cfg.timing_calls)}  # fmt: skip
         for real in ("double", "float"):
-            c = CLibraryController(libs[(name, real)])
+            c = c_ctl[real]
             t_row[f"c_{real}_ns"] = step_ns(c.step, c.params(sc), c.init_state(sc),
                                                  cfg.timing_calls)  # fmt: skip
         t_row["c_double_over_numba"] = t_row["c_double_ns"] / t_row["numba_ns"]
         trows.append(t_row)
         mrows.append({"scheme": name, **_mcu(libs[(name, "float")], n)})
-    return FlightCodeResult(dataclasses.replace(cfg), pd.DataFrame(rows), pd.DataFrame(trows),
+    return FlightCodeResult(cfg, pd.DataFrame(rows), pd.DataFrame(trows),
                             pd.DataFrame(mrows), libs, traces, warn,
                             time.perf_counter() - t0)  # fmt: skip
