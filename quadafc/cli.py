@@ -1448,7 +1448,7 @@ def cmd_export_c(args: argparse.Namespace) -> int:
     from quadafc.errors import ConfigError
     from quadafc.export.c_emit import NotExportable
     from quadafc.export.c_library import c_name, library_files, write_library
-    from quadafc.results_folder import check_replaceable, replacing
+    from quadafc.results_folder import check_replaceable, locked, replacing
     from quadafc.scenario import Scenario
 
     scn = Scenario.from_toml(args.scenario) if args.scenario else Scenario()
@@ -1472,7 +1472,11 @@ def cmd_export_c(args: argparse.Namespace) -> int:
         raise ConfigError(
             "SCHEME", args.scheme, f"a controller the C emitter can write: {e}"
         ) from None
-    with _writing("--out", out), replacing(out, "export-c", args.argv, force=args.force) as tmp:
+    with (
+        locked(out),  # a second export into the same folder is refused, not interleaved
+        _writing("--out", out),
+        replacing(out, "export-c", args.argv, force=args.force) as tmp,
+    ):
         write_library(tmp, files)
     print(
         f"{args.scheme}: {out / (name + '.h')}, {out / (name + '.c')} "

@@ -228,6 +228,13 @@ def test_refusals_are_one_line(tmp_path, capsys):
     assert len(err) == 3 and all(e.startswith("quadafc: error:") for e in err)
     with pytest.raises(ConfigError, match="export-c"):
         CLibraryController(tmp_path)
+    from quadafc.results_folder import locked
+
+    busy = tmp_path / "busy"
+    with locked(busy):  # another command writing there: refused at once, nothing written
+        assert main(["export-c", "pid", "--out", str(busy)]) == 2
+    assert not busy.exists()
+    assert "another one holds" in capsys.readouterr().err
 
 
 @numba.njit
